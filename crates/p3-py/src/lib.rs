@@ -1,0 +1,34 @@
+//! `p3._core`: thin pyo3 bindings of `p3-core`. Each module here mirrors one core module and only
+//! converts arrays and maps errors; the logic lives in the core. The GIL is released around real work.
+
+mod arrays;
+mod errors;
+mod projection;
+mod se2;
+mod workspace;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
+
+    m.add_class::<se2::PySE2>()?;
+    m.add_function(wrap_pyfunction!(se2::se2_compose, m)?)?;
+    m.add_function(wrap_pyfunction!(se2::se2_inverse, m)?)?;
+    m.add_function(wrap_pyfunction!(se2::se2_relative, m)?)?;
+    m.add_function(wrap_pyfunction!(se2::se2_interpolate, m)?)?;
+    m.add_function(wrap_pyfunction!(se2::se2_transform_points, m)?)?;
+    m.add_function(wrap_pyfunction!(se2::wrap_angles, m)?)?;
+    m.add_function(wrap_pyfunction!(se2::angle_distance, m)?)?;
+
+    m.add_class::<workspace::PyWorkspace>()?;
+
+    m.add_class::<projection::PyCamera>()?;
+    m.add_function(wrap_pyfunction!(projection::ravens_default_cameras, m)?)?;
+    m.add_function(wrap_pyfunction!(projection::depth_to_points, m)?)?;
+    m.add_function(wrap_pyfunction!(projection::heightmap, m)?)?;
+    m.add_function(wrap_pyfunction!(projection::fuse, m)?)?;
+    Ok(())
+}
