@@ -32,7 +32,7 @@ def float_array(x: object, name: str, shape: Shape | None = None, dtype: type = 
         raise DTypeError(f"{name}: expected a real numeric array, got dtype {a.dtype}")
     if shape is not None:
         check_shape(a, name, shape)
-    return np.ascontiguousarray(a, dtype=dtype)
+    return np.asarray(a, dtype=dtype, order="C")  # unlike ascontiguousarray, keeps 0-d arrays 0-d
 
 
 def uint8_array(x: object, name: str, shape: Shape | None = None) -> np.ndarray:
@@ -42,7 +42,7 @@ def uint8_array(x: object, name: str, shape: Shape | None = None) -> np.ndarray:
         raise DTypeError(f"{name}: expected dtype uint8 (colours 0..255), got {a.dtype}")
     if shape is not None:
         check_shape(a, name, shape)
-    return np.ascontiguousarray(a)
+    return np.asarray(a, order="C")
 
 
 def positive_int(x: object, name: str) -> int:

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._core import SE2
+from ._core import SE2, ShapeError
 from ._validate import float_array, positive_int
 
 __all__ = [
@@ -94,6 +94,9 @@ def angle_distance(a: ArrayLike, b: ArrayLike, order: int = 1) -> NDArray[np.flo
     cube.
     """
     k = positive_int(order, "order")
-    fa, fb = np.broadcast_arrays(float_array(a, "a"), float_array(b, "b"))
+    try:
+        fa, fb = np.broadcast_arrays(float_array(a, "a"), float_array(b, "b"))
+    except ValueError as e:
+        raise ShapeError(f"a and b: shapes do not broadcast ({e})") from None
     out = _core.angle_distance(np.ascontiguousarray(fa).reshape(-1), np.ascontiguousarray(fb).reshape(-1), k)
     return out.reshape(fa.shape)

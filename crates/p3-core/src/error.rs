@@ -54,7 +54,7 @@ pub fn ensure_finite(name: &str, values: &[f64]) -> Result<()> {
 
 /// Fails with [`Error::Shape`] unless `len` is a multiple of `width` (rows of a flat `(N, width)` buffer).
 pub fn ensure_rows(name: &str, len: usize, width: usize) -> Result<usize> {
-    if len % width == 0 {
+    if len.is_multiple_of(width) {
         Ok(len / width)
     } else {
         Err(Error::shape(

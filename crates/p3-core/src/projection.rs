@@ -375,30 +375,35 @@ pub fn fuse(
     let total = *offsets.last().expect("offsets start with 0");
 
     let acc = accumulate_parallel(total, ws.num_cells(), |range, acc| {
-        // A range may span cameras; walk it camera by camera.
+        // A range may span cameras and start or end inside an image row; walk it row by row so the
+        // per-row terms of the pinhole model are computed once.
         let mut start = range.start;
         while start < range.end {
             let cam = offsets.partition_point(|&o| o <= start) - 1;
-            let end = range.end.min(offsets[cam + 1]);
             let (rays, t) = &transforms[cam];
             let w = cameras[cam].image_size().1;
             let (depth, color) = (depths[cam], colors[cam]);
-            for global in start..end {
-                let pixel = global - offsets[cam];
+            let local = start - offsets[cam];
+            let (v, u0) = (local / w, local % w);
+            let u1 = w.min(u0 + (range.end - start));
+            let yn = (v as f64 - rays.cy) / rays.fy;
+            for u in u0..u1 {
+                let pixel = v * w + u;
                 let d = f64::from(depth[pixel]);
                 if !valid_depth(d) {
                     continue;
                 }
-                let [x, y, z] = rays.point(pixel / w, pixel % w, d);
+                let xn = (u as f64 - rays.cx - rays.skew * yn) / rays.fx;
+                let (x, y, z) = (xn * d, yn * d, d);
                 let wx = t[(0, 0)] * x + t[(0, 1)] * y + t[(0, 2)] * z + t[(0, 3)];
                 let wy = t[(1, 0)] * x + t[(1, 1)] * y + t[(1, 2)] * z + t[(1, 3)];
                 let wz = t[(2, 0)] * x + t[(2, 1)] * y + t[(2, 2)] * z + t[(2, 3)];
                 if let Some(cell) = ws.cell_index(wx, wy, wz) {
                     let rgb = [color[3 * pixel], color[3 * pixel + 1], color[3 * pixel + 2]];
-                    acc.offer(cell, wz, global as u64, rgb);
+                    acc.offer(cell, wz, (offsets[cam] + pixel) as u64, rgb);
                 }
             }
-            start = end;
+            start += u1 - u0;
         }
     });
     Ok(acc.finish(ws))

@@ -358,12 +358,16 @@ pub fn transform_points_batch(pose: &Pose2, points: &[f64], inverse: bool) -> Re
     ensure_finite("pose", &pose.to_array())?;
     let n = ensure_rows("points", points.len(), 2)?;
     ensure_finite("points", points)?;
+    // One sin/cos for the whole batch; `p' = R p + t`, or `R^T (p - t)` for the inverse.
+    let (s, c) = pose.theta.sin_cos();
+    let (x, y) = (pose.x, pose.y);
     Ok(map_rows(n, 2, |i, row| {
-        let p = [points[2 * i], points[2 * i + 1]];
+        let (px, py) = (points[2 * i], points[2 * i + 1]);
         let q = if inverse {
-            pose.inverse_transform_point(p)
+            let (dx, dy) = (px - x, py - y);
+            [c * dx + s * dy, -s * dx + c * dy]
         } else {
-            pose.transform_point(p)
+            [x + c * px - s * py, y + s * px + c * py]
         };
         row.copy_from_slice(&q);
     }))

@@ -27,12 +27,18 @@ fn default_cameras_look_down_at_the_workspace() {
     for cam in Camera::ravens_default() {
         let t = cam.pose();
         let forward = [t[(0, 2)], t[(1, 2)], t[(2, 2)]];
-        assert!(forward[2] < -0.5, "camera z axis must point down, got {forward:?}");
+        assert!(
+            forward[2] < -0.5,
+            "camera z axis must point down, got {forward:?}"
+        );
         // The optical axis meets the table (z = 0) near the workspace.
         let s = -t[(2, 3)] / forward[2];
         let (x, y) = (t[(0, 3)] + s * forward[0], t[(1, 3)] + s * forward[1]);
         let [[x0, x1], [y0, y1], _] = ws.bounds();
-        assert!(x > x0 - 0.1 && x < x1 + 0.1 && y > y0 - 0.1 && y < y1 + 0.1, "axis hits ({x}, {y})");
+        assert!(
+            x > x0 - 0.1 && x < x1 + 0.1 && y > y0 - 0.1 && y < y1 + 0.1,
+            "axis hits ({x}, {y})"
+        );
     }
 }
 

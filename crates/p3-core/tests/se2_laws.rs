@@ -18,7 +18,9 @@ fn point() -> impl Strategy<Value = [f64; 2]> {
 
 fn assert_pose_close(a: Pose2, b: Pose2) {
     assert!(
-        (a.x - b.x).abs() < TOL && (a.y - b.y).abs() < TOL && angle_distance(a.theta, b.theta, 1) < TOL,
+        (a.x - b.x).abs() < TOL
+            && (a.y - b.y).abs() < TOL
+            && angle_distance(a.theta, b.theta, 1) < TOL,
         "{a:?} != {b:?}"
     );
 }
@@ -146,13 +148,31 @@ fn large_batches_run_in_parallel_with_the_same_result() {
 
 #[test]
 fn bad_input_is_an_error_not_a_panic() {
-    assert!(matches!(Pose2::try_new(f64::NAN, 0.0, 0.0), Err(p3_core::Error::NonFinite { .. })));
-    assert!(matches!(se2::compose_batch(&[0.0; 4], &[0.0; 3]), Err(p3_core::Error::Shape { .. })));
-    assert!(matches!(se2::compose_batch(&[0.0; 6], &[0.0; 9]), Err(p3_core::Error::Shape { .. })));
-    assert!(matches!(se2::inverse_batch(&[0.0, f64::INFINITY, 0.0]), Err(p3_core::Error::NonFinite { .. })));
-    assert!(matches!(se2::try_angle_distance(&[0.0], &[0.0], 0), Err(p3_core::Error::InvalidParameter { .. })));
+    assert!(matches!(
+        Pose2::try_new(f64::NAN, 0.0, 0.0),
+        Err(p3_core::Error::NonFinite { .. })
+    ));
+    assert!(matches!(
+        se2::compose_batch(&[0.0; 4], &[0.0; 3]),
+        Err(p3_core::Error::Shape { .. })
+    ));
+    assert!(matches!(
+        se2::compose_batch(&[0.0; 6], &[0.0; 9]),
+        Err(p3_core::Error::Shape { .. })
+    ));
+    assert!(matches!(
+        se2::inverse_batch(&[0.0, f64::INFINITY, 0.0]),
+        Err(p3_core::Error::NonFinite { .. })
+    ));
+    assert!(matches!(
+        se2::try_angle_distance(&[0.0], &[0.0], 0),
+        Err(p3_core::Error::InvalidParameter { .. })
+    ));
     let shear = nalgebra::Matrix3::new(1.0, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
-    assert!(matches!(Pose2::try_from_matrix(&shear), Err(p3_core::Error::InvalidParameter { .. })));
+    assert!(matches!(
+        Pose2::try_from_matrix(&shear),
+        Err(p3_core::Error::InvalidParameter { .. })
+    ));
     let mirror = nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0);
     assert!(Pose2::try_from_matrix(&mirror).is_err());
 }

@@ -28,7 +28,10 @@ fn bounds_are_half_open() {
     assert!(ws.cell_index(0.5, 0.0, 0.28).is_none());
     assert!(ws.cell_index(0.5, 0.0, -1e-9).is_none());
     assert!(ws.cell_index(f64::NAN, 0.0, 0.1).is_none());
-    assert_eq!(ws.cell_index(0.75 - 1e-12, 0.5 - 1e-12, 0.0), Some(320 * 160 - 1));
+    assert_eq!(
+        ws.cell_index(0.75 - 1e-12, 0.5 - 1e-12, 0.0),
+        Some(320 * 160 - 1)
+    );
 }
 
 #[test]
@@ -45,7 +48,10 @@ fn invalid_workspaces_are_errors() {
     assert!(Workspace::try_new(b, f64::NAN).is_err());
     assert!(Workspace::try_new([[0.75, 0.25], b[1], b[2]], 0.003).is_err());
     assert!(Workspace::try_new([b[0], b[1], [0.3, 0.3]], 0.003).is_err());
-    assert!(Workspace::try_new(b, 1e-9).is_err(), "a grid of 10^9 columns must be refused");
+    assert!(
+        Workspace::try_new(b, 1e-9).is_err(),
+        "a grid of 10^9 columns must be refused"
+    );
 }
 
 proptest! {

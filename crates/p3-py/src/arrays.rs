@@ -19,10 +19,13 @@ fn describe(shape: &[usize]) -> String {
 }
 
 /// The array's data as a row-major slice, copied only when the array is not C-contiguous.
+///
+/// `as_slice` alone is not enough: it also accepts Fortran-ordered arrays (e.g. from `np.argwhere` or
+/// a transpose), whose memory order is column-major.
 pub fn contiguous<'a, T: Element + Copy>(a: &'a PyReadonlyArrayDyn<'_, T>) -> Cow<'a, [T]> {
     match a.as_slice() {
-        Ok(s) => Cow::Borrowed(s),
-        Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
+        Ok(s) if a.is_c_contiguous() => Cow::Borrowed(s),
+        _ => Cow::Owned(a.as_array().iter().copied().collect()),
     }
 }
 

@@ -7,6 +7,9 @@ use pyo3::prelude::*;
 use crate::arrays::{rows, to_numpy};
 use crate::errors::{IntoPy, InvalidParameterError};
 
+/// `((x_min, x_max), (y_min, y_max), (z_min, z_max))` as Python sees it.
+type Bounds = ((f64, f64), (f64, f64), (f64, f64));
+
 /// Workspace bounds in the world frame (metres) and the square pixel size (metres) of its grid.
 #[pyclass(name = "Workspace", module = "p3", frozen, from_py_object)]
 #[derive(Clone, Copy)]
@@ -40,7 +43,7 @@ impl PyWorkspace {
     }
 
     #[getter]
-    fn bounds(&self) -> ((f64, f64), (f64, f64), (f64, f64)) {
+    fn bounds(&self) -> Bounds {
         let [x, y, z] = self.0.bounds();
         ((x[0], x[1]), (y[0], y[1]), (z[0], z[1]))
     }
@@ -98,12 +101,7 @@ impl PyWorkspace {
         other.extract::<PyWorkspace>().is_ok_and(|o| o.0 == self.0)
     }
 
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(
-        Bound<'py, PyAny>,
-        (((f64, f64), (f64, f64), (f64, f64)), f64),
-    )> {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (Bounds, f64))> {
         let ws = slf.get();
         Ok((slf.get_type().into_any(), (ws.bounds(), ws.pixel_size())))
     }

@@ -1,0 +1,37 @@
+"""Shared helpers of the benchmarks: timing by the best of several repeats, and the numpy references
+that live in the test suite (the same code the Rust results are checked against)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+import numpy_reference  # noqa: E402
+
+__all__ = ["best_time", "numpy_reference", "report"]
+
+
+def best_time(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.2) -> float:
+    """Best wall time of one call, in seconds, over `repeats` rounds of enough calls to last `min_time`."""
+    fn()  # warm up
+    t0 = time.perf_counter()
+    fn()
+    once = max(time.perf_counter() - t0, 1e-9)
+    calls = max(1, int(min_time / once))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return best
+
+
+def report(name: str, p3_s: float, baseline_s: float, baseline: str = "numpy") -> str:
+    line = f"| {name} | {p3_s * 1e3:.3f} ms | {baseline_s * 1e3:.3f} ms | {baseline_s / p3_s:.1f}x |"
+    print(line, flush=True)
+    return line
