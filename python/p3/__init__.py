@@ -1,18 +1,25 @@
 """p3: precise planar pick-and-place with Transporter Networks.
 
-The geometry (SE(2), the workspace grid, RGB-D projection) is computed in a Rust core, `p3._core`;
+The geometry (SE(2), the workspace grid, RGB-D projection, the object library, grasp segments, the
+oracle and the error metrics) is computed in a Rust core, `p3._core`;
 this package wraps it with checked, documented Python functions.
 """
 
-from . import cameras, projection, se2
+from . import cameras, metrics, projection, se2, shapes
 from ._core import (
     SE2,
     Camera,
     DTypeError,
+    GraspSegment,
+    Gripper,
     InvalidParameterError,
     NonFiniteError,
+    Oracle,
     P3Error,
+    Scene,
     ShapeError,
+    ShapeInfo,
+    UnknownNameError,
     Workspace,
     __version__,
 )
@@ -21,13 +28,21 @@ __all__ = [
     "SE2",
     "Camera",
     "DTypeError",
+    "GraspSegment",
+    "Gripper",
     "InvalidParameterError",
     "NonFiniteError",
+    "Oracle",
     "P3Error",
+    "Scene",
     "ShapeError",
+    "ShapeInfo",
+    "UnknownNameError",
     "Workspace",
     "__version__",
     "cameras",
+    "metrics",
     "projection",
     "se2",
+    "shapes",
 ]

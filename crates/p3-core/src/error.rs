@@ -20,6 +20,13 @@ pub enum Error {
     /// A parameter is out of its valid range or inconsistent with others.
     #[error("invalid {name}: {reason}")]
     InvalidParameter { name: String, reason: String },
+    /// A name (of a shape, a task, ...) that is not registered.
+    #[error("unknown {kind} {name:?}; known: {known}")]
+    UnknownName {
+        kind: &'static str,
+        name: String,
+        known: String,
+    },
 }
 
 pub type Result<T> = std::result::Result<T, Error>;

@@ -20,6 +20,12 @@ create_exception!(
 );
 create_exception!(
     _core,
+    UnknownNameError,
+    P3Error,
+    "A shape, task or other name that is not registered; the message lists the known ones."
+);
+create_exception!(
+    _core,
     InvalidParameterError,
     P3Error,
     "A parameter is out of range or inconsistent."
@@ -31,6 +37,7 @@ pub fn to_pyerr(e: p3_core::Error) -> PyErr {
         p3_core::Error::Shape { .. } => ShapeError::new_err(msg),
         p3_core::Error::NonFinite { .. } => NonFiniteError::new_err(msg),
         p3_core::Error::InvalidParameter { .. } => InvalidParameterError::new_err(msg),
+        p3_core::Error::UnknownName { .. } => UnknownNameError::new_err(msg),
     }
 }
 
@@ -55,5 +62,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "InvalidParameterError",
         py.get_type::<InvalidParameterError>(),
     )?;
+    m.add("UnknownNameError", py.get_type::<UnknownNameError>())?;
     Ok(())
 }

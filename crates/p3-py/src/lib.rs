@@ -3,8 +3,11 @@
 
 mod arrays;
 mod errors;
+mod metrics;
+mod oracle;
 mod projection;
 mod se2;
+mod shapes;
 mod workspace;
 
 use pyo3::prelude::*;
@@ -30,5 +33,19 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(projection::depth_to_points, m)?)?;
     m.add_function(wrap_pyfunction!(projection::heightmap, m)?)?;
     m.add_function(wrap_pyfunction!(projection::fuse, m)?)?;
+
+    m.add_class::<shapes::PyShape>()?;
+    m.add_class::<shapes::PyGripper>()?;
+    m.add_function(wrap_pyfunction!(shapes::shape_names, m)?)?;
+    m.add_function(wrap_pyfunction!(shapes::shape_info, m)?)?;
+    m.add_function(wrap_pyfunction!(shapes::task_shapes, m)?)?;
+
+    m.add_class::<oracle::PyScene>()?;
+    m.add_class::<oracle::PyGraspSegment>()?;
+    m.add_class::<oracle::PyOracle>()?;
+
+    m.add_function(wrap_pyfunction!(metrics::attention_error, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::transport_error, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::execution_error, m)?)?;
     Ok(())
 }
