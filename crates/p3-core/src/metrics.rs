@@ -6,8 +6,9 @@
 //!   Among the sets within [`HIT_RADIUS`], the one with the smallest rotation error counts (a hit); if
 //!   none is that close, the nearest set counts and it is a miss.
 //! - Transport error of a predicted place, given the true pick: the same rule against every valid place
-//!   pose `T_target * R(2*pi*j/k) * G` (rotation compared over the full turn; the symmetric turns are
-//!   already among the poses, so the error never exceeds `pi/k`).
+//!   pose `T_target * R(2*pi*j/k) * G`, the rotation compared modulo the object's symmetry (`2*pi/k`):
+//!   it is the error of the orientation the object will have, so it never exceeds `pi/k` (and is 0
+//!   for continuous symmetry).
 //! - Execution error of a final object pose: translation and symmetry-aware rotation against the
 //!   nearest free target of the object's shape, and whether the object lies inside that target's slot.
 
@@ -21,6 +22,9 @@ use crate::shapes;
 
 /// Predictions closer than this (metres) to a valid pose count as hits.
 pub const HIT_RADIUS: f64 = 0.01;
+
+/// Errors closer than this (metres or radians) are treated as equal when choosing among poses.
+const TIE: f64 = 1e-12;
 
 /// Batches of at least this many predictions are evaluated in parallel.
 const PARALLEL_MIN_LEN: usize = 4096;
@@ -36,17 +40,25 @@ pub struct PoseError {
     pub hit: bool,
 }
 
-/// The metric rule for one predicted pose against candidate sets (rotation compared with `order`).
+/// The metric rule for one predicted pose against candidate sets, rotation compared with symmetry
+/// `order` (`None`: every orientation is equivalent, the rotation error is 0).
 #[inline]
-pub fn best_error(sets: &[PoseSet], x: f64, y: f64, theta: f64, order: u32) -> PoseError {
+pub fn best_error(sets: &[PoseSet], x: f64, y: f64, theta: f64, order: Option<u32>) -> PoseError {
     let mut best_hit: Option<(f64, f64)> = None;
     let mut nearest = (f64::INFINITY, f64::INFINITY);
     for s in sets {
-        let (t, r) = s.error([x, y], theta, order);
-        if t < HIT_RADIUS && best_hit.is_none_or(|(bt, br)| r < br || (r == br && t < bt)) {
+        let (t, r) = match order {
+            Some(k) => s.error([x, y], theta, k),
+            None => (s.error([x, y], theta, 1).0, 0.0),
+        };
+        // Rotation ties (within rounding) go to the nearer pose: the symmetric turns of one target
+        // all have the same rotation error modulo the symmetry.
+        if t < HIT_RADIUS
+            && best_hit.is_none_or(|(bt, br)| r < br - TIE || (r <= br + TIE && t < bt))
+        {
             best_hit = Some((t, r));
         }
-        if t < nearest.0 || (t == nearest.0 && r < nearest.1) {
+        if t < nearest.0 - TIE || (t <= nearest.0 + TIE && r < nearest.1) {
             nearest = (t, r);
         }
     }
@@ -90,7 +102,7 @@ pub fn attention_errors(scene: &Scene, picks: &[f64]) -> Result<Vec<PoseError>> 
             "it has no valid pick (every object is placed or cannot be grasped)",
         ));
     }
-    map_poses(picks, |x, y, t| best_error(&sets, x, y, t, 2))
+    map_poses(picks, |x, y, t| best_error(&sets, x, y, t, Some(2)))
 }
 
 /// Transport errors of predicted places of object `object` picked at `true_pick`.
@@ -104,7 +116,10 @@ pub fn transport_errors(
     places: &[f64],
 ) -> Result<Vec<PoseError>> {
     let sets = scene.place_sets(object, true_pick)?;
-    map_poses(places, |x, y, t| best_error(&sets, x, y, t, 1))
+    let order = shapes::library()[scene.objects()[object].shape]
+        .symmetry
+        .order();
+    map_poses(places, |x, y, t| best_error(&sets, x, y, t, order))
 }
 
 /// Error of a final object pose after execution.
