@@ -10,9 +10,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+import numpy_metrics  # noqa: E402
 import numpy_reference  # noqa: E402
+import scenes  # noqa: E402
 
-__all__ = ["best_time", "numpy_reference", "report"]
+__all__ = ["best_time", "numpy_metrics", "numpy_reference", "report", "scenes"]
 
 
 def best_time(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.2) -> float:
@@ -31,7 +33,10 @@ def best_time(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.2)
     return best
 
 
-def report(name: str, p3_s: float, baseline_s: float, baseline: str = "numpy") -> str:
+def report(name: str, p3_s: float, baseline_s: float, extra: str = "") -> str:
+    """Prints and returns one markdown row: name, p3 time, baseline time, speed-up[, extra]."""
     line = f"| {name} | {p3_s * 1e3:.3f} ms | {baseline_s * 1e3:.3f} ms | {baseline_s / p3_s:.1f}x |"
+    if extra:
+        line += f" {extra} |"
     print(line, flush=True)
     return line

@@ -105,3 +105,30 @@ def test_the_binding_checks_shapes_itself():
         _core.heightmap(np.zeros((2, 3)), np.zeros((2, 3)), Workspace())
     with pytest.raises(p3.ShapeError):
         _core.fuse([good_camera()], [np.zeros((4, 5, 3), np.uint8)], [np.zeros(20, np.float32)], Workspace())
+
+
+SCENE_CASES = [
+    ("empty scene", lambda: p3.Scene(objects=[]), p3.InvalidParameterError, "at least one object"),
+    ("unknown shape", lambda: p3.Scene(objects=[("blob", SE2())]), p3.UnknownNameError, "known"),
+    ("bad gripper", lambda: p3.Gripper(pad_width=-0.01), p3.InvalidParameterError, "pad_width"),
+    ("gripper clearance", lambda: p3.Gripper(approach_clearance=0.06), p3.InvalidParameterError, "approach_clearance"),
+    ("picks (N, 2)", lambda: p3.metrics.attention_error(_cube_scene(), np.zeros((3, 2))), p3.ShapeError, "(N, 3)"),
+    ("NaN pick", lambda: p3.metrics.attention_error(_cube_scene(), [[NAN, 0, 0]]), p3.NonFiniteError, "finite"),
+    ("string picks", lambda: p3.metrics.attention_error(_cube_scene(), "abc"), p3.DTypeError, "dtype"),
+    ("object index", lambda: p3.metrics.transport_error(_cube_scene(), 5, SE2(), [[0, 0, 0]]), p3.InvalidParameterError, "index 5"),
+    ("no target", lambda: p3.metrics.execution_error(_cube_scene(targets=False), 0, [[0, 0, 0]]), p3.InvalidParameterError, "no free target"),
+    ("true pick shape", lambda: p3.metrics.transport_error(_cube_scene(), 0, [0, 0], [[0, 0, 0]]), p3.ShapeError, "true_pick"),
+    ("place poses index", lambda: _cube_scene().place_poses(3, SE2()), p3.InvalidParameterError, "index 3"),
+    ("oracle place index", lambda: p3.Oracle(_cube_scene()).sample_place(2, SE2()), p3.InvalidParameterError, "index 2"),
+]
+
+
+def _cube_scene(targets=True):
+    return p3.Scene(objects=[("cube", SE2(0.4, 0.0, 0.0))], targets=[("cube", SE2(0.6, 0.0, 0.0))] if targets else [])
+
+
+@pytest.mark.parametrize(("description", "call", "exc", "fragment"), SCENE_CASES, ids=[c[0] for c in SCENE_CASES])
+def test_bad_scene_input_raises_a_clear_exception(description, call, exc, fragment):
+    with pytest.raises(exc) as info:
+        call()
+    assert fragment in str(info.value), f"{description}: {info.value}"

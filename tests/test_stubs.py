@@ -12,6 +12,7 @@ def test_stub_names_match_the_binding():
     tree = ast.parse(STUB.read_text())
     stubbed = {n.name for n in tree.body if isinstance(n, (ast.ClassDef, ast.FunctionDef))}
     stubbed |= {t.target.id for t in tree.body if isinstance(t, ast.AnnAssign)}
+    stubbed = {n for n in stubbed if not n.startswith("_") or n == "__version__"}
     exported = {n for n in dir(p3._core) if not n.startswith("_") or n == "__version__"}
     assert stubbed == exported
 

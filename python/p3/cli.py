@@ -21,6 +21,13 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _shapes(args: argparse.Namespace) -> int:
+    from p3.shapes import table_markdown
+
+    print(table_markdown())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="p3",
@@ -30,6 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     info = sub.add_parser("info", help="show the version, the default workspace and cameras")
     info.set_defaults(func=_info)
+    shapes = sub.add_parser("shapes", help="print the object library as a markdown table (sizes in mm)")
+    shapes.set_defaults(func=_shapes)
     return parser
 
 

@@ -17,11 +17,14 @@ use rayon::prelude::*;
 use crate::error::{Error, Result, ensure_finite, ensure_rows};
 use crate::oracle::{Scene, inside_slot};
 use crate::poseset::PoseSet;
-use crate::se2::Pose2;
+use crate::se2::{Pose2, angle_distance};
 use crate::shapes;
 
 /// Predictions closer than this (metres) to a valid pose count as hits.
 pub const HIT_RADIUS: f64 = 0.01;
+
+/// Groups whose distances a prediction keeps at hand.
+const GROUPS_CACHED: usize = 8;
 
 /// Errors closer than this (metres or radians) are treated as equal when choosing among poses.
 const TIE: f64 = 1e-12;
@@ -40,39 +43,211 @@ pub struct PoseError {
     pub hit: bool,
 }
 
-/// The metric rule for one predicted pose against candidate sets, rotation compared with symmetry
-/// `order` (`None`: every orientation is equivalent, the rotation error is 0).
-#[inline]
-pub fn best_error(sets: &[PoseSet], x: f64, y: f64, theta: f64, order: Option<u32>) -> PoseError {
-    let mut best_hit: Option<(f64, f64)> = None;
-    let mut nearest = (f64::INFINITY, f64::INFINITY);
-    for s in sets {
-        let (t, r) = match order {
-            Some(k) => s.error([x, y], theta, k),
-            None => (s.error([x, y], theta, 1).0, 0.0),
-        };
-        // Rotation ties (within rounding) go to the nearer pose: the symmetric turns of one target
-        // all have the same rotation error modulo the symmetry.
-        if t < HIT_RADIUS
-            && best_hit.is_none_or(|(bt, br)| r < br - TIE || (r <= br + TIE && t < bt))
-        {
-            best_hit = Some((t, r));
+/// A straight pose set prepared for the hot loop: start, direction, inverse squared length, angle.
+#[derive(Clone, Copy, Debug)]
+struct Segment {
+    a: [f64; 2],
+    ab: [f64; 2],
+    inv_len2: f64,
+    theta: f64,
+}
+
+/// Straight segments close together (one object's grasps, one target's places) and a circle that
+/// holds them all, so that a prediction far from the circle can skip them.
+#[derive(Clone, Debug)]
+struct Group {
+    centre: [f64; 2],
+    radius: f64,
+    segments: Vec<Segment>,
+}
+
+/// Candidate pose sets of one metric evaluation: straight segments in spatial groups, other sets (arcs)
+/// apart.
+#[derive(Clone, Debug)]
+pub struct Candidates {
+    groups: Vec<Group>,
+    others: Vec<PoseSet>,
+}
+
+impl Candidates {
+    /// Candidates from `(group, set)` pairs; sets sharing a group key should lie close together.
+    pub fn new<'a>(sets: impl IntoIterator<Item = (usize, &'a PoseSet)>) -> Self {
+        let mut groups: Vec<(usize, Vec<Segment>)> = Vec::new();
+        let mut others = Vec::new();
+        for (key, s) in sets {
+            match *s {
+                PoseSet::Segment { a, b, theta } => {
+                    let ab = [b[0] - a[0], b[1] - a[1]];
+                    let len2 = ab[0] * ab[0] + ab[1] * ab[1];
+                    let seg = Segment {
+                        a,
+                        ab,
+                        inv_len2: if len2 > 0.0 { 1.0 / len2 } else { 0.0 },
+                        theta,
+                    };
+                    match groups.iter_mut().find(|(k, _)| *k == key) {
+                        Some((_, v)) => v.push(seg),
+                        None => groups.push((key, vec![seg])),
+                    }
+                }
+                PoseSet::Arc { .. } => others.push(s.clone()),
+            }
         }
-        if t < nearest.0 - TIE || (t <= nearest.0 + TIE && r < nearest.1) {
-            nearest = (t, r);
+        let groups = groups
+            .into_iter()
+            .map(|(_, segments)| {
+                let ends = || {
+                    segments
+                        .iter()
+                        .flat_map(|s| [s.a, [s.a[0] + s.ab[0], s.a[1] + s.ab[1]]])
+                };
+                let n = 2.0 * segments.len() as f64;
+                let (sx, sy) = ends().fold((0.0, 0.0), |(x, y), p| (x + p[0], y + p[1]));
+                let centre = [sx / n, sy / n];
+                // Segments are convex: the farthest point of each is an end point.
+                let radius = ends()
+                    .map(|p| (p[0] - centre[0]).hypot(p[1] - centre[1]))
+                    .fold(0.0, f64::max);
+                Group {
+                    centre,
+                    radius,
+                    segments,
+                }
+            })
+            .collect();
+        Candidates { groups, others }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.groups.is_empty() && self.others.is_empty()
+    }
+}
+
+impl Segment {
+    /// Squared distance from `(x, y)` to the segment.
+    #[inline(always)]
+    fn distance2(&self, x: f64, y: f64) -> f64 {
+        let (px, py) = (x - self.a[0], y - self.a[1]);
+        let u = ((px * self.ab[0] + py * self.ab[1]) * self.inv_len2).clamp(0.0, 1.0);
+        let (dx, dy) = (px - u * self.ab[0], py - u * self.ab[1]);
+        dx * dx + dy * dy
+    }
+}
+
+/// The metric rule for one predicted pose against the candidates, rotation compared with symmetry
+/// `order` (`None`: every orientation is equivalent, the rotation error is 0).
+///
+/// A first pass finds the hits (rotation computed only for them) and the smallest distance; only a
+/// miss needs the second pass, for the rotation at the nearest candidate (ties to the smaller rotation).
+#[inline]
+pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, order: Option<u32>) -> PoseError {
+    let rotation = |t: f64| order.map_or(0.0, |k| angle_distance(theta, t, k));
+    let other = |s: &PoseSet| {
+        let (t, r) = s.error([x, y], theta, order.unwrap_or(1));
+        (t, if order.is_some() { r } else { 0.0 })
+    };
+    let hit_d2 = HIT_RADIUS * HIT_RADIUS;
+    let mut hit: Option<(f64, f64)> = None;
+    // Rotation ties (within rounding) go to the nearer pose: the symmetric turns of one target all have
+    // the same rotation error modulo the symmetry.
+    let mut offer_hit = |t: f64, r: f64| {
+        if hit.is_none_or(|(bt, br)| r < br - TIE || (r <= br + TIE && t < bt)) {
+            hit = Some((t, r));
+        }
+    };
+    // A group whose circle lies farther than both the hit radius and some group's farthest point
+    // holds neither a hit nor the nearest candidate. Scenes have a handful of groups: their centre
+    // distances stay in a small array (recomputed past it).
+    let centre_distance = |g: &Group| {
+        let (dx, dy) = (x - g.centre[0], y - g.centre[1]);
+        (dx * dx + dy * dy).sqrt() // not hypot: it is several times slower
+    };
+    let mut distances = [0.0f64; GROUPS_CACHED];
+    let mut min_far = f64::INFINITY;
+    for (i, g) in c.groups.iter().enumerate() {
+        let d = centre_distance(g);
+        if i < GROUPS_CACHED {
+            distances[i] = d;
+        }
+        min_far = min_far.min(d + g.radius);
+    }
+    let near = |i: usize, g: &Group| {
+        (if i < GROUPS_CACHED {
+            distances[i]
+        } else {
+            centre_distance(g)
+        }) - g.radius
+    };
+    let skip = min_far.max(HIT_RADIUS) + TIE;
+    // The nearest segment so far, its distance and angle, and whether another one ties with it (then a
+    // second pass picks the smallest rotation among the tied ones).
+    let (mut min_d2, mut min_t, mut min_theta, mut tied) =
+        (f64::INFINITY, f64::INFINITY, 0.0, false);
+    for (i, g) in c.groups.iter().enumerate() {
+        if near(i, g) > skip {
+            continue;
+        }
+        for s in &g.segments {
+            let d2 = s.distance2(x, y);
+            if d2 < hit_d2 {
+                offer_hit(d2.sqrt(), rotation(s.theta));
+            }
+            // |d - min_t| <= TIE in squared terms: |d2 - min_d2| <= 2 * TIE * min_t (+ TIE^2).
+            let band = 2.0 * TIE * min_t.min(1e3) + TIE * TIE;
+            if d2 < min_d2 {
+                tied = min_d2 - d2 <= band;
+                min_d2 = d2;
+                min_t = d2.sqrt();
+                min_theta = s.theta;
+            } else if d2 - min_d2 <= band {
+                tied = true;
+            }
         }
     }
-    match best_hit {
-        Some((translation, rotation)) => PoseError {
+    let min_d2 = min_d2;
+    let mut nearest = min_d2.sqrt();
+    for s in &c.others {
+        let (t, r) = other(s);
+        nearest = nearest.min(t);
+        if t < HIT_RADIUS {
+            offer_hit(t, r);
+        }
+    }
+    if let Some((translation, rotation)) = hit {
+        return PoseError {
             translation,
             rotation,
             hit: true,
-        },
-        None => PoseError {
-            translation: nearest.0,
-            rotation: nearest.1,
+        };
+    }
+    if !tied && c.others.is_empty() {
+        return PoseError {
+            translation: nearest,
+            rotation: rotation(min_theta),
             hit: false,
-        },
+        };
+    }
+    let mut rot = f64::INFINITY;
+    for (i, g) in c.groups.iter().enumerate() {
+        if near(i, g) > nearest + TIE {
+            continue;
+        }
+        for s in &g.segments {
+            if s.distance2(x, y).sqrt() <= nearest + TIE {
+                rot = rot.min(rotation(s.theta));
+            }
+        }
+    }
+    for s in &c.others {
+        let (t, r) = other(s);
+        if t <= nearest + TIE {
+            rot = rot.min(r);
+        }
+    }
+    PoseError {
+        translation: nearest,
+        rotation: rot,
+        hit: false,
     }
 }
 
@@ -95,7 +270,7 @@ where
 /// # Errors
 /// [`Error::InvalidParameter`] when the scene has no valid pick; shape and NaN errors of the buffer.
 pub fn attention_errors(scene: &Scene, picks: &[f64]) -> Result<Vec<PoseError>> {
-    let sets: Vec<PoseSet> = scene.valid_picks().map(|(_, s)| s.clone()).collect();
+    let sets = Candidates::new(scene.valid_picks());
     if sets.is_empty() {
         return Err(Error::invalid(
             "scene",
@@ -115,7 +290,10 @@ pub fn transport_errors(
     true_pick: &Pose2,
     places: &[f64],
 ) -> Result<Vec<PoseError>> {
-    let sets = scene.place_sets(object, true_pick)?;
+    let valid = scene.place_sets(object, true_pick)?;
+    // The poses of one target (its symmetric turns) come together: group them.
+    let per_target = valid.len() / scene.free_targets(object)?.len();
+    let sets = Candidates::new(valid.iter().enumerate().map(|(i, s)| (i / per_target, s)));
     let order = shapes::library()[scene.objects()[object].shape]
         .symmetry
         .order();

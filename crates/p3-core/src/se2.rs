@@ -50,8 +50,17 @@ pub fn wrap_angle(angle: f64) -> f64 {
 #[inline]
 pub fn angle_distance(a: f64, b: f64, order: u32) -> f64 {
     let period = TAU / f64::from(order.max(1));
-    let r = (a - b).rem_euclid(period);
-    r.min(period - r).max(0.0)
+    let d = a - b;
+    // `d mod period` through an integer truncation: much faster than `rem_euclid`'s exact remainder
+    // (or a libm `floor` call on baseline x86-64) and off by at most a rounding error; the clamp keeps
+    // the result in [0, pi/order]. Angles beyond 2^53 turns are not meaningful anyway.
+    let q = d / period;
+    let mut turns = q as i64 as f64;
+    if turns > q {
+        turns -= 1.0;
+    }
+    let r = d - period * turns;
+    r.min(period - r).clamp(0.0, period / 2.0)
 }
 
 /// [`angle_distance`] over slices of equal length (or one of length 1, broadcast), into `out`.

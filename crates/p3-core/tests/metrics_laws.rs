@@ -28,10 +28,12 @@ fn scene(objects: &[(usize, Pose2)], targets: &[(usize, Pose2)]) -> Scene {
     .unwrap()
 }
 
+/// Objects, targets (shape index and pose) and predicted poses.
+type SceneParts = (Vec<(usize, Pose2)>, Vec<(usize, Pose2)>, Vec<[f64; 3]>);
+
 /// A scene of three objects of given shapes on a spread-out grid, each with its target, everything at
 /// random yaws; and random predicted poses near the objects and targets.
-fn scene_parts() -> impl Strategy<Value = (Vec<(usize, Pose2)>, Vec<(usize, Pose2)>, Vec<[f64; 3]>)>
-{
+fn scene_parts() -> impl Strategy<Value = SceneParts> {
     let n = library().len();
     (
         prop::collection::vec((0..n, -PI..PI, -PI..PI), 3),
