@@ -5,7 +5,7 @@ oracle and the error metrics) is computed in a Rust core, `p3._core`;
 this package wraps it with checked, documented Python functions.
 """
 
-from . import cameras, metrics, projection, se2, shapes
+from . import cameras, metrics, projection, se2, shapes, sim
 from ._core import (
     SE2,
     Camera,
@@ -23,6 +23,7 @@ from ._core import (
     Workspace,
     __version__,
 )
+from .sim import make_env
 
 __all__ = [
     "SE2",
@@ -41,8 +42,10 @@ __all__ = [
     "Workspace",
     "__version__",
     "cameras",
+    "make_env",
     "metrics",
     "projection",
     "se2",
     "shapes",
+    "sim",
 ]

@@ -463,9 +463,20 @@ impl ObjectGrasps {
         gripper: &GripperParams,
     ) -> ObjectGrasps {
         let bottom = gripper.jaw_bottom(object_height);
+        // Obstacles beyond the jaws' reach cannot clip anything: skip them by bounding circles.
+        let reach = self.reach(gripper);
+        let within_reach = |o: &Obstacle| {
+            let pts = &o.footprint.outer;
+            let n = pts.len() as f64;
+            let c = pts
+                .iter()
+                .fold([0.0, 0.0], |acc, p| [acc[0] + p[0] / n, acc[1] + p[1] / n]);
+            let r = pts.iter().map(|p| norm(sub(*p, c))).fold(0.0, f64::max);
+            norm(c) <= reach + r
+        };
         let relevant: Vec<&Obstacle> = obstacles
             .iter()
-            .filter(|o| o.height > bottom + 1e-9)
+            .filter(|o| o.height > bottom + 1e-9 && within_reach(o))
             .collect();
         if relevant.is_empty() {
             return self.clone();
@@ -483,6 +494,27 @@ impl ObjectGrasps {
         out.faces.retain(|g| !g.intervals.is_empty());
         out.rounds.retain(|g| !g.arcs.is_empty());
         out
+    }
+
+    /// The farthest any jaw reaches from the object frame's origin (metres).
+    fn reach(&self, gripper: &GripperParams) -> f64 {
+        let depth = gripper.sweep_depth();
+        let hw = gripper.pad_width / 2.0;
+        let faces = self.faces.iter().flat_map(|g| {
+            let far = g.mid.abs() + g.width / 2.0 + depth;
+            g.intervals
+                .iter()
+                .map(move |&(a, b)| far.hypot(a.abs().max(b.abs()) + hw))
+        });
+        let rounds = self.rounds.iter().map(|g| {
+            let far = g
+                .jaws
+                .iter()
+                .map(|j| j.0.abs().max(j.1.abs()))
+                .fold(0.0, f64::max);
+            (g.radius + far).hypot(hw)
+        });
+        faces.chain(rounds).fold(0.0, f64::max)
     }
 
     /// The grasps as pose sets in the object frame: segments for faces, arcs for round objects.

@@ -9,6 +9,8 @@
 //! - [`poseset`]: sets of gripper poses (segments and arcs) and the distance to them.
 //! - [`oracle`]: scenes, their valid picks and places, and the seeded expert.
 //! - [`metrics`]: attention, transport and execution errors.
+//! - [`render`]: exact top-down and ray-cast camera rendering of 2.5D scenes.
+//! - [`sim`]: the tasks, the environment and the rapier2d grasp physics.
 //! - [`polygon`]: the polygon utilities underneath.
 //! - [`error`]: the error type every fallible function returns.
 
@@ -20,8 +22,10 @@ pub mod oracle;
 pub mod polygon;
 pub mod poseset;
 pub mod projection;
+pub mod render;
 pub mod se2;
 pub mod shapes;
+pub mod sim;
 pub mod workspace;
 
 pub use error::{Error, Result};

@@ -149,3 +149,110 @@ pub fn regular(n: usize, r: f64) -> Vec<Point> {
         })
         .collect()
 }
+
+/// Triangles of a simple counter-clockwise polygon (ear clipping; fine for the few dozen vertices of an
+/// object footprint).
+pub fn triangulate(poly: &[Point]) -> Vec<[Point; 3]> {
+    let mut idx: Vec<usize> = (0..poly.len()).collect();
+    let mut out = Vec::with_capacity(poly.len().saturating_sub(2));
+    let mut guard = 0;
+    while idx.len() > 3 && guard < poly.len() * poly.len() {
+        guard += 1;
+        let n = idx.len();
+        let ear = (0..n).find(|&i| {
+            let (a, b, c) = (
+                poly[idx[(i + n - 1) % n]],
+                poly[idx[i]],
+                poly[idx[(i + 1) % n]],
+            );
+            if cross(sub(b, a), sub(c, b)) <= 1e-15 {
+                return false; // reflex or degenerate corner
+            }
+            idx.iter().all(|&j| {
+                let p = poly[j];
+                p == a || p == b || p == c || !in_triangle(p, a, b, c)
+            })
+        });
+        match ear {
+            Some(i) => {
+                let n = idx.len();
+                out.push([
+                    poly[idx[(i + n - 1) % n]],
+                    poly[idx[i]],
+                    poly[idx[(i + 1) % n]],
+                ]);
+                idx.remove(i);
+            }
+            None => break,
+        }
+    }
+    if idx.len() == 3 {
+        out.push([poly[idx[0]], poly[idx[1]], poly[idx[2]]]);
+    }
+    out
+}
+
+fn in_triangle(p: Point, a: Point, b: Point, c: Point) -> bool {
+    let d1 = cross(sub(b, a), sub(p, a));
+    let d2 = cross(sub(c, b), sub(p, b));
+    let d3 = cross(sub(a, c), sub(p, c));
+    d1 >= 0.0 && d2 >= 0.0 && d3 >= 0.0
+}
+
+/// Whether a counter-clockwise polygon is convex (collinear vertices allowed).
+pub fn is_convex(poly: &[Point]) -> bool {
+    let n = poly.len();
+    (0..n).all(|i| {
+        let (a, b, c) = (poly[i], poly[(i + 1) % n], poly[(i + 2) % n]);
+        cross(sub(b, a), sub(c, b)) >= -1e-15
+    })
+}
+
+/// Convex pieces of a simple counter-clockwise polygon: its triangles, merged across shared edges
+/// while the union stays convex (Hertel-Mehlhorn). Far fewer pieces than triangles, and no internal
+/// edge where two pieces could have been one.
+pub fn convex_pieces(poly: &[Point]) -> Vec<Vec<Point>> {
+    if is_convex(poly) {
+        return vec![poly.to_vec()];
+    }
+    let mut pieces: Vec<Vec<Point>> = triangulate(poly).into_iter().map(|t| t.to_vec()).collect();
+    let mut merged = true;
+    while merged {
+        merged = false;
+        'search: for i in 0..pieces.len() {
+            for j in i + 1..pieces.len() {
+                if let Some(union) = merge_along_shared_edge(&pieces[i], &pieces[j])
+                    && is_convex(&union)
+                {
+                    pieces[i] = union;
+                    pieces.remove(j);
+                    merged = true;
+                    break 'search;
+                }
+            }
+        }
+    }
+    pieces
+}
+
+/// The union of two counter-clockwise polygons sharing one edge (traversed in opposite directions).
+fn merge_along_shared_edge(a: &[Point], b: &[Point]) -> Option<Vec<Point>> {
+    let (n, m) = (a.len(), b.len());
+    for i in 0..n {
+        let (p, q) = (a[i], a[(i + 1) % n]);
+        for j in 0..m {
+            if b[j] == q && b[(j + 1) % m] == p {
+                // a up to p, then b's vertices after p around to q (exclusive), then a from q on.
+                let mut out = Vec::with_capacity(n + m - 2);
+                for k in 0..n {
+                    out.push(a[(i + 1 + k) % n]); // starts at q, ends at p
+                }
+                for k in 2..m {
+                    out.push(b[(j + k) % m]); // b after p, up to before q
+                }
+                return Some(out);
+            }
+        }
+    }
+    None
+}

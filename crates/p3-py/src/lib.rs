@@ -8,6 +8,7 @@ mod oracle;
 mod projection;
 mod se2;
 mod shapes;
+mod sim;
 mod workspace;
 
 use pyo3::prelude::*;
@@ -47,5 +48,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(metrics::attention_error, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::transport_error, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::execution_error, m)?)?;
+
+    m.add_class::<sim::PyEnv>()?;
+    m.add_class::<sim::PyObservation>()?;
+    m.add_class::<sim::PyStepResult>()?;
+    m.add_class::<sim::PyGraspResult>()?;
+    m.add_function(wrap_pyfunction!(sim::task_names, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::simulate_grasp, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::sim_params, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::friction_radius, m)?)?;
     Ok(())
 }
