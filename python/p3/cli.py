@@ -28,6 +28,21 @@ def _shapes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _demos(args: argparse.Namespace) -> int:
+    from p3.data import generate
+
+    root = generate(args.task, args.n, args.split, args.out, render=args.render, progress=not args.quiet)
+    print(f"{args.n} {args.split} demonstrations of {args.task} in {root}")
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    from p3.show import save_png
+
+    print(save_png(args.task, args.seed, args.out, render=args.render))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="p3",
@@ -39,6 +54,22 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(func=_info)
     shapes = sub.add_parser("shapes", help="print the object library as a markdown table (sizes in mm)")
     shapes.set_defaults(func=_shapes)
+
+    demos = sub.add_parser("demos", help="write oracle demonstrations of a task to a directory")
+    demos.add_argument("--task", required=True, help="task name, e.g. block-insertion-cube")
+    demos.add_argument("--n", type=int, required=True, help="number of episodes")
+    demos.add_argument("--split", choices=("train", "test"), default="train", help="train: even seeds, test: odd seeds")
+    demos.add_argument("--out", required=True, help="output directory (resumes if it holds some episodes)")
+    demos.add_argument("--render", choices=("cameras", "ortho"), default="cameras", help="observation rendering")
+    demos.add_argument("--quiet", action="store_true", help="no progress bar")
+    demos.set_defaults(func=_demos)
+
+    show = sub.add_parser("show", help="draw a task's observation with grasp segments, a pick and the targets")
+    show.add_argument("--task", required=True)
+    show.add_argument("--seed", type=int, default=0)
+    show.add_argument("--out", required=True, help="PNG file to write")
+    show.add_argument("--render", choices=("cameras", "ortho"), default="cameras")
+    show.set_defaults(func=_show)
     return parser
 
 
@@ -53,7 +84,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    return int(args.func(args))
+    from p3 import P3Error
+
+    try:
+        return int(args.func(args))
+    except P3Error as e:
+        # Bad input gets one clear line, not a traceback.
+        print(f"p3 {args.command}: error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

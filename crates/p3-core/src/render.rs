@@ -144,14 +144,55 @@ fn hit_prism(p: &Prism, o: [f64; 3], d: [f64; 3]) -> Option<(f64, f64)> {
     best.map(|t| (t, SIDE_SHADE))
 }
 
+/// The image rectangle `[u0, u1] x [v0, v1]` (pixels, inclusive) that a prism's bounding box projects
+/// into; the whole image when part of the box lies behind the camera.
+fn image_box(p: &Prism, cam: &Camera) -> [f64; 4] {
+    let (h, w) = cam.image_size();
+    let whole = [0.0, w as f64, 0.0, h as f64];
+    let t = cam.pose();
+    let k = cam.intrinsics();
+    let [x0, y0, x1, y1] = p.bbox;
+    let mut b = [
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for &x in &[x0, x1] {
+        for &y in &[y0, y1] {
+            for &z in &[p.base, p.top] {
+                // World to camera: R^T (p - o).
+                let d = [x - t[(0, 3)], y - t[(1, 3)], z - t[(2, 3)]];
+                let c: Vec<f64> = (0..3)
+                    .map(|i| t[(0, i)] * d[0] + t[(1, i)] * d[1] + t[(2, i)] * d[2])
+                    .collect();
+                if c[2] <= 1e-6 {
+                    return whole;
+                }
+                let (xn, yn) = (c[0] / c[2], c[1] / c[2]);
+                let (u, v) = (
+                    k[(0, 0)] * xn + k[(0, 1)] * yn + k[(0, 2)],
+                    k[(1, 1)] * yn + k[(1, 2)],
+                );
+                b = [b[0].min(u), b[1].max(u), b[2].min(v), b[3].max(v)];
+            }
+        }
+    }
+    // One pixel of margin against rounding at the edges.
+    [b[0] - 1.0, b[1] + 1.0, b[2] - 1.0, b[3] + 1.0]
+}
+
 /// Colour `(H, W, 3)` and depth `(H, W)` images of `camera` looking at `prisms` on the table; depth is
 /// along the optical axis (metres), with Gaussian noise of `depth_noise` metres when positive.
+///
+/// Each prism is tested only by the rays inside the image rectangle its bounding box projects into.
 pub fn camera(prisms: &[Prism], cam: &Camera, depth_noise: f64, seed: u64) -> (Vec<u8>, Vec<f32>) {
     let (h, w) = cam.image_size();
     let k = cam.intrinsics();
     let t = cam.pose();
     let (fx, fy, cx, cy, skew) = (k[(0, 0)], k[(1, 1)], k[(0, 2)], k[(1, 2)], k[(0, 1)]);
     let o = [t[(0, 3)], t[(1, 3)], t[(2, 3)]];
+    let boxes: Vec<[f64; 4]> = prisms.iter().map(|p| image_box(p, cam)).collect();
     let mut color = vec![0u8; h * w * 3];
     let mut depth = vec![0f32; h * w];
     color
@@ -160,9 +201,14 @@ pub fn camera(prisms: &[Prism], cam: &Camera, depth_noise: f64, seed: u64) -> (V
         .enumerate()
         .for_each(|(v, (crow, drow))| {
             let mut rng = SplitMix64::new(seed ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            let yn = (v as f64 - cy) / fy;
+            let vf = v as f64;
+            let in_row: Vec<usize> = (0..prisms.len())
+                .filter(|&i| boxes[i][2] <= vf && vf <= boxes[i][3])
+                .collect();
+            let yn = (vf - cy) / fy;
             for u in 0..w {
-                let xn = (u as f64 - cx - skew * yn) / fx;
+                let uf = u as f64;
+                let xn = (uf - cx - skew * yn) / fx;
                 // World direction of the ray per unit of depth (camera z = 1).
                 let d = [
                     t[(0, 0)] * xn + t[(0, 1)] * yn + t[(0, 2)],
@@ -173,11 +219,14 @@ pub fn camera(prisms: &[Prism], cam: &Camera, depth_noise: f64, seed: u64) -> (V
                 if d[2] < 0.0 {
                     best = Some(((TABLE_Z - o[2]) / d[2], 1.0, TABLE_COLOR));
                 }
-                for p in prisms {
-                    if let Some((tp, shade)) = hit_prism(p, o, d)
+                for &i in &in_row {
+                    if uf < boxes[i][0] || uf > boxes[i][1] {
+                        continue;
+                    }
+                    if let Some((tp, shade)) = hit_prism(&prisms[i], o, d)
                         && best.is_none_or(|b| tp < b.0)
                     {
-                        best = Some((tp, shade, p.color));
+                        best = Some((tp, shade, prisms[i].color));
                     }
                 }
                 if let Some((tp, shade, rgb)) = best.filter(|b| b.0 > 0.0) {

@@ -1,0 +1,273 @@
+"""Demonstrations on disk: one compressed `.npz` file per episode and a small `metadata.json`.
+
+An episode file holds the observation before every step and after the last one (`height` (T+1, H, W)
+float32, `color` (T+1, H, W, 3) uint8), the oracle's `pick` and `place` poses (T, 3), the index of the
+object moved at each step, the scene description (object and target names and poses) and the seed.
+Files are written atomically (a temporary file, then a rename), so a half-written episode is never
+read; generation resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import sys
+import tempfile
+import time
+import zipfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from ._core import Gripper, Oracle, P3Error
+from .sim import make_env, split_seed
+
+__all__ = ["DataError", "Demonstrations", "Episode", "StepDataset", "generate", "observation_tensor"]
+
+FORMAT = "p3-demonstrations"
+FORMAT_VERSION = 1
+EPISODE_PATTERN = re.compile(r"^episode_(\d{6})\.npz$")
+_EPISODE_KEYS = {"height", "color", "pick", "place", "object_index", "seed", "scene"}
+
+
+class DataError(P3Error):
+    """A demonstration directory or file is missing, corrupt, foreign or inconsistent."""
+
+
+def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Writes through `write(tmp)` into a temporary file beside `path`, then renames it over `path`."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One demonstration. Poses are `(x, y, theta)` rows in metres and radians."""
+
+    path: Path
+    seed: int
+    height: np.ndarray  # (T+1, H, W) float32
+    color: np.ndarray  # (T+1, H, W, 3) uint8
+    pick: np.ndarray  # (T, 3)
+    place: np.ndarray  # (T, 3)
+    object_index: np.ndarray  # (T,)
+    scene: dict
+
+    @property
+    def steps(self) -> int:
+        return len(self.pick)
+
+
+def _metadata(task: str, render: str, env) -> dict:
+    ws = env.workspace
+    g = Gripper()
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "task": task,
+        "render": render,
+        "workspace": {"bounds": ws.bounds, "pixel_size": ws.pixel_size},
+        "gripper": {k: getattr(g, k) for k in ("max_opening", "pad_width", "jaw_thickness", "pad_height", "approach_clearance")},
+        "p3_version": __version__,
+    }
+
+
+def _progress(done: int, total: int, start: float, stream=sys.stderr) -> None:
+    width = 30
+    filled = int(width * done / max(total, 1))
+    rate = done / max(time.perf_counter() - start, 1e-9)
+    stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} episodes, {rate:.1f}/s")
+    if done == total:
+        stream.write("\n")
+    stream.flush()
+
+
+def record_episode(env, seed: int) -> dict:
+    """Runs the oracle on the episode of `seed` and returns the arrays of its file."""
+    obs = env.reset(seed)
+    heights, colors = [obs.height], [obs.color]
+    picks, places, objects = [], [], []
+    scene = env.scene
+    description = {
+        "objects": [[name, list(p.as_array())] for name, p in scene.objects],
+        "targets": [[name, list(p.as_array())] for name, p in scene.targets],
+    }
+    for _ in range(env.max_steps):
+        # The scene changes with every step: a fresh oracle over the current one, seeded per step.
+        oracle = Oracle(env.scene, seed=seed * 1000 + len(picks))
+        i, pick = oracle.sample_pick()
+        place = oracle.sample_place(i, pick)
+        result = env.step(pick, place)
+        picks.append(pick.as_array())
+        places.append(place.as_array())
+        objects.append(i)
+        heights.append(result.observation.height)
+        colors.append(result.observation.color)
+        if result.done:
+            break
+    return {
+        "height": np.stack(heights),
+        "color": np.stack(colors),
+        "pick": np.array(picks),
+        "place": np.array(places),
+        "object_index": np.array(objects, dtype=np.int64),
+        "seed": np.array(seed, dtype=np.int64),
+        "scene": np.array(json.dumps(description)),
+    }
+
+
+def generate(
+    task: str,
+    n: int,
+    split: str,
+    out: str | os.PathLike,
+    render: str = "cameras",
+    progress: bool = True,
+) -> Path:
+    """Writes `n` oracle demonstrations of `task` (seeds of `split`) into `out`, skipping episodes that
+    are already there. Returns the directory."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise P3Error(f"invalid n: expected an integer >= 1, got {n!r}")
+    env = make_env(task, render=render)
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    meta_path = root / "metadata.json"
+    # Through JSON and back, so that it compares equal to what a reader sees (tuples become lists).
+    meta = json.loads(json.dumps(_metadata(task, render, env)))
+    if meta_path.exists():
+        old = _read_metadata(root)
+        for key in ("task", "render", "workspace", "gripper"):
+            if old.get(key) != meta[key]:
+                raise DataError(f"{meta_path}: holds {key} {old.get(key)!r}, not {meta[key]!r}: use another directory")
+    else:
+        _atomic_write(meta_path, lambda p: p.write_text(json.dumps(meta, indent=2)))
+    start = time.perf_counter()
+    for i in range(n):
+        path = root / f"episode_{split_seed(split, i):06d}.npz"
+        if not path.exists():
+            arrays = record_episode(env, split_seed(split, i))
+
+            def write(tmp: Path, arrays=arrays) -> None:
+                with open(tmp, "wb") as f:
+                    np.savez_compressed(f, **arrays)
+
+            _atomic_write(path, write)
+        if progress:
+            _progress(i + 1, n, start)
+    return root
+
+
+def _read_metadata(root: Path) -> dict:
+    path = root / "metadata.json"
+    if not path.is_file():
+        raise DataError(f"{root}: no metadata.json; is this a p3 demonstration directory?")
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DataError(f"{path}: unreadable metadata ({e})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise DataError(f"{path}: not p3 demonstration metadata")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise DataError(f"{path}: format version {meta.get('format_version')!r}, this p3 reads {FORMAT_VERSION}")
+    return meta
+
+
+def _load_episode(path: Path) -> Episode:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = _EPISODE_KEYS - set(z.files)
+            if missing:
+                raise DataError(f"{path}: not a p3 episode (missing {sorted(missing)})")
+            arrays = {k: z[k] for k in _EPISODE_KEYS}
+    except DataError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
+        raise DataError(f"{path}: corrupt episode file ({type(e).__name__}: {e})") from None
+    t = len(arrays["pick"])
+    h, c = arrays["height"], arrays["color"]
+    if h.ndim != 3 or c.shape != (*h.shape, 3) or len(h) != t + 1 or arrays["place"].shape != (t, 3):
+        raise DataError(f"{path}: inconsistent episode arrays (height {h.shape}, color {c.shape}, {t} picks)")
+    try:
+        scene = json.loads(str(arrays["scene"]))
+    except json.JSONDecodeError as e:
+        raise DataError(f"{path}: corrupt scene description ({e})") from None
+    return Episode(
+        path=path,
+        seed=int(arrays["seed"]),
+        height=h,
+        color=c,
+        pick=arrays["pick"],
+        place=arrays["place"],
+        object_index=arrays["object_index"],
+        scene=scene,
+    )
+
+
+class Demonstrations:
+    """The demonstrations in a directory written by `generate` (or `p3 demos`)."""
+
+    def __init__(self, root: str | os.PathLike) -> None:
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise DataError(f"{self.root}: no such demonstration directory")
+        self.metadata = _read_metadata(self.root)
+        self.paths = sorted(p for p in self.root.iterdir() if EPISODE_PATTERN.match(p.name))
+        if not self.paths:
+            raise DataError(f"{self.root}: no episode files")
+
+    @property
+    def task(self) -> str:
+        return self.metadata["task"]
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def __getitem__(self, i: int) -> Episode:
+        return _load_episode(self.paths[i])
+
+    def __iter__(self) -> Iterator[Episode]:
+        for i in range(len(self)):
+            yield self[i]
+
+
+def observation_tensor(height: np.ndarray, color: np.ndarray) -> np.ndarray:
+    """The networks' input: (H, W, 4) float32, RGB in [0, 1] and height in metres."""
+    return np.concatenate([color.astype(np.float32) / 255.0, height[..., None].astype(np.float32)], axis=-1)
+
+
+class StepDataset:
+    """A torch-style dataset over every step of some demonstrations: item `k` is a dict with `obs`
+    (H, W, 4) float32, `pick` and `place` (3,) float32 tensors (x, y, theta). Episodes are loaded once
+    and kept in memory (they are small)."""
+
+    def __init__(self, demos: Demonstrations, episodes: int | None = None) -> None:
+        import torch
+
+        self._torch = torch
+        chosen = range(len(demos)) if episodes is None else range(min(episodes, len(demos)))
+        self.episodes = [demos[i] for i in chosen]
+        self.index = [(e, t) for e, ep in enumerate(self.episodes) for t in range(ep.steps)]
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, k: int) -> dict:
+        e, t = self.index[k]
+        ep = self.episodes[e]
+        torch = self._torch
+        return {
+            "obs": torch.from_numpy(observation_tensor(ep.height[t], ep.color[t])),
+            "pick": torch.tensor(ep.pick[t], dtype=torch.float32),
+            "place": torch.tensor(ep.place[t], dtype=torch.float32),
+        }
+

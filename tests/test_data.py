@@ -1,0 +1,103 @@
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import p3
+from p3.data import DataError, Demonstrations, StepDataset, generate
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    return generate("block-insertion-cube", 3, "train", tmp_path_factory.mktemp("demos"), render="ortho", progress=False)
+
+
+def test_episodes_hold_every_step(demos):
+    d = Demonstrations(demos)
+    assert len(d) == 3 and d.task == "block-insertion-cube"
+    assert d.metadata["workspace"]["pixel_size"] == 0.003125 and d.metadata["p3_version"] == p3.__version__
+    ep = d[0]
+    assert ep.seed == 0 and ep.steps == 1
+    assert ep.height.shape == (2, 320, 160) and ep.color.shape == (2, 320, 160, 3)
+    assert ep.scene["objects"][0][0] == "cube"
+    # The stored pick is an oracle pick of the stored scene.
+    scene = p3.Scene(objects=[(n, p3.SE2(*p)) for n, p in ep.scene["objects"]], targets=[(n, p3.SE2(*p)) for n, p in ep.scene["targets"]])
+    t, r, hit = p3.metrics.attention_error(scene, ep.pick)
+    assert hit[0] and t[0] < 1e-6
+    assert [e.seed for e in d] == [0, 2, 4]
+
+
+def test_files_are_small(demos):
+    sizes = [os.path.getsize(p) for p in Demonstrations(demos).paths]
+    assert max(sizes) < 50_000  # ravens stores about 12.9 MB per insertion episode
+
+
+def test_generation_resumes_without_rewriting(demos):
+    first = Demonstrations(demos).paths[0]
+    stamp = first.stat().st_mtime_ns
+    generate("block-insertion-cube", 4, "train", demos, render="ortho", progress=False)
+    d = Demonstrations(demos)
+    assert len(d) == 4 and first.stat().st_mtime_ns == stamp
+    with pytest.raises(DataError, match="task"):
+        generate("block-insertion-l", 1, "train", demos, render="ortho", progress=False)
+
+
+def test_half_written_files_are_never_read(demos, tmp_path):
+    (demos / ".episode_000006.npz.abc.tmp").write_bytes(b"partial")
+    assert len(Demonstrations(demos)) == 4
+
+
+def test_corrupt_and_foreign_files_name_the_file(tmp_path, demos):
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "metadata.json").write_text((demos / "metadata.json").read_text())
+    (bad / "episode_000000.npz").write_bytes(b"not a zip file")
+    with pytest.raises(DataError, match="episode_000000.npz"):
+        Demonstrations(bad)[0]
+    np.savez_compressed(bad / "episode_000002.npz", something=np.zeros(3))
+    with pytest.raises(DataError, match="not a p3 episode"):
+        Demonstrations(bad)[1]
+    (bad / "metadata.json").write_text(json.dumps({"format": "ravens"}))
+    with pytest.raises(DataError, match="metadata.json"):
+        Demonstrations(bad)
+    with pytest.raises(DataError, match="no such"):
+        Demonstrations(tmp_path / "missing")
+
+
+def test_step_dataset_gives_network_inputs(demos):
+    import torch
+
+    ds = StepDataset(Demonstrations(demos))
+    assert len(ds) == 4
+    item = ds[0]
+    assert item["obs"].shape == (320, 160, 4) and item["obs"].dtype == torch.float32
+    assert 0.0 <= float(item["obs"][..., :3].min()) and float(item["obs"][..., :3].max()) <= 1.0
+    assert item["pick"].shape == (3,) and item["place"].shape == (3,)
+    loader = torch.utils.data.DataLoader(ds, batch_size=2)
+    batch = next(iter(loader))
+    assert batch["obs"].shape == (2, 320, 160, 4)
+
+
+def test_cli_demos_and_show(tmp_path):
+    out = tmp_path / "kits"
+    r = subprocess.run(
+        [sys.executable, "-m", "p3.cli", "demos", "--task", "assembling-kits", "--n", "1", "--split", "test", "--out", str(out), "--render", "ortho"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "1/1 episodes" in r.stderr
+    d = Demonstrations(out)
+    assert d[0].seed == 1 and d[0].steps == 5
+    png = tmp_path / "show.png"
+    r = subprocess.run([sys.executable, "-m", "p3.cli", "show", "--task", "block-insertion-l", "--seed", "2", "--out", str(png)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    from PIL import Image
+
+    with Image.open(png) as im:
+        assert im.size == (2 * 160 * 3 + 8, 320 * 3)
+    r = subprocess.run([sys.executable, "-m", "p3.cli", "demos", "--task", "nope", "--n", "1", "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    assert r.returncode == 2 and "known: block-insertion-l" in r.stderr
