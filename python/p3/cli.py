@@ -43,6 +43,60 @@ def _show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _snapshots(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated step numbers, got {text!r}") from None
+
+
+def _train(args: argparse.Namespace) -> int:
+    from p3.config import ModelConfig, TrainConfig
+    from p3.training import train
+
+    model = ModelConfig.preset(args.preset, attention=args.attention, transport=args.transport)
+    cfg = TrainConfig(
+        method=args.method,
+        steps=args.steps,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        augment=not args.no_augment,
+        snapshots=args.snapshots,
+        seed=args.seed,
+    )
+    path = train(args.data, args.out, model, cfg, episodes=args.episodes, device=args.device, progress=not args.quiet)
+    print(f"checkpoint: {path}")
+    return 0
+
+
+def _inference(args: argparse.Namespace):
+    from p3.config import InferenceConfig
+
+    if args.inference == "discrete":
+        return InferenceConfig.discrete(args.pick_n or 18, args.place_n or 36)
+    return InferenceConfig.iterative(args.pick_scale, args.place_scale, args.iterations, args.pick_n or 6, args.place_n or 12)
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from p3.evaluation import evaluate, format_table, write_results
+    from p3.model import load_checkpoint
+
+    model, _ = load_checkpoint(args.model, device=args.device or "cpu")
+    result = evaluate(model, args.data, _inference(args), episodes=args.episodes, progress=not args.quiet)
+    print(format_table({f"{result['task']}: {args.model}": result}))
+    if args.out:
+        for path in write_results(result, args.out):
+            print(f"wrote {path}")
+    return 0
+
+
+def _quickstart(args: argparse.Namespace) -> int:
+    from p3.quickstart import run
+
+    run(out=args.out, demos=args.demos, steps=args.steps)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="p3",
@@ -70,6 +124,45 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--out", required=True, help="PNG file to write")
     show.add_argument("--render", choices=("cameras", "ortho"), default="cameras")
     show.set_defaults(func=_show)
+
+    tr = sub.add_parser("train", help="train the attention and transport modules on demonstrations")
+    tr.add_argument("--data", required=True, help="demonstration directory (p3 demos)")
+    tr.add_argument("--out", required=True, help="checkpoint directory (resumes from its newest checkpoint)")
+    tr.add_argument("--preset", choices=("paper", "cpu", "tiny"), default="cpu")
+    tr.add_argument("--attention", choices=("ic", "fc"), default="ic", help="input crop or feature crop")
+    tr.add_argument("--transport", choices=("cr", "qr"), default="cr", help="crop rotated or query rotated")
+    tr.add_argument("--method", choices=("discrete", "exact"), default="discrete", help="training method")
+    tr.add_argument("--steps", type=int, default=1000)
+    tr.add_argument("--batch-size", type=int, default=4)
+    tr.add_argument("--lr", type=float, default=1e-4)
+    tr.add_argument("--snapshots", type=_snapshots, default=(), help="steps to keep checkpoints at, e.g. 1000,5000")
+    tr.add_argument("--episodes", type=int, default=None, help="use only the first N demonstrations")
+    tr.add_argument("--no-augment", action="store_true", help="no SE(2) data augmentation")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
+    tr.add_argument("--quiet", action="store_true")
+    tr.set_defaults(func=_train)
+
+    ev = sub.add_parser("eval", help="evaluate a checkpoint on test demonstrations in the simulator")
+    ev.add_argument("--model", required=True, help="checkpoint file (p3 train)")
+    ev.add_argument("--data", required=True, help="test demonstration directory (its seeds and task)")
+    ev.add_argument("--inference", choices=("discrete", "iterative"), default="iterative")
+    ev.add_argument("--iterations", type=int, default=3)
+    ev.add_argument("--pick-n", type=int, default=None, help="rotations per round for picking (18 discrete, 6 iterative)")
+    ev.add_argument("--place-n", type=int, default=None, help="rotations per round for placing (36 discrete, 12 iterative)")
+    ev.add_argument("--pick-scale", type=float, default=4.0, help="step scaling of iterative picking")
+    ev.add_argument("--place-scale", type=float, default=4.0, help="step scaling of iterative placing")
+    ev.add_argument("--episodes", type=int, default=None)
+    ev.add_argument("--out", default=None, help="write OUT.json and OUT.csv")
+    ev.add_argument("--device", default=None)
+    ev.add_argument("--quiet", action="store_true")
+    ev.set_defaults(func=_eval)
+
+    qs = sub.add_parser("quickstart", help="demos, training of the baseline and the paper's method, evaluation, comparison")
+    qs.add_argument("--out", default="p3-quickstart")
+    qs.add_argument("--demos", type=int, default=10)
+    qs.add_argument("--steps", type=int, default=600)
+    qs.set_defaults(func=_quickstart)
     return parser
 
 

@@ -1,0 +1,171 @@
+"""Typed, validated configurations of the networks, their training and their inference.
+
+Every config is a frozen dataclass that checks itself on construction and names the bad field and
+value. `ModelConfig.preset("paper" | "cpu" | "tiny")` gives the resolutions and widths used in the
+paper (3.125 mm pixels, 320 x 160, 65 px crops, full width), for a CPU in minutes (12.5 mm pixels,
+80 x 40, 17 px crops, 1/8 width: a few thousand steps in about ten minutes on 2 cores), and for tests in
+seconds (15.6 mm pixels, 64 x 32).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+from ._core import InvalidParameterError
+
+__all__ = ["ATTENTION_VARIANTS", "InferenceConfig", "ModelConfig", "TRANSPORT_VARIANTS", "TrainConfig"]
+
+ATTENTION_VARIANTS = ("ic", "fc")  # input crop / feature crop
+TRANSPORT_VARIANTS = ("cr", "qr")  # crop rotated / query rotated
+TRAINING_METHODS = ("discrete", "exact")
+INFERENCE_METHODS = ("discrete", "iterative")
+
+# The demonstrations' grid: 3.125 mm pixels, 320 x 160.
+BASE_PIXEL_SIZE = 0.003125
+
+
+def _fail(name: str, expected: str, value: object) -> None:
+    raise InvalidParameterError(f"invalid {name}: expected {expected}, got {value!r}")
+
+
+def _int_at_least(name: str, value: object, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        _fail(name, f"an integer >= {low}", value)
+
+
+def _choice(name: str, value: object, options: tuple[str, ...]) -> None:
+    if value not in options:
+        _fail(name, " or ".join(repr(o) for o in options), value)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Network architecture and resolution.
+
+    - `downsample`: how many 3.125 mm pixels make one network pixel (1: 320 x 160 images, 2: 160 x 80).
+    - `crop_size`: side of the crops in network pixels (odd, so that a crop is centred on a pixel).
+    - `width`: multiplier of the ResNet43-8s channel counts (1.0 as in Transporter Networks).
+    - `fc_channels`: channels of the attention network's output that the feature-crop variant crops.
+    """
+
+    attention: str = "ic"
+    transport: str = "cr"
+    downsample: int = 1
+    crop_size: int = 65
+    width: float = 1.0
+    fc_channels: int = 4
+    key_channels: int = 3
+
+    def __post_init__(self) -> None:
+        _choice("attention", self.attention, ATTENTION_VARIANTS)
+        _choice("transport", self.transport, TRANSPORT_VARIANTS)
+        _int_at_least("downsample", self.downsample, 1)
+        if 320 % (8 * self.downsample) or 160 % (8 * self.downsample):
+            _fail("downsample", "a divisor of 20 (images must stay divisible by 8)", self.downsample)
+        _int_at_least("crop_size", self.crop_size, 3)
+        if self.crop_size % 2 == 0:
+            _fail("crop_size", "an odd number of pixels (crops are centred on a pixel)", self.crop_size)
+        if self.crop_size > min(self.image_shape):
+            _fail("crop_size", f"at most the image's smaller side {min(self.image_shape)}", self.crop_size)
+        if not (isinstance(self.width, (int, float)) and math.isfinite(self.width) and self.width > 0):
+            _fail("width", "a positive multiplier", self.width)
+        _int_at_least("fc_channels", self.fc_channels, 1)
+        _int_at_least("key_channels", self.key_channels, 1)
+
+    @property
+    def pixel_size(self) -> float:
+        return BASE_PIXEL_SIZE * self.downsample
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        return (320 // self.downsample, 160 // self.downsample)
+
+    @staticmethod
+    def preset(name: str, **overrides) -> ModelConfig:
+        presets = {
+            "paper": dict(downsample=1, crop_size=65, width=1.0),
+            "cpu": dict(downsample=4, crop_size=17, width=0.125),
+            "tiny": dict(downsample=5, crop_size=13, width=0.0625),
+        }
+        if name not in presets:
+            _fail("preset", " or ".join(repr(p) for p in presets), name)
+        return ModelConfig(**{**presets[name], **overrides})
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How a model is trained. Rotation bins and negatives default to the paper's: 18 bins over pi
+    (or 17 negatives) for picking, 36 bins over 2*pi (or 35 negatives) for placing."""
+
+    method: str = "discrete"
+    steps: int = 1000
+    batch_size: int = 4
+    lr: float = 1e-4
+    pick_bins: int = 18
+    place_bins: int = 36
+    pick_negatives: int = 17
+    place_negatives: int = 35
+    augment: bool = True
+    snapshots: tuple[int, ...] = ()
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _choice("method", self.method, TRAINING_METHODS)
+        _int_at_least("steps", self.steps, 1)
+        _int_at_least("batch_size", self.batch_size, 1)
+        if not (isinstance(self.lr, (int, float)) and math.isfinite(self.lr) and self.lr > 0):
+            _fail("lr", "a positive learning rate", self.lr)
+        for name in ("pick_bins", "place_bins", "pick_negatives", "place_negatives"):
+            _int_at_least(name, getattr(self, name), 1)
+        for s in self.snapshots:
+            _int_at_least("snapshots", s, 1)
+        _int_at_least("seed", self.seed, 0)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class RotationSearch:
+    """One module's rotation search: `discrete` tries `n` angles spread over the whole range; `iterative`
+    runs `iterations` rounds of `n` angles, each round's step the last one's divided by `scale`,
+    centred on the last round's best angle."""
+
+    method: str = "discrete"
+    n: int = 18
+    iterations: int = 1
+    scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        _choice("method", self.method, INFERENCE_METHODS)
+        _int_at_least("n", self.n, 1)
+        _int_at_least("iterations", self.iterations, 1)
+        if self.method == "iterative" and not (isinstance(self.scale, (int, float)) and math.isfinite(self.scale) and self.scale > 1):
+            _fail("scale", "a step scaling factor > 1", self.scale)
+
+
+@dataclass(frozen=True)
+class InferenceConfig:
+    """Rotation searches of picking (over pi) and placing (over 2*pi)."""
+
+    pick: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 18))
+    place: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 36))
+
+    @staticmethod
+    def discrete(pick_bins: int = 18, place_bins: int = 36) -> InferenceConfig:
+        return InferenceConfig(RotationSearch("discrete", pick_bins), RotationSearch("discrete", place_bins))
+
+    @staticmethod
+    def iterative(pick_scale: float = 4, place_scale: float = 4, iterations: int = 3, pick_n: int = 6, place_n: int = 12) -> InferenceConfig:
+        """The paper's settings: picking 3 x 6 with s in {6, 4, 2}; placing 3 x 12 with s in {12, 8, 4}."""
+        return InferenceConfig(
+            RotationSearch("iterative", pick_n, iterations, pick_scale),
+            RotationSearch("iterative", place_n, iterations, place_scale),
+        )
+
+    def to_dict(self) -> dict:
+        return asdict(self)

@@ -1,0 +1,116 @@
+"""Evaluation of a trained model on test episodes, closed loop in the simulator: at each step the
+attention error of the predicted pick, the transport error of the place predicted from the oracle's
+(true) pick, and the execution error after simulating the predicted pick and place."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics
+from ._core import Oracle
+from .config import InferenceConfig
+from .data import Demonstrations, _atomic_write
+from .inference import predict_pick, predict_place
+from .model import Transporter, prepare_observations
+from .sim import make_env
+
+__all__ = ["evaluate", "format_table", "write_results"]
+
+
+def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, inference: InferenceConfig, episodes: int | None = None, progress: bool = True) -> dict:
+    """Per-step errors and their summary over the seeds of a test directory. Translations in mm,
+    rotations in degrees."""
+    demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
+    env = make_env(demos.task, render=demos.metadata.get("render", "cameras"))
+    model.eval()
+    device = next(model.attention.parameters()).device
+    rows = []
+    chosen = list(demos)[: episodes if episodes is not None else len(demos)]
+    for n, ep in enumerate(chosen):
+        obs = env.reset(ep.seed)
+        for t in range(env.max_steps):
+            scene = env.scene
+            if not scene.grasp_segments():
+                break  # what is left cannot be grasped (e.g. pushed against a wall): nothing to measure
+            x = prepare_observations(obs.height, obs.color, model.cfg.downsample).to(device)
+            pick, _ = predict_pick(model, x, inference.pick)
+            att = metrics.attention_error(scene, [pick.as_array()])
+            i, true_pick = Oracle(scene, seed=ep.seed * 1000 + t).sample_pick()
+            place_true, _ = predict_place(model, x, true_pick, inference.place)
+            tr = metrics.transport_error(scene, i, true_pick, [place_true.as_array()])
+            place, _ = predict_place(model, x, pick, inference.place)
+            result = env.step(pick, place)
+            ex = result.execution_error or (float("nan"), float("nan"))
+            rows.append(
+                {
+                    "seed": ep.seed,
+                    "step": t,
+                    "attention_mm": float(att[0][0]),
+                    "attention_deg": float(att[1][0]),
+                    "transport_mm": float(tr[0][0]),
+                    "transport_deg": float(tr[1][0]),
+                    "execution_mm": float(ex[0]),
+                    "execution_deg": float(ex[1]),
+                    "success": bool(result.success),
+                    "failure": result.failure or "",
+                }
+            )
+            obs = result.observation
+            if result.done:
+                break
+        if progress:
+            sys.stderr.write(f"\revaluated {n + 1}/{len(chosen)} episodes")
+            sys.stderr.flush()
+    if progress:
+        sys.stderr.write("\n")
+    return {"task": demos.task, "inference": inference.to_dict(), "steps": rows, "summary": summarize(rows)}
+
+
+def summarize(rows: list[dict]) -> dict:
+    def mean(key: str) -> float:
+        values = np.array([r[key] for r in rows], float)
+        values = values[np.isfinite(values)]
+        return float(values.mean()) if len(values) else float("nan")
+
+    keys = ("attention_mm", "attention_deg", "transport_mm", "transport_deg", "execution_mm", "execution_deg")
+    out = {k: mean(k) for k in keys}
+    out["success_rate"] = float(np.mean([r["success"] for r in rows])) if rows else float("nan")
+    out["steps"] = len(rows)
+    return out
+
+
+def format_table(results: dict[str, dict]) -> str:
+    """A markdown table of mean errors, one row per named result."""
+    lines = [
+        "| model | attention mm | attention deg | transport mm | transport deg | execution mm | execution deg | success |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        s = r["summary"]
+        lines.append(
+            f"| {name} | {s['attention_mm']:.2f} | {s['attention_deg']:.2f} | {s['transport_mm']:.2f} | {s['transport_deg']:.2f} | "
+            f"{s['execution_mm']:.2f} | {s['execution_deg']:.2f} | {100 * s['success_rate']:.0f}% |"
+        )
+    return "\n".join(lines)
+
+
+def write_results(result: dict, out: str | os.PathLike) -> tuple[Path, Path]:
+    """Writes `out.json` (everything) and `out.csv` (per-step rows), atomically."""
+    base = Path(out)
+    base.parent.mkdir(parents=True, exist_ok=True)
+    json_path, csv_path = base.with_suffix(".json"), base.with_suffix(".csv")
+    _atomic_write(json_path, lambda p: p.write_text(json.dumps(result, indent=2)))
+    buf = io.StringIO()
+    if result["steps"]:
+        writer = csv.DictWriter(buf, fieldnames=list(result["steps"][0]))
+        writer.writeheader()
+        writer.writerows(result["steps"])
+    _atomic_write(csv_path, lambda p: p.write_text(buf.getvalue()))
+    return json_path, csv_path

@@ -1,0 +1,83 @@
+"""A Transporter model (attention + transport) with its configuration, observation preparation at the
+model's resolution, and checkpoint files."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from ._core import P3Error, Workspace
+from .config import ModelConfig
+from .networks import Attention, Transport
+
+__all__ = ["CheckpointError", "Transporter", "load_checkpoint", "prepare_observations"]
+
+CHECKPOINT_FORMAT = "p3-transporter-checkpoint-1"
+
+
+class CheckpointError(P3Error):
+    """A checkpoint file is missing, corrupt or not a p3 checkpoint."""
+
+
+def prepare_observations(height: np.ndarray | torch.Tensor, color: np.ndarray | torch.Tensor, downsample: int) -> torch.Tensor:
+    """(N, H, W) heights (metres) and (N, H, W, 3) uint8 colours at 3.125 mm to the networks' input
+    (N, 4, H/d, W/d) float32: colour averaged and height max-pooled over d x d pixels."""
+    h = torch.as_tensor(np.asarray(height), dtype=torch.float32)
+    c = torch.as_tensor(np.asarray(color)).to(torch.float32) / 255.0
+    if h.ndim == 2:
+        h, c = h[None], c[None]
+    h = h[:, None]  # (N, 1, H, W)
+    c = c.permute(0, 3, 1, 2)  # (N, 3, H, W)
+    if downsample > 1:
+        h = F.max_pool2d(h, downsample)
+        c = F.avg_pool2d(c, downsample)
+    return torch.cat([c, h], dim=1).contiguous()
+
+
+@dataclass
+class Transporter:
+    """The two modules, trained independently, and their shared configuration."""
+
+    cfg: ModelConfig
+    attention: Attention
+    transport: Transport
+
+    @staticmethod
+    def new(cfg: ModelConfig) -> Transporter:
+        return Transporter(cfg, Attention(cfg), Transport(cfg))
+
+    @property
+    def workspace(self) -> Workspace:
+        return Workspace(pixel_size=self.cfg.pixel_size)
+
+    def to(self, device: torch.device | str) -> Transporter:
+        self.attention.to(device)
+        self.transport.to(device)
+        return self
+
+    def eval(self) -> Transporter:
+        self.attention.eval()
+        self.transport.eval()
+        return self
+
+
+def load_checkpoint(path: str | os.PathLike, device: str = "cpu") -> tuple[Transporter, dict]:
+    """The model of a checkpoint file and the whole checkpoint dict (step, configs, optimiser states)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        ckpt = torch.load(path, map_location=device, weights_only=True)
+    except Exception as e:  # torch raises many kinds for a bad file
+        raise CheckpointError(f"{path}: unreadable checkpoint ({type(e).__name__}: {e})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path}: not a p3 checkpoint")
+    model = Transporter.new(ModelConfig(**ckpt["model"]))
+    model.attention.load_state_dict(ckpt["attention"])
+    model.transport.load_state_dict(ckpt["transport"])
+    return model.to(device), ckpt
