@@ -161,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     qs = sub.add_parser("quickstart", help="demos, training of the baseline and the paper's method, evaluation, comparison")
     qs.add_argument("--out", default="p3-quickstart")
     qs.add_argument("--demos", type=int, default=10)
-    qs.add_argument("--steps", type=int, default=600)
+    qs.add_argument("--steps", type=int, default=500)
     qs.set_defaults(func=_quickstart)
     return parser
 

@@ -53,7 +53,7 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
     return out
 
 
-def run(out: str = "p3-quickstart", demos: int = 10, steps: int = 600, preset: str = "cpu", lr: float = 1e-3) -> dict:
+def run(out: str = "p3-quickstart", demos: int = 10, steps: int = 500, preset: str = "cpu", lr: float = 1e-3) -> dict:
     root = Path(out)
     t0 = time.perf_counter()
     _log(f"p3 quickstart: {TASK}, {demos} demonstrations, {steps} training steps per model, preset {preset!r}, writing to {root}/")

@@ -1,0 +1,31 @@
+"""demos -> train a few steps -> eval, through the command line, in seconds."""
+
+import json
+import subprocess
+import sys
+
+
+def p3(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "p3.cli", *args], capture_output=True, text=True, **kw)
+
+
+def test_demos_train_eval(tmp_path):
+    train_dir, test_dir, ckpt_dir = tmp_path / "train", tmp_path / "test", tmp_path / "model"
+    for split, out, n in (("train", train_dir, "2"), ("test", test_dir, "1")):
+        r = p3("demos", "--task", "block-insertion-cube", "--n", n, "--split", split, "--out", str(out), "--render", "ortho", "--quiet")
+        assert r.returncode == 0, r.stderr
+    r = p3("train", "--data", str(train_dir), "--out", str(ckpt_dir), "--preset", "tiny", "--method", "exact", "--steps", "2", "--batch-size", "2", "--quiet")
+    assert r.returncode == 0, r.stderr
+    ckpt = ckpt_dir / "step-000002.pt"
+    assert ckpt.is_file() and "checkpoint:" in r.stdout
+    r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--inference", "iterative", "--out", str(tmp_path / "eval"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "| model | attention mm" in r.stdout
+    result = json.loads((tmp_path / "eval.json").read_text())
+    assert result["task"] == "block-insertion-cube" and result["steps"]
+    assert (tmp_path / "eval.csv").read_text().startswith("seed,step,attention_mm")
+    # Bad configuration values come back as one clear line naming the field.
+    r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "m2"), "--preset", "tiny", "--steps", "0")
+    assert r.returncode == 2 and "invalid steps" in r.stderr
+    r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--pick-scale", "1.0")
+    assert r.returncode == 2 and "invalid scale" in r.stderr

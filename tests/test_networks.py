@@ -1,0 +1,189 @@
+"""The networks' conventions and machinery: rotation directions end to end, batched correlation, each
+variant overfitting one demonstration, configuration errors, checkpoints."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+import p3
+from p3.config import InferenceConfig, ModelConfig, RotationSearch, TrainConfig
+from p3.inference import candidate_angles, predict, predict_pick, predict_place
+from p3.model import CheckpointError, Transporter, load_checkpoint, prepare_observations
+from p3.networks import rotated_crops
+from p3.networks.transport import correlate
+from p3.training import train
+
+CFG = ModelConfig.preset("tiny")
+
+
+def l_shape(h, w, centre, theta, arm=5, channel=0):
+    """An (1, 4, h, w) image with an L of ones in `channel`, its corner at `centre` (row, col), turned
+    counter-clockwise (world convention: +x along columns, +y along rows) by `theta`."""
+    img = torch.zeros(1, 4, h, w)
+    c, s = math.cos(theta), math.sin(theta)
+    for k in range(arm * 4 + 1):
+        for dx, dy in ((k / 4, 0.0), (0.0, k / 8)):  # a long arm along x and a short one along y
+            x, y = c * dx - s * dy, s * dx + c * dy
+            img[0, channel, int(round(centre[0] + y)), int(round(centre[1] + x))] = 1.0
+    return img
+
+
+def test_rotating_a_crop_by_a_positive_angle_turns_it_counter_clockwise():
+    img = torch.zeros(1, 1, 21, 21)
+    img[0, 0, 10, 14] = 1.0  # 4 px along +x (columns) from the centre
+    out = rotated_crops(img, torch.tensor([[10, 10]]), torch.tensor([[math.pi / 2]]), 9)[0, 0, 0]
+    assert out[4 + 4, 4] == pytest.approx(1.0)  # now 4 px along +y (rows)
+    assert out.sum() == pytest.approx(1.0)
+
+
+class Fixed(nn.Module):
+    """A stand-in position network: a logit map with one peak."""
+
+    def __init__(self, shape, peak):
+        super().__init__()
+        self.map = torch.full((1, 1, *shape), -10.0)
+        self.map[0, 0, peak[0], peak[1]] = 10.0
+
+    def forward(self, x):
+        return self.map.expand(x.shape[0], -1, -1, -1)
+
+
+class Channel(nn.Module):
+    """A stand-in feature network: one raw observation channel (undoing the input normalisation)."""
+
+    def __init__(self, channel, norm):
+        super().__init__()
+        self.channel, self.norm = channel, norm
+
+    def forward(self, x):
+        raw = x * self.norm.std + self.norm.mean
+        return raw[:, self.channel : self.channel + 1]
+
+
+@pytest.mark.parametrize("theta", [0.3, 1.2, 2.6])
+def test_the_pick_rotation_search_finds_the_angle_of_an_asymmetric_object(theta):
+    h, w = CFG.image_shape
+    model = Transporter.new(ModelConfig.preset("tiny", crop_size=13))
+    centre = (h // 2, w // 2)
+    model.attention.position = Fixed((h, w), centre)
+    # R_pick's kernel is the object seen at yaw 0: its score peaks when the crop is turned back by theta.
+    template = model.attention.norm(l_shape(h, w, centre, 0.0))
+    crop = rotated_crops(template, torch.tensor([centre]), torch.zeros(1, 1), 13)[0, 0]
+    with torch.no_grad():
+        model.attention.rotation.weight.copy_((crop - crop.mean())[None])
+        model.attention.rotation.bias.zero_()
+    obs = l_shape(h, w, centre, theta)
+    for search in (RotationSearch("discrete", 180), RotationSearch("iterative", 6, 3, 4)):
+        pick, _ = predict_pick(model, obs, search)
+        assert abs(math.remainder(pick.theta - theta, math.pi)) < math.radians(6), search
+
+
+@pytest.mark.parametrize("transport", ["cr", "qr"])
+@pytest.mark.parametrize("delta", [0.5, 2.0, -2.5])
+def test_the_transport_finds_the_rotation_and_position_of_the_place(transport, delta):
+    h, w = CFG.image_shape
+    cfg = ModelConfig.preset("tiny", transport=transport, key_channels=1)
+    norm = p3.networks.InputNorm()
+    model = Transporter.new(cfg)
+    # The query sees the picked object (channel 0), the key sees the object at its place (channel 1).
+    model.transport.key, model.transport.query = Channel(1, norm), Channel(0, norm)
+    pick_px, place_px = (20, 10), (44, 22)
+    obs = l_shape(h, w, pick_px, 0.0, channel=0) + l_shape(h, w, place_px, delta, channel=1)
+    ws = model.workspace
+    pick = p3.SE2(*ws.pixel_to_world([pick_px])[0], 0.0)
+    for search in (RotationSearch("discrete", 72), RotationSearch("iterative", 12, 3, 4)):
+        place, _ = predict_place(model, obs, pick, search)
+        assert abs(math.remainder(place.theta - delta, 2 * math.pi)) < math.radians(8), search
+        np.testing.assert_array_equal(ws.world_to_pixel([[place.x, place.y]])[0], place_px)
+
+
+def test_fft_correlation_equals_the_grouped_convolution_and_batches_are_independent():
+    torch.manual_seed(0)
+    keys, queries = torch.randn(3, 2, 30, 24), torch.randn(3, 5, 2, 9, 9)
+    torch.testing.assert_close(correlate(keys, queries, fft=True), correlate(keys, queries, fft=False), atol=1e-4, rtol=1e-4)
+    model = Transporter.new(CFG)
+    obs = torch.rand(3, 4, *CFG.image_shape)
+    px = torch.tensor([[5, 5], [30, 20], [60, 1]])
+    rot = torch.rand(3, 4)
+    batched = model.transport.logits(obs, px, rot)
+    for i in range(3):
+        torch.testing.assert_close(batched[i : i + 1], model.transport.logits(obs[i : i + 1], px[i : i + 1], rot[i : i + 1]), atol=1e-4, rtol=1e-4)
+
+
+def test_iterative_angles_follow_the_paper():
+    s = RotationSearch("iterative", 6, 3, 4)
+    first = candidate_angles(s, math.pi, 0, 0.0)
+    np.testing.assert_allclose(first, np.arange(6) * math.pi / 6)
+    second = candidate_angles(s, math.pi, 1, 1.0)
+    np.testing.assert_allclose(np.diff(second), math.pi / 6 / 4)
+    assert np.mean(second) == pytest.approx(1.0)
+    third = candidate_angles(s, math.pi, 2, 1.0)
+    np.testing.assert_allclose(np.diff(third), math.pi / 6 / 16)
+    for pick_s, place_s in ((6, 12), (4, 8), (2, 4)):
+        cfg = InferenceConfig.iterative(pick_s, place_s)
+        assert (cfg.pick.iterations, cfg.pick.n, cfg.place.n) == (3, 6, 12)
+
+
+@pytest.fixture(scope="module")
+def one_demo(tmp_path_factory):
+    return p3.data.generate("block-insertion-l", 1, "train", tmp_path_factory.mktemp("one"), render="ortho", progress=False)
+
+
+@pytest.mark.parametrize(
+    ("attention", "transport", "method"),
+    [("ic", "cr", "discrete"), ("ic", "qr", "exact"), ("fc", "cr", "exact"), ("fc", "qr", "discrete")],
+)
+def test_each_variant_overfits_one_demonstration(one_demo, tmp_path, attention, transport, method):
+    cfg = ModelConfig.preset("tiny", attention=attention, transport=transport)
+    ckpt = train(one_demo, tmp_path, cfg, TrainConfig(method=method, steps=250, batch_size=2, lr=1e-3, augment=False), progress=False)
+    model, _ = load_checkpoint(ckpt)
+    ep = p3.data.Demonstrations(one_demo)[0]
+    pick, place = predict(model.eval(), prepare_observations(ep.height[:1], ep.color[:1], cfg.downsample), InferenceConfig.iterative())
+    ps = cfg.pixel_size
+    assert math.hypot(pick.x - ep.pick[0, 0], pick.y - ep.pick[0, 1]) <= ps
+    assert math.hypot(place.x - ep.place[0, 0], place.y - ep.place[0, 1]) <= ps
+    assert abs(math.remainder(pick.theta - ep.pick[0, 2], math.pi)) < math.radians(5)
+    assert abs(math.remainder(place.theta - ep.place[0, 2], 2 * math.pi)) < math.radians(5)
+
+
+@pytest.mark.parametrize(
+    ("make", "field"),
+    [
+        (lambda: ModelConfig(attention="xc"), "attention"),
+        (lambda: ModelConfig(transport="rr"), "transport"),
+        (lambda: ModelConfig.preset("cpu", crop_size=81), "crop_size"),
+        (lambda: ModelConfig(crop_size=64), "crop_size"),
+        (lambda: ModelConfig(width=0), "width"),
+        (lambda: ModelConfig(downsample=3), "downsample"),
+        (lambda: ModelConfig.preset("gpu"), "preset"),
+        (lambda: TrainConfig(method="fuzzy"), "method"),
+        (lambda: TrainConfig(pick_bins=0), "pick_bins"),
+        (lambda: TrainConfig(batch_size=0), "batch_size"),
+        (lambda: TrainConfig(lr=-1.0), "lr"),
+        (lambda: RotationSearch("iterative", 0, 3, 4), "n"),
+        (lambda: RotationSearch("iterative", 6, 3, 1.0), "scale"),
+        (lambda: RotationSearch("iterative", 6, 0, 4), "iterations"),
+        (lambda: RotationSearch("random", 6), "method"),
+    ],
+)
+def test_bad_configuration_names_the_field(make, field):
+    with pytest.raises(p3.InvalidParameterError, match=f"invalid {field}"):
+        make()
+
+
+def test_training_resumes_and_checkpoints_are_checked(one_demo, tmp_path):
+    cfg = TrainConfig(steps=2, batch_size=1)
+    first = train(one_demo, tmp_path, CFG, cfg, progress=False)
+    assert first.name == "step-000002.pt"
+    second = train(one_demo, tmp_path, CFG, TrainConfig(steps=3, batch_size=1, snapshots=(1,)), progress=False)
+    _, ckpt = load_checkpoint(second)
+    assert ckpt["step"] == 3
+    with pytest.raises(CheckpointError, match="other settings"):
+        train(one_demo, tmp_path, ModelConfig.preset("tiny", transport="qr"), TrainConfig(steps=4, batch_size=1), progress=False)
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"garbage")
+    with pytest.raises(CheckpointError, match="bad.pt"):
+        load_checkpoint(bad)
