@@ -96,7 +96,7 @@ def test_step_result_describes_the_outcome():
     obj = scene.objects[0][1]
     target = scene.targets[0][1]
     # Nothing under the gripper: a corner of the workspace, far from the cube and the fixture.
-    corner = min([SE2(0.27, -0.48, 0), SE2(0.73, 0.48, 0)], key=lambda c: -math.hypot(c.x - obj.x, c.y - obj.y))
+    corner = max([SE2(0.27, -0.48, 0), SE2(0.73, 0.48, 0)], key=lambda c: math.hypot(c.x - obj.x, c.y - obj.y))
     r = env.step(corner, target)
     assert r.failure == "nothing_grasped" and not r.grasped and not r.success and r.object_index is None
     # Outside the workspace.

@@ -159,7 +159,7 @@ fn long_randomised_runs_stay_finite_and_do_not_explode() {
                     .iter()
                     .map(|o| o.pose)
                     .collect();
-                for (a, b) in before.iter().zip(&after) {
+                for b in &after {
                     assert!(
                         b.to_array().iter().all(|v| v.is_finite()),
                         "{task} seed {seed}: NaN pose"
@@ -168,7 +168,6 @@ fn long_randomised_runs_stay_finite_and_do_not_explode() {
                         b.x.abs() < 2.0 && b.y.abs() < 2.0,
                         "{task} seed {seed}: object flew to {b:?}"
                     );
-                    let _ = a;
                 }
                 if let (Some(i), false) = (r.object_index, r.grasped) {
                     // A failed grasp may push the object, never fling it.
