@@ -154,7 +154,7 @@ def test_each_variant_overfits_one_demonstration(one_demo, tmp_path, attention, 
     [
         (lambda: ModelConfig(attention="xc"), "attention"),
         (lambda: ModelConfig(transport="rr"), "transport"),
-        (lambda: ModelConfig.preset("cpu", crop_size=81), "crop_size"),
+        (lambda: ModelConfig.preset("fast", crop_size=81), "crop_size"),
         (lambda: ModelConfig(crop_size=64), "crop_size"),
         (lambda: ModelConfig(width=0), "width"),
         (lambda: ModelConfig(downsample=3), "downsample"),

@@ -6,6 +6,8 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+PRESETS = ("cpu", "paper", "fast", "tiny")  # p3.config.ModelConfig.preset; not imported to keep `p3 --help` fast
+
 
 def _info(args: argparse.Namespace) -> int:
     import numpy as np
@@ -31,7 +33,7 @@ def _shapes(args: argparse.Namespace) -> int:
 def _demos(args: argparse.Namespace) -> int:
     from p3.data import generate
 
-    root = generate(args.task, args.n, args.split, args.out, render=args.render, progress=not args.quiet)
+    root = generate(args.task, args.n, args.split, args.out, render=args.render, progress=not args.quiet, seed_start=args.seed_start)
     print(f"{args.n} {args.split} demonstrations of {args.task} in {root}")
     return 0
 
@@ -64,7 +66,7 @@ def _train(args: argparse.Namespace) -> int:
         snapshots=args.snapshots,
         seed=args.seed,
     )
-    path = train(args.data, args.out, model, cfg, episodes=args.episodes, device=args.device, progress=not args.quiet)
+    path = train(args.data, args.out, model, cfg, episodes=args.episodes, device=args.device, precision=args.precision, progress=not args.quiet)
     print(f"checkpoint: {path}")
     return 0
 
@@ -72,9 +74,10 @@ def _train(args: argparse.Namespace) -> int:
 def _inference(args: argparse.Namespace):
     from p3.config import InferenceConfig
 
+    subpixel = not args.no_subpixel
     if args.inference == "discrete":
-        return InferenceConfig.discrete(args.pick_n or 18, args.place_n or 36)
-    return InferenceConfig.iterative(args.pick_scale, args.place_scale, args.iterations, args.pick_n or 6, args.place_n or 12)
+        return InferenceConfig.discrete(args.pick_n or 18, args.place_n or 36, subpixel)
+    return InferenceConfig.iterative(args.pick_scale, args.place_scale, args.iterations, args.pick_n or 6, args.place_n or 12, subpixel)
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -115,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     demos.add_argument("--split", choices=("train", "test"), default="train", help="train: even seeds, test: odd seeds")
     demos.add_argument("--out", required=True, help="output directory (resumes if it holds some episodes)")
     demos.add_argument("--render", choices=("cameras", "ortho"), default="cameras", help="observation rendering")
+    demos.add_argument("--seed-start", type=int, default=0, help="first seed (the split's parity is kept: train even, test odd)")
     demos.add_argument("--quiet", action="store_true", help="no progress bar")
     demos.set_defaults(func=_demos)
 
@@ -128,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train the attention and transport modules on demonstrations")
     tr.add_argument("--data", required=True, help="demonstration directory (p3 demos)")
     tr.add_argument("--out", required=True, help="checkpoint directory (resumes from its newest checkpoint)")
-    tr.add_argument("--preset", choices=("paper", "cpu", "tiny"), default="cpu")
+    tr.add_argument("--preset", choices=PRESETS, default="cpu", help="resolution and width (README: Presets)")
     tr.add_argument("--attention", choices=("ic", "fc"), default="ic", help="input crop or feature crop")
     tr.add_argument("--transport", choices=("cr", "qr"), default="cr", help="crop rotated or query rotated")
     tr.add_argument("--method", choices=("discrete", "exact"), default="discrete", help="training method")
@@ -140,6 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--no-augment", action="store_true", help="no SE(2) data augmentation")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
+    tr.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto", help="bf16 autocast where supported natively (auto), or force one")
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=_train)
 
@@ -152,6 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--place-n", type=int, default=None, help="rotations per round for placing (36 discrete, 12 iterative)")
     ev.add_argument("--pick-scale", type=float, default=4.0, help="step scaling of iterative picking")
     ev.add_argument("--place-scale", type=float, default=4.0, help="step scaling of iterative placing")
+    ev.add_argument("--no-subpixel", action="store_true", help="plain argmax positions (pixel centres), as in the paper")
     ev.add_argument("--episodes", type=int, default=None)
     ev.add_argument("--out", default=None, help="write OUT.json and OUT.csv")
     ev.add_argument("--device", default=None)

@@ -1,10 +1,14 @@
 """Typed, validated configurations of the networks, their training and their inference.
 
 Every config is a frozen dataclass that checks itself on construction and names the bad field and
-value. `ModelConfig.preset("paper" | "cpu" | "tiny")` gives the resolutions and widths used in the
-paper (3.125 mm pixels, 320 x 160, 65 px crops, full width), for a CPU in minutes (12.5 mm pixels,
-80 x 40, 17 px crops, 1/8 width: a few thousand steps in about ten minutes on 2 cores), and for tests in
-seconds (15.6 mm pixels, 64 x 32).
+value. `ModelConfig.preset(name)` gives:
+
+- `paper`: the paper's resolution and width (3.125 mm pixels, 320 x 160, 65 px crops, full width);
+- `cpu`: the paper's resolution at a quarter of the width, what a CPU user trains with (bf16 on CPUs
+  with AMX / AVX-512 BF16; step times in BENCHMARKS.md);
+- `fast`: 12.5 mm pixels, 80 x 40, 17 px crops, 1/8 width: quick runs and tests (a 40 mm cube is 3 px
+  wide, too coarse to learn rotations well);
+- `tiny`: 15.6 mm pixels, 64 x 32, for unit tests in seconds.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
-from ._core import InvalidParameterError
+from ._core import InvalidParameterError, Workspace
 
 __all__ = ["ATTENTION_VARIANTS", "InferenceConfig", "ModelConfig", "TRANSPORT_VARIANTS", "TrainConfig"]
 
@@ -21,8 +25,9 @@ TRANSPORT_VARIANTS = ("cr", "qr")  # crop rotated / query rotated
 TRAINING_METHODS = ("discrete", "exact")
 INFERENCE_METHODS = ("discrete", "iterative")
 
-# The demonstrations' grid: 3.125 mm pixels, 320 x 160.
-BASE_PIXEL_SIZE = 0.003125
+# The demonstrations' grid (the core's default workspace): 3.125 mm pixels, 320 x 160.
+BASE_WORKSPACE = Workspace()
+BASE_PIXEL_SIZE = BASE_WORKSPACE.pixel_size
 
 
 def _fail(name: str, expected: str, value: object) -> None:
@@ -47,6 +52,8 @@ class ModelConfig:
     - `crop_size`: side of the crops in network pixels (odd, so that a crop is centred on a pixel).
     - `width`: multiplier of the ResNet43-8s channel counts (1.0 as in Transporter Networks).
     - `fc_channels`: channels of the attention network's output that the feature-crop variant crops.
+    - `skips`: encoder-to-decoder skip connections in every ResNet43 (without them the transport does
+      not learn place rotations; `False` is Transporter Networks' plain hourglass).
     """
 
     attention: str = "ic"
@@ -56,12 +63,14 @@ class ModelConfig:
     width: float = 1.0
     fc_channels: int = 4
     key_channels: int = 3
+    skips: bool = True
 
     def __post_init__(self) -> None:
         _choice("attention", self.attention, ATTENTION_VARIANTS)
         _choice("transport", self.transport, TRANSPORT_VARIANTS)
         _int_at_least("downsample", self.downsample, 1)
-        if 320 % (8 * self.downsample) or 160 % (8 * self.downsample):
+        rows, cols = BASE_WORKSPACE.shape
+        if rows % (8 * self.downsample) or cols % (8 * self.downsample):
             _fail("downsample", "a divisor of 20 (images must stay divisible by 8)", self.downsample)
         _int_at_least("crop_size", self.crop_size, 3)
         if self.crop_size % 2 == 0:
@@ -72,20 +81,29 @@ class ModelConfig:
             _fail("width", "a positive multiplier", self.width)
         _int_at_least("fc_channels", self.fc_channels, 1)
         _int_at_least("key_channels", self.key_channels, 1)
+        if not isinstance(self.skips, bool):
+            _fail("skips", "True or False", self.skips)
 
     @property
     def pixel_size(self) -> float:
         return BASE_PIXEL_SIZE * self.downsample
 
     @property
+    def workspace(self) -> Workspace:
+        """The networks' grid: the core's workspace with `downsample` times larger pixels."""
+        return Workspace(pixel_size=self.pixel_size)
+
+    @property
     def image_shape(self) -> tuple[int, int]:
-        return (320 // self.downsample, 160 // self.downsample)
+        rows, cols = BASE_WORKSPACE.shape
+        return (rows // self.downsample, cols // self.downsample)
 
     @staticmethod
     def preset(name: str, **overrides) -> ModelConfig:
         presets = {
             "paper": dict(downsample=1, crop_size=65, width=1.0),
-            "cpu": dict(downsample=4, crop_size=17, width=0.125),
+            "cpu": dict(downsample=1, crop_size=65, width=0.25),
+            "fast": dict(downsample=4, crop_size=17, width=0.125),
             "tiny": dict(downsample=5, crop_size=13, width=0.0625),
         }
         if name not in presets:
@@ -150,21 +168,30 @@ class RotationSearch:
 
 @dataclass(frozen=True)
 class InferenceConfig:
-    """Rotation searches of picking (over pi) and placing (over 2*pi)."""
+    """Rotation searches of picking (over pi) and placing (over 2*pi), and whether positions are refined
+    between pixel centres (`subpixel`; False gives the paper's plain argmax)."""
 
     pick: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 18))
     place: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 36))
+    subpixel: bool = True
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.subpixel, bool):
+            _fail("subpixel", "True or False", self.subpixel)
 
     @staticmethod
-    def discrete(pick_bins: int = 18, place_bins: int = 36) -> InferenceConfig:
-        return InferenceConfig(RotationSearch("discrete", pick_bins), RotationSearch("discrete", place_bins))
+    def discrete(pick_bins: int = 18, place_bins: int = 36, subpixel: bool = True) -> InferenceConfig:
+        return InferenceConfig(RotationSearch("discrete", pick_bins), RotationSearch("discrete", place_bins), subpixel)
 
     @staticmethod
-    def iterative(pick_scale: float = 4, place_scale: float = 4, iterations: int = 3, pick_n: int = 6, place_n: int = 12) -> InferenceConfig:
+    def iterative(
+        pick_scale: float = 4, place_scale: float = 4, iterations: int = 3, pick_n: int = 6, place_n: int = 12, subpixel: bool = True
+    ) -> InferenceConfig:
         """The paper's settings: picking 3 x 6 with s in {6, 4, 2}; placing 3 x 12 with s in {12, 8, 4}."""
         return InferenceConfig(
             RotationSearch("iterative", pick_n, iterations, pick_scale),
             RotationSearch("iterative", place_n, iterations, place_scale),
+            subpixel,
         )
 
     def to_dict(self) -> dict:

@@ -13,17 +13,17 @@ import json
 import os
 import re
 import sys
-import tempfile
 import time
 import zipfile
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from ._core import Gripper, Oracle, P3Error
+from ._core import Gripper, Oracle, P3Error, shape_info
+from .files import atomic_write
 from .sim import make_env, split_seed
 
 __all__ = ["DataError", "Demonstrations", "Episode", "StepDataset", "generate", "observation_tensor"]
@@ -38,18 +38,6 @@ class DataError(P3Error):
     """A demonstration directory or file is missing, corrupt, foreign or inconsistent."""
 
 
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Writes through `write(tmp)` into a temporary file beside `path`, then renames it over `path`."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 @dataclass(frozen=True)
 class Episode:
     """One demonstration. Poses are `(x, y, theta)` rows in metres and radians."""
@@ -62,6 +50,7 @@ class Episode:
     place: np.ndarray  # (T, 3)
     object_index: np.ndarray  # (T,)
     scene: dict
+    symmetry: np.ndarray  # (T,) rotational symmetry order of the object moved at each step; 0: continuous
 
     @property
     def steps(self) -> int:
@@ -92,6 +81,11 @@ def _progress(done: int, total: int, start: float, stream=sys.stderr) -> None:
     stream.flush()
 
 
+def symmetry_order(shape: str) -> int:
+    """The rotational symmetry order k of a shape (1: none), 0 for a continuous one (a ring)."""
+    return shape_info(shape).symmetry_order or 0
+
+
 def record_episode(env, seed: int) -> dict:
     """Runs the oracle on the episode of `seed` and returns the arrays of its file."""
     obs = env.reset(seed)
@@ -102,6 +96,7 @@ def record_episode(env, seed: int) -> dict:
         "objects": [[name, list(p.as_array())] for name, p in scene.objects],
         "targets": [[name, list(p.as_array())] for name, p in scene.targets],
     }
+    symmetry = []
     for _ in range(env.max_steps):
         # The scene changes with every step: a fresh oracle over the current one, seeded per step.
         oracle = Oracle(env.scene, seed=seed * 1000 + len(picks))
@@ -111,6 +106,7 @@ def record_episode(env, seed: int) -> dict:
         picks.append(pick.as_array())
         places.append(place.as_array())
         objects.append(i)
+        symmetry.append(symmetry_order(scene.objects[i][0]))
         heights.append(result.observation.height)
         colors.append(result.observation.color)
         if result.done:
@@ -121,6 +117,7 @@ def record_episode(env, seed: int) -> dict:
         "pick": np.array(picks),
         "place": np.array(places),
         "object_index": np.array(objects, dtype=np.int64),
+        "symmetry": np.array(symmetry, dtype=np.int64),
         "seed": np.array(seed, dtype=np.int64),
         "scene": np.array(json.dumps(description)),
     }
@@ -133,11 +130,16 @@ def generate(
     out: str | os.PathLike,
     render: str = "cameras",
     progress: bool = True,
+    seed_start: int = 0,
 ) -> Path:
-    """Writes `n` oracle demonstrations of `task` (seeds of `split`) into `out`, skipping episodes that
-    are already there. Returns the directory."""
+    """Writes `n` oracle demonstrations of `task` into `out`, skipping episodes that are already there:
+    the first `n` seeds of `split` (even seeds for "train", odd ones for "test") from `seed_start` on.
+    Returns the directory."""
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise P3Error(f"invalid n: expected an integer >= 1, got {n!r}")
+    if isinstance(seed_start, bool) or not isinstance(seed_start, int) or seed_start < 0:
+        raise P3Error(f"invalid seed_start: expected an integer >= 0, got {seed_start!r}")
+    first = (seed_start + (split == "train")) // 2  # index of the split's first seed >= seed_start
     env = make_env(task, render=render)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
@@ -150,18 +152,19 @@ def generate(
             if old.get(key) != meta[key]:
                 raise DataError(f"{meta_path}: holds {key} {old.get(key)!r}, not {meta[key]!r}: use another directory")
     else:
-        _atomic_write(meta_path, lambda p: p.write_text(json.dumps(meta, indent=2)))
+        atomic_write(meta_path, lambda p: p.write_text(json.dumps(meta, indent=2)))
     start = time.perf_counter()
     for i in range(n):
-        path = root / f"episode_{split_seed(split, i):06d}.npz"
+        seed = split_seed(split, first + i)
+        path = root / f"episode_{seed:06d}.npz"
         if not path.exists():
-            arrays = record_episode(env, split_seed(split, i))
+            arrays = record_episode(env, seed)
 
             def write(tmp: Path, arrays=arrays) -> None:
                 with open(tmp, "wb") as f:
                     np.savez_compressed(f, **arrays)
 
-            _atomic_write(path, write)
+            atomic_write(path, write)
         if progress:
             _progress(i + 1, n, start)
     return root
@@ -188,7 +191,7 @@ def _load_episode(path: Path) -> Episode:
             missing = _EPISODE_KEYS - set(z.files)
             if missing:
                 raise DataError(f"{path}: not a p3 episode (missing {sorted(missing)})")
-            arrays = {k: z[k] for k in _EPISODE_KEYS}
+            arrays = {k: z[k] for k in _EPISODE_KEYS | ({"symmetry"} & set(z.files))}
     except DataError:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
@@ -199,8 +202,13 @@ def _load_episode(path: Path) -> Episode:
         raise DataError(f"{path}: inconsistent episode arrays (height {h.shape}, color {c.shape}, {t} picks)")
     try:
         scene = json.loads(str(arrays["scene"]))
-    except json.JSONDecodeError as e:
-        raise DataError(f"{path}: corrupt scene description ({e})") from None
+        names = [name for name, _ in scene["objects"]]
+        # Files written before the symmetry was recorded: it follows from the scene.
+        symmetry = arrays["symmetry"] if "symmetry" in arrays else np.array([symmetry_order(names[i]) for i in arrays["object_index"]], dtype=np.int64)
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, IndexError) as e:
+        raise DataError(f"{path}: corrupt scene description ({type(e).__name__}: {e})") from None
+    if symmetry.shape != (t,):
+        raise DataError(f"{path}: inconsistent episode arrays (symmetry {symmetry.shape}, {t} picks)")
     return Episode(
         path=path,
         seed=int(arrays["seed"]),
@@ -210,6 +218,7 @@ def _load_episode(path: Path) -> Episode:
         place=arrays["place"],
         object_index=arrays["object_index"],
         scene=scene,
+        symmetry=symmetry,
     )
 
 

@@ -16,7 +16,8 @@ import numpy as np
 from . import metrics
 from ._core import Oracle
 from .config import InferenceConfig
-from .data import Demonstrations, _atomic_write
+from .data import Demonstrations
+from .files import atomic_write
 from .inference import predict_pick, predict_place
 from .model import Transporter, prepare_observations
 from .sim import make_env
@@ -40,12 +41,12 @@ def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, infer
             if not scene.grasp_segments():
                 break  # what is left cannot be grasped (e.g. pushed against a wall): nothing to measure
             x = prepare_observations(obs.height, obs.color, model.cfg.downsample).to(device)
-            pick, _ = predict_pick(model, x, inference.pick)
+            pick, _ = predict_pick(model, x, inference.pick, inference.subpixel)
             att = metrics.attention_error(scene, [pick.as_array()])
             i, true_pick = Oracle(scene, seed=ep.seed * 1000 + t).sample_pick()
-            place_true, _ = predict_place(model, x, true_pick, inference.place)
+            place_true, _ = predict_place(model, x, true_pick, inference.place, inference.subpixel)
             tr = metrics.transport_error(scene, i, true_pick, [place_true.as_array()])
-            place, _ = predict_place(model, x, pick, inference.place)
+            place, _ = predict_place(model, x, pick, inference.place, inference.subpixel)
             result = env.step(pick, place)
             ex = result.execution_error or (float("nan"), float("nan"))
             rows.append(
@@ -106,11 +107,11 @@ def write_results(result: dict, out: str | os.PathLike) -> tuple[Path, Path]:
     base = Path(out)
     base.parent.mkdir(parents=True, exist_ok=True)
     json_path, csv_path = base.with_suffix(".json"), base.with_suffix(".csv")
-    _atomic_write(json_path, lambda p: p.write_text(json.dumps(result, indent=2)))
+    atomic_write(json_path, lambda p: p.write_text(json.dumps(result, indent=2)))
     buf = io.StringIO()
     if result["steps"]:
         writer = csv.DictWriter(buf, fieldnames=list(result["steps"][0]))
         writer.writeheader()
         writer.writerows(result["steps"])
-    _atomic_write(csv_path, lambda p: p.write_text(buf.getvalue()))
+    atomic_write(csv_path, lambda p: p.write_text(buf.getvalue()))
     return json_path, csv_path

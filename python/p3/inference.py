@@ -1,6 +1,7 @@
 """Inference: the pick (position, then rotation) and the place (position and rotation together) of a
-trained model, with discrete rotation bins or the iterative search of the paper. Inference does not
-need the training method that made the weights."""
+trained model, with discrete rotation bins or the iterative search of the paper, and the argmax of the
+position logits refined between pixel centres. Inference does not need the training method that made
+the weights; every tensor it builds follows the model's device."""
 
 from __future__ import annotations
 
@@ -11,10 +12,10 @@ import torch
 from ._core import SE2
 from .config import InferenceConfig, RotationSearch
 from .model import Transporter
-from .networks import pixels_of, world_of
+from .networks import pixels_of
 from .networks.transport import correlate
 
-__all__ = ["candidate_angles", "predict", "predict_pick", "predict_place"]
+__all__ = ["candidate_angles", "predict", "predict_pick", "predict_place", "refine_peak"]
 
 
 def candidate_angles(search: RotationSearch, span: float, iteration: int, best: float) -> list[float]:
@@ -32,45 +33,79 @@ def _rounds(search: RotationSearch) -> int:
     return search.iterations if search.method == "iterative" else 1
 
 
+def refine_peak(logits: torch.Tensor, row: int, col: int) -> tuple[float, float]:
+    """Sub-pixel offsets (d_row, d_col), each in [-0.5, 0.5], of the maximum of a logit map (H, W) near
+    its argmax pixel (row, col): a parabola through the peak and its two neighbours along each axis
+    (exact for logits that are quadratic near the peak, i.e. a Gaussian probability). At the border or
+    on a flat or non-finite neighbourhood the offset is 0."""
+    h, w = logits.shape
+
+    def vertex(a: float, b: float, c: float) -> float:
+        curvature = a - 2 * b + c
+        if not (math.isfinite(a) and math.isfinite(c)) or curvature >= 0:
+            return 0.0
+        return min(max(0.5 * (a - c) / curvature, -0.5), 0.5)
+
+    d_row = vertex(float(logits[row - 1, col]), float(logits[row, col]), float(logits[row + 1, col])) if 0 < row < h - 1 else 0.0
+    d_col = vertex(float(logits[row, col - 1]), float(logits[row, col]), float(logits[row, col + 1])) if 0 < col < w - 1 else 0.0
+    return d_row, d_col
+
+
+def _world(model: Transporter, row: float, col: float) -> tuple[float, float]:
+    """World (x, y) of a fractional network pixel (row, col); integer values are pixel corners."""
+    (x0, _), (y0, _), _ = model.workspace.bounds
+    ps = model.workspace.pixel_size
+    return x0 + col * ps, y0 + row * ps
+
+
+def _position(model: Transporter, logits: torch.Tensor, row: int, col: int, subpixel: bool) -> tuple[float, float]:
+    d_row, d_col = refine_peak(logits, row, col) if subpixel else (0.0, 0.0)
+    return _world(model, row + 0.5 + d_row, col + 0.5 + d_col)
+
+
 @torch.no_grad()
-def predict_pick(model: Transporter, obs: torch.Tensor, search: RotationSearch) -> tuple[SE2, torch.Tensor]:
-    """The pick of one observation (1, 4, H, W): its gripper pose and the position logits (H, W)."""
+def predict_pick(model: Transporter, obs: torch.Tensor, search: RotationSearch, subpixel: bool = True) -> tuple[SE2, torch.Tensor]:
+    """The pick of one observation (1, 4, H, W): its gripper pose and the position logits (H, W).
+    `subpixel=False` keeps the plain argmax (the pixel centre)."""
     logits, maps = model.attention.features(obs)
+    logits = logits.float()
     h, w = logits.shape[-2:]
     flat = int(torch.argmax(logits.reshape(-1)))
-    px = torch.tensor([[flat // w, flat % w]], device=obs.device)
+    row, col = flat // w, flat % w
+    px = torch.tensor([[row, col]], device=obs.device)
     best = 0.0
     for i in range(_rounds(search)):
-        angles = torch.tensor([candidate_angles(search, math.pi, i, best)], dtype=obs.dtype, device=obs.device)
+        angles = torch.tensor([candidate_angles(search, math.pi, i, best)], dtype=torch.float32, device=obs.device)
         scores = model.attention.rotation_logits(maps, px, angles)[0]
         best = float(angles[0, int(torch.argmax(scores))])
-    ws = model.workspace
-    xy = world_of(px.cpu(), ws.bounds, ws.pixel_size)[0]
-    return SE2(float(xy[0]), float(xy[1]), math.remainder(best, math.pi)), logits[0]
+    x, y = _position(model, logits[0], row, col, subpixel)
+    return SE2(x, y, math.remainder(best, math.pi)), logits[0]
 
 
 @torch.no_grad()
-def predict_place(model: Transporter, obs: torch.Tensor, pick: SE2, search: RotationSearch) -> tuple[SE2, torch.Tensor]:
+def predict_place(model: Transporter, obs: torch.Tensor, pick: SE2, search: RotationSearch, subpixel: bool = True) -> tuple[SE2, torch.Tensor]:
     """The place of one observation (1, 4, H, W) for the gripper at `pick`: its pose and the last
-    round's logits (R, H, W). Every round re-estimates position and rotation together."""
+    round's logits (R, H, W). Every round re-estimates position and rotation together; the position is
+    refined on the logits of the best rotation."""
     ws = model.workspace
     pose = torch.from_numpy(pick.as_array()[None, :])
     pick_px = pixels_of(pose, ws.bounds, ws.pixel_size, model.cfg.image_shape).to(obs.device)
     keys, base = model.transport.encode(obs, pick_px)
-    best, px = 0.0, None
+    best, row, col, logits = 0.0, 0, 0, None
     for i in range(_rounds(search)):
-        rotations = torch.tensor([candidate_angles(search, 2 * math.pi, i, best)], dtype=obs.dtype, device=obs.device)
+        rotations = torch.tensor([candidate_angles(search, 2 * math.pi, i, best)], dtype=torch.float32, device=obs.device)
         logits = correlate(keys, model.transport.queries(base, pick_px, rotations))[0]  # (R, H, W)
         r, h, w = logits.shape
         flat = int(torch.argmax(logits.reshape(-1)))
-        best = float(rotations[0, flat // (h * w)])
-        px = torch.tensor([[(flat % (h * w)) // w, flat % w]])
-    xy = world_of(px, ws.bounds, ws.pixel_size)[0]
-    return SE2(float(xy[0]), float(xy[1]), pick.theta + best), logits
+        k = flat // (h * w)
+        best = float(rotations[0, k])
+        row, col = (flat % (h * w)) // w, flat % w
+    x, y = _position(model, logits[k], row, col, subpixel)
+    return SE2(x, y, pick.theta + best), logits
 
 
 def predict(model: Transporter, obs: torch.Tensor, cfg: InferenceConfig) -> tuple[SE2, SE2]:
     """Pick and place of one observation (1, 4, H, W)."""
-    pick, _ = predict_pick(model, obs, cfg.pick)
-    place, _ = predict_place(model, obs, pick, cfg.place)
+    pick, _ = predict_pick(model, obs, cfg.pick, cfg.subpixel)
+    place, _ = predict_place(model, obs, pick, cfg.place, cfg.subpixel)
     return pick, place

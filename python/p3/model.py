@@ -53,7 +53,13 @@ class Transporter:
 
     @property
     def workspace(self) -> Workspace:
-        return Workspace(pixel_size=self.cfg.pixel_size)
+        return self.cfg.workspace
+
+    def to_channels_last(self) -> Transporter:
+        """NHWC weights: with bf16 on CPUs with AMX, convolutions run several times faster."""
+        self.attention.to(memory_format=torch.channels_last)
+        self.transport.to(memory_format=torch.channels_last)
+        return self
 
     def to(self, device: torch.device | str) -> Transporter:
         self.attention.to(device)
@@ -77,7 +83,8 @@ def load_checkpoint(path: str | os.PathLike, device: str = "cpu") -> tuple[Trans
         raise CheckpointError(f"{path}: unreadable checkpoint ({type(e).__name__}: {e})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not a p3 checkpoint")
-    model = Transporter.new(ModelConfig(**ckpt["model"]))
+    # Checkpoints from before skip connections existed were trained without them.
+    model = Transporter.new(ModelConfig(**{"skips": False, **ckpt["model"]}))
     model.attention.load_state_dict(ckpt["attention"])
     model.transport.load_state_dict(ckpt["transport"])
     return model.to(device), ckpt

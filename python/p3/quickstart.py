@@ -13,7 +13,8 @@ import numpy as np
 import torch
 
 from .config import InferenceConfig, ModelConfig, TrainConfig
-from .data import Demonstrations, _atomic_write, generate
+from .data import Demonstrations, generate
+from .files import atomic_write
 from .evaluation import evaluate, format_table, write_results
 from .inference import predict_pick, predict_place
 from .model import Transporter, load_checkpoint, prepare_observations
@@ -49,7 +50,7 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
     place_img = np.repeat(np.repeat(heat(place_logits.max(dim=0).values), scale, 0), scale, 1)
     gap = np.full((color.shape[0], 8, 3), 255, np.uint8)
     canvas = np.concatenate([color, gap, pick_img, gap, place_img], axis=1)
-    _atomic_write(out, lambda tmp: Image.fromarray(canvas).save(tmp, format="PNG"))
+    atomic_write(out, lambda tmp: Image.fromarray(canvas).save(tmp, format="PNG"))
     return out
 
 
@@ -77,7 +78,7 @@ def run(out: str = "p3-quickstart", demos: int = 10, steps: int = 500, preset: s
         if method == "exact":
             heatmap_png(model, Demonstrations(test_dir), inference, root / "heatmaps.png")
     table = format_table(results)
-    _atomic_write(root / "comparison.md", lambda p: p.write_text(table + "\n"))
+    atomic_write(root / "comparison.md", lambda p: p.write_text(table + "\n"))
     _log("")
     _log(table)
     _log("")

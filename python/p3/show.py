@@ -95,10 +95,10 @@ def _gripper(draw, px, pose: SE2, color) -> None:
 
 def save_png(task: str, seed: int, out: str | os.PathLike, render: str = "cameras") -> Path:
     """Writes the picture to `out` (atomically) and returns its path."""
-    from .data import _atomic_write
+    from .files import atomic_write
 
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     image = render_png(task, seed, render)
-    _atomic_write(path, lambda tmp: image.save(tmp, format="PNG"))
+    atomic_write(path, lambda tmp: image.save(tmp, format="PNG"))
     return path

@@ -1,6 +1,10 @@
 """Training of the attention and transport modules, independently, with the discrete method (rotation
 bins, cross-entropy) or the exact method (the crop rotated exactly to the label as the positive, random
-rotations as negatives), SE(2) data augmentation, Adam, batches larger than 1, snapshots and resuming.
+rotations as negatives), SE(2) data augmentation, Adam, batches larger than 1, bf16 autocast where the
+processor supports it, snapshots and resuming.
+
+Every tensor a loss builds follows the device of the batch, so one code path trains on the CPU, on CUDA
+and on any other device torch has.
 """
 
 from __future__ import annotations
@@ -10,6 +14,7 @@ import math
 import os
 import sys
 import time
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,15 +22,28 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from ._core import Workspace
+from ._core import InvalidParameterError
 from .config import ModelConfig, TrainConfig
-from .data import Demonstrations, _atomic_write
+from .data import Demonstrations
+from .files import atomic_write
 from .model import CHECKPOINT_FORMAT, CheckpointError, Transporter, load_checkpoint, prepare_observations
 from .networks import pixels_of
 
-__all__ = ["Batch", "StepData", "attention_loss", "augment", "train", "transport_loss"]
+__all__ = [
+    "PRECISIONS",
+    "Batch",
+    "StepData",
+    "attention_loss",
+    "augment",
+    "autocast",
+    "bf16_supported",
+    "resolve_precision",
+    "train",
+    "transport_loss",
+]
 
 TAU = 2 * math.pi
+PRECISIONS = ("auto", "fp32", "bf16")
 
 
 @dataclass
@@ -37,6 +55,9 @@ class Batch:
     place_px: torch.Tensor
     pick_theta: torch.Tensor
     place_theta: torch.Tensor
+
+    def to(self, device: torch.device) -> Batch:
+        return Batch(*(t.to(device) for t in (self.obs, self.pick_px, self.place_px, self.pick_theta, self.place_theta)))
 
 
 class StepData:
@@ -61,8 +82,8 @@ class StepData:
         return len(self.obs)
 
     def batch(self, index: torch.Tensor) -> Batch:
-        grid = Workspace(pixel_size=self.cfg.pixel_size)
         shape = self.cfg.image_shape
+        grid = self.cfg.workspace
         return Batch(
             obs=self.obs[index],
             pick_px=pixels_of(self.pick[index], grid.bounds, grid.pixel_size, shape),
@@ -76,7 +97,7 @@ def augment(batch: Batch, generator: torch.Generator, tries: int = 10) -> Batch:
     """A random planar rigid motion per sample (rotation about the image centre, uniform; translation
     with a standard deviation of a sixth of the smaller side), applied to the observation (nearest
     sampling, so heights stay exact) and to the labels. Samples whose labels would leave the image keep
-    their motion-free version after `tries` draws."""
+    their motion-free version after `tries` draws. Runs on the CPU (the generator's device)."""
     b, _, h, w = batch.obs.shape
     centre = torch.tensor([w / 2.0, h / 2.0])
     phi = torch.zeros(b)
@@ -119,42 +140,79 @@ def _pixel_targets(px: torch.Tensor, w: int) -> torch.Tensor:
     return px[:, 0] * w + px[:, 1]
 
 
+
 def attention_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
     """Cross-entropy of the pick position over pixels plus that of the pick rotation: over `pick_bins`
     bins spanning pi (discrete), or over the exactly rotated crop and `pick_negatives` random ones (exact)."""
     logits, maps = model.attention.features(batch.obs)  # (B, H, W)
     b, h, w = logits.shape
-    position = F.cross_entropy(logits.reshape(b, h * w), _pixel_targets(batch.pick_px, w))
+    dev = logits.device
+    position = F.cross_entropy(logits.reshape(b, h * w).float(), _pixel_targets(batch.pick_px, w))
     theta = torch.remainder(batch.pick_theta, math.pi)  # the 2-jaw gripper: angles mod pi
     if cfg.method == "discrete":
         n = cfg.pick_bins
-        angles = (torch.arange(n, dtype=torch.float32) * math.pi / n).expand(b, n)
+        angles = (torch.arange(n, dtype=torch.float32, device=dev) * math.pi / n).expand(b, n)
         target = torch.round(theta / (math.pi / n)).long() % n
     else:
-        negatives = torch.rand(b, cfg.pick_negatives, generator=generator) * math.pi
+        # The generator lives on the CPU; its draws follow the batch to its device.
+        negatives = torch.rand(b, cfg.pick_negatives, generator=generator).to(dev) * math.pi
         angles = torch.cat([theta[:, None], negatives], dim=1)
-        target = torch.zeros(b, dtype=torch.long)
-    rotation = F.cross_entropy(model.attention.rotation_logits(maps, batch.pick_px, angles), target)
-    return position + rotation
+        target = torch.zeros(b, dtype=torch.long, device=dev)
+    scores = model.attention.rotation_logits(maps, batch.pick_px, angles).float()
+    return position + F.cross_entropy(scores, target)
 
 
 def transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
     """Cross-entropy over (rotation, row, col) of the place: the rotations are `place_bins` bins spanning
     2*pi (discrete), or the exact rotation from pick to place and `place_negatives` random ones (exact)."""
     b, _, h, w = batch.obs.shape
+    dev = batch.obs.device
     delta = torch.remainder(batch.place_theta - batch.pick_theta, TAU)
     if cfg.method == "discrete":
         n = cfg.place_bins
-        rotations = (torch.arange(n, dtype=torch.float32) * TAU / n).expand(b, n)
+        rotations = (torch.arange(n, dtype=torch.float32, device=dev) * TAU / n).expand(b, n)
         bins = torch.round(delta / (TAU / n)).long() % n
     else:
-        negatives = torch.rand(b, cfg.place_negatives, generator=generator) * TAU
+        negatives = torch.rand(b, cfg.place_negatives, generator=generator).to(dev) * TAU
         rotations = torch.cat([delta[:, None], negatives], dim=1)
-        bins = torch.zeros(b, dtype=torch.long)
-    logits = model.transport.logits(batch.obs, batch.pick_px, rotations)  # (B, R, H, W)
+        bins = torch.zeros(b, dtype=torch.long, device=dev)
+    logits = model.transport.logits(batch.obs, batch.pick_px, rotations).float()  # (B, R, H, W)
     r = rotations.shape[1]
     target = bins * h * w + _pixel_targets(batch.place_px, w)
     return F.cross_entropy(logits.reshape(b, r * h * w), target)
+
+
+def bf16_supported(device: torch.device) -> bool:
+    """Whether `device` runs bf16 matrix products natively: AVX-512 BF16 or AMX on a CPU; CUDA devices
+    that report bf16 support."""
+    if device.type == "cuda":
+        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+    if device.type == "cpu":
+        probes = [getattr(torch.cpu, name, None) for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")]
+        return any(p is not None and p() for p in probes)
+    return False
+
+
+def resolve_precision(precision: str, device: torch.device) -> str:
+    """"auto" becomes "bf16" where `device` supports it natively and "fp32" elsewhere; asking for "bf16"
+    where it is not supported raises `InvalidParameterError`."""
+    if precision not in PRECISIONS:
+        raise InvalidParameterError(f"invalid precision: expected one of {', '.join(map(repr, PRECISIONS))}, got {precision!r}")
+    if precision == "auto":
+        return "bf16" if bf16_supported(device) else "fp32"
+    if precision == "bf16" and not bf16_supported(device):
+        raise InvalidParameterError(
+            f"invalid precision: 'bf16' needs native bf16 support (AVX-512 BF16 or AMX on a CPU, a bf16-capable GPU); {device} has none; use 'fp32' or 'auto'"
+        )
+    return precision
+
+
+def autocast(precision: str, device: torch.device) -> AbstractContextManager:
+    """The autocast context of a resolved precision: bf16 convolutions, fp32 elsewhere (the losses and the
+    FFT correlation cast to fp32 themselves)."""
+    if precision == "bf16":
+        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+    return nullcontext()
 
 
 def _device(name: str | None) -> torch.device:
@@ -163,13 +221,81 @@ def _device(name: str | None) -> torch.device:
     return torch.device(name)
 
 
-def _save(path: Path, state: dict) -> None:
-    _atomic_write(path, lambda tmp: torch.save(state, tmp))
-
-
 def _latest_checkpoint(out: Path) -> Path | None:
     found = sorted(out.glob("step-*.pt"))
     return found[-1] if found else None
+
+
+def _comparable(train_cfg: dict) -> dict:
+    """The training settings a resumed run must share with its checkpoint (not its length)."""
+    return {k: v for k, v in train_cfg.items() if k not in ("steps", "snapshots")}
+
+
+@dataclass
+class TrainingState:
+    """Everything a step changes and a checkpoint keeps."""
+
+    model: Transporter
+    opt_attention: torch.optim.Optimizer
+    opt_transport: torch.optim.Optimizer
+    generator: torch.Generator
+    step: int = 0
+
+    @staticmethod
+    def new(model: Transporter, train_cfg: TrainConfig) -> TrainingState:
+        return TrainingState(
+            model,
+            torch.optim.Adam(model.attention.parameters(), lr=train_cfg.lr),
+            torch.optim.Adam(model.transport.parameters(), lr=train_cfg.lr),
+            torch.Generator().manual_seed(train_cfg.seed),
+        )
+
+    @staticmethod
+    def resume(path: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, device: torch.device) -> TrainingState:
+        """The state of a checkpoint, which must have been written with the same settings."""
+        model, ckpt = load_checkpoint(path, device=str(device))
+        if ckpt["model"] != model_cfg.to_dict() or _comparable(ckpt["train"]) != _comparable(train_cfg.to_dict()):
+            raise CheckpointError(f"{path}: trained with other settings; use another output directory")
+        state = TrainingState.new(model, train_cfg)
+        state.opt_attention.load_state_dict(ckpt["opt_attention"])
+        state.opt_transport.load_state_dict(ckpt["opt_transport"])
+        state.generator.set_state(ckpt["generator"])
+        state.step = ckpt["step"]
+        return state
+
+    def save(self, path: Path, model_cfg: ModelConfig, train_cfg: TrainConfig) -> Path:
+        state = {
+            "format": CHECKPOINT_FORMAT,
+            "step": self.step,
+            "model": model_cfg.to_dict(),
+            "train": train_cfg.to_dict(),
+            "attention": self.model.attention.state_dict(),
+            "transport": self.model.transport.state_dict(),
+            "opt_attention": self.opt_attention.state_dict(),
+            "opt_transport": self.opt_transport.state_dict(),
+            "generator": self.generator.get_state(),
+        }
+        return atomic_write(path, lambda tmp: torch.save(state, tmp))
+
+
+def train_step(state: TrainingState, data: StepData, cfg: TrainConfig, device: torch.device, precision: str = "fp32") -> tuple[float, float]:
+    """One weight update of each module on one batch; returns the two losses."""
+    index = torch.randint(len(data), (cfg.batch_size,), generator=state.generator)
+    batch = data.batch(index)
+    if cfg.augment:
+        batch = augment(batch, state.generator)
+    batch = batch.to(device)
+    batch.obs = batch.obs.contiguous(memory_format=torch.channels_last)
+    losses = []
+    for loss_of, opt in ((attention_loss, state.opt_attention), (transport_loss, state.opt_transport)):
+        opt.zero_grad(set_to_none=True)
+        with autocast(precision, device):
+            loss = loss_of(state.model, batch, cfg, state.generator)
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    state.step += 1
+    return losses[0], losses[1]
 
 
 def train(
@@ -179,90 +305,54 @@ def train(
     train_cfg: TrainConfig,
     episodes: int | None = None,
     device: str | None = None,
+    precision: str = "auto",
     progress: bool = True,
 ) -> Path:
     """Trains attention and transport on `data` for `train_cfg.steps` steps, writing `step-NNNNNN.pt`
     checkpoints at the snapshot steps and the last step into `out`. Resumes from the newest checkpoint in
-    `out` (whose configurations must match). Returns the last checkpoint's path."""
+    `out` (whose settings must match): resumed and uninterrupted runs give the same weights. `precision`
+    is "auto" (bf16 autocast where the device supports it natively), "fp32" or "bf16". Returns the last
+    checkpoint's path."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     dev = _device(device)
-    torch.manual_seed(train_cfg.seed)
-    model = Transporter.new(model_cfg).to(dev)
-    opt_a = torch.optim.Adam(model.attention.parameters(), lr=train_cfg.lr)
-    opt_t = torch.optim.Adam(model.transport.parameters(), lr=train_cfg.lr)
-    generator = torch.Generator().manual_seed(train_cfg.seed)
-    start = 0
+    precision = resolve_precision(precision, dev)
     latest = _latest_checkpoint(out)
     if latest is not None:
-        loaded, ckpt = load_checkpoint(latest, device=str(dev))
-        if ckpt["model"] != model_cfg.to_dict() or {k: v for k, v in ckpt["train"].items() if k not in ("steps", "snapshots")} != {
-            k: v for k, v in _train_dict(train_cfg).items() if k not in ("steps", "snapshots")
-        }:
-            raise CheckpointError(f"{latest}: trained with other settings; use another output directory")
-        model = loaded
-        opt_a = torch.optim.Adam(model.attention.parameters(), lr=train_cfg.lr)
-        opt_t = torch.optim.Adam(model.transport.parameters(), lr=train_cfg.lr)
-        opt_a.load_state_dict(ckpt["opt_attention"])
-        opt_t.load_state_dict(ckpt["opt_transport"])
-        generator.set_state(ckpt["generator"])
-        start = ckpt["step"]
-    if start >= train_cfg.steps:
-        return latest
+        state = TrainingState.resume(latest, model_cfg, train_cfg, dev)
+        if state.step >= train_cfg.steps:
+            return latest
+    else:
+        torch.manual_seed(train_cfg.seed)
+        state = TrainingState.new(Transporter.new(model_cfg).to(dev), train_cfg)
+    state.model.to_channels_last()
     steps = StepData(demos, model_cfg, episodes)
-    (out / "config.json").write_text(json.dumps({"model": model_cfg.to_dict(), "train": _train_dict(train_cfg), "data": str(demos.root), "episodes": steps.episodes}, indent=2))
+    run = {"model": model_cfg.to_dict(), "train": train_cfg.to_dict(), "data": str(demos.root), "episodes": steps.episodes, "device": str(dev), "precision": precision}
+    atomic_write(out / "config.json", lambda p: p.write_text(json.dumps(run, indent=2)))
     snapshots = set(train_cfg.snapshots) | {train_cfg.steps}
-    model.attention.train()
-    model.transport.train()
-    t0 = time.perf_counter()
-    last = latest
-    for step in range(start + 1, train_cfg.steps + 1):
-        index = torch.randint(len(steps), (train_cfg.batch_size,), generator=generator)
-        batch = steps.batch(index)
-        if train_cfg.augment:
-            batch = augment(batch, generator)
-        batch = Batch(*(t.to(dev) for t in (batch.obs, batch.pick_px, batch.place_px, batch.pick_theta, batch.place_theta)))
-        opt_a.zero_grad()
-        la = attention_loss(model, batch, train_cfg, generator)
-        la.backward()
-        opt_a.step()
-        opt_t.zero_grad()
-        lt = transport_loss(model, batch, train_cfg, generator)
-        lt.backward()
-        opt_t.step()
+    state.model.attention.train()
+    state.model.transport.train()
+    t0, start = time.perf_counter(), state.step
+    while state.step < train_cfg.steps:
+        la, lt = train_step(state, steps, train_cfg, dev, precision)
         if progress:
-            _progress(step, train_cfg.steps, float(la.detach()), float(lt.detach()), t0, start)
-        if step in snapshots:
-            last = out / f"step-{step:06d}.pt"
-            _save(
-                last,
-                {
-                    "format": CHECKPOINT_FORMAT,
-                    "step": step,
-                    "model": model_cfg.to_dict(),
-                    "train": _train_dict(train_cfg),
-                    "attention": model.attention.state_dict(),
-                    "transport": model.transport.state_dict(),
-                    "opt_attention": opt_a.state_dict(),
-                    "opt_transport": opt_t.state_dict(),
-                    "generator": generator.get_state(),
-                },
-            )
-    return last
-
-
-def _train_dict(cfg: TrainConfig) -> dict:
-    d = cfg.to_dict()
-    d["snapshots"] = list(d["snapshots"])
-    return d
+            _progress(state.step, train_cfg.steps, la, lt, t0, start)
+        if state.step in snapshots:
+            latest = state.save(out / f"step-{state.step:06d}.pt", model_cfg, train_cfg)
+    return latest
 
 
 def _progress(step: int, total: int, la: float, lt: float, t0: float, start: int, stream=sys.stderr) -> None:
     width = 30
     filled = int(width * step / total)
-    rate = (step - start) / max(time.perf_counter() - t0, 1e-9)
-    stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] step {step}/{total}, attention loss {la:.3f}, transport loss {lt:.3f}, {rate:.1f} steps/s")
+    elapsed = max(time.perf_counter() - t0, 1e-9)
+    rate = (step - start) / elapsed
+    eta = (total - step) / max(rate, 1e-9)
+    stream.write(
+        f"\r[{'#' * filled}{'.' * (width - filled)}] step {step}/{total}, attention loss {la:.3f}, transport loss {lt:.3f}, "
+        f"{1 / max(rate, 1e-9):.2f} s/step, {eta / 60:.0f} min left "
+    )
     if step == total:
         stream.write("\n")
     stream.flush()

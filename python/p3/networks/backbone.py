@@ -1,6 +1,13 @@
 """The ResNet43-8s hourglass FCN of Transporter Networks: bottleneck residual blocks, three stride-2
 stages down to 1/8 resolution, three bilinear x2 upsamplings back, no batch norm; with a width
-multiplier. Input and output: (B, C, H, W); sizes that are not multiples of 8 are padded inside."""
+multiplier and optional skip connections. Input and output: (B, C, H, W); sizes that are not multiples
+of 8 are padded inside.
+
+Skip connections add each encoder stage's output to the decoder's input at the same resolution (the
+channel counts already match, so no parameters are added). Without them every output pixel is decoded
+from the 1/8-resolution bottleneck, and the transport's key and query features, which must match an
+object's orientation to its slot's, memorise the training arrangements instead of matching local shape
+(RESULTS.md, "Why the transport learned no place rotation")."""
 
 from __future__ import annotations
 
@@ -39,10 +46,11 @@ def _stage(cin: int, f: int, stride: int, out: int | None = None, final_relu: bo
 
 
 class ResNet43(nn.Module):
-    """ResNet43-8s: (B, cin, H, W) -> (B, cout, H, W)."""
+    """ResNet43-8s: (B, cin, H, W) -> (B, cout, H, W); `skips` adds the encoder-to-decoder skips."""
 
-    def __init__(self, cin: int, cout: int, width: float = 1.0) -> None:
+    def __init__(self, cin: int, cout: int, width: float = 1.0, skips: bool = False) -> None:
         super().__init__()
+        self.skips = skips
 
         def c(n: int) -> int:
             return max(4, int(round(n * width)))
@@ -73,10 +81,15 @@ class ResNet43(nn.Module):
         ph, pw = (-h) % 8, (-w) % 8
         if ph or pw:
             x = F.pad(x, (pw // 2, pw - pw // 2, ph // 2, ph - ph // 2))
-        y = self.down(F.relu(self.conv1(x)))  # (B, C, H/8, W/8)
-        for stage in self.ups:
-            y = stage(F.interpolate(y, scale_factor=2.0, mode="bilinear", align_corners=False))
-        y = self.head(F.interpolate(y, scale_factor=2.0, mode="bilinear", align_corners=False))
+        y = F.relu(self.conv1(x))
+        encoded = []  # stage outputs at 1, 1/2, 1/4, 1/8, 1/8 of the input size
+        for stage in self.down:
+            y = stage(y)
+            encoded.append(y)
+        decoders = [*self.ups, self.head]
+        for decoder, skip in zip(decoders, (encoded[2], encoded[1], encoded[0])):
+            y = F.interpolate(y, scale_factor=2.0, mode="bilinear", align_corners=False)
+            y = decoder(y + skip if self.skips else y)
         return y[..., ph // 2 : ph // 2 + h, pw // 2 : pw // 2 + w]
 
 

@@ -19,8 +19,8 @@ class Transport(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.norm = InputNorm()
-        self.key = key if key is not None else ResNet43(4, cfg.key_channels, cfg.width)
-        self.query = query if query is not None else ResNet43(4, cfg.key_channels, cfg.width)
+        self.key = key if key is not None else ResNet43(4, cfg.key_channels, cfg.width, cfg.skips)
+        self.query = query if query is not None else ResNet43(4, cfg.key_channels, cfg.width, cfg.skips)
 
     def encode(self, obs: torch.Tensor, pick_pixels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """What does not depend on the rotation: the key features (B, K, H + 2p, W + 2p) and what the
@@ -61,9 +61,17 @@ def correlate(keys: torch.Tensor, queries: torch.Tensor, fft: bool | None = None
     h, w = hp - s + 1, wp - s + 1
     if fft is None:
         fft = s >= 9
-    if not fft:
-        out = F.conv2d(keys.reshape(1, b * k, hp, wp), queries.reshape(b * r, k, s, s), groups=b)
-        return out.view(b, r, h, w)
+    # In fp32 whatever autocast says: bf16's 8-bit mantissa cannot hold sums over K x S x S products.
+    with torch.autocast(keys.device.type, enabled=False):
+        keys, queries = keys.float(), queries.float()
+        if not fft:
+            out = F.conv2d(keys.reshape(1, b * k, hp, wp), queries.reshape(b * r, k, s, s), groups=b)
+            return out.view(b, r, h, w)
+        return _fft_correlate(keys, queries, h, w)
+
+
+def _fft_correlate(keys: torch.Tensor, queries: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    hp, wp = keys.shape[-2:]
     fk = torch.fft.rfft2(keys, s=(hp, wp))  # (B, K, H', W'/2 + 1)
     fq = torch.fft.rfft2(queries, s=(hp, wp))  # (B, R, K, H', W'/2 + 1)
     # Circular correlation: out[n] = sum_m key[m + n] q[m]; its first h x w values never wrap around.

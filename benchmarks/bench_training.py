@@ -1,0 +1,61 @@
+"""The whole training step (attention and transport, augmentation, both optimisers: `p3.training.
+train_step`) in fp32 and in bf16 autocast with channels_last, side by side in one run, for every variant
+at a preset; with the time 5000 steps would take.
+
+    python benchmarks/bench_training.py --preset cpu --batch-size 1 --repeats 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+
+import torch
+
+from p3.config import ModelConfig, TrainConfig
+from p3.data import Demonstrations, generate
+from p3.model import Transporter
+from p3.training import StepData, TrainingState, bf16_supported, train_step
+
+
+def seconds_per_step(data: StepData, cfg: ModelConfig, train_cfg: TrainConfig, precision: str, repeats: int) -> float:
+    torch.manual_seed(0)
+    model = Transporter.new(cfg)
+    if precision == "bf16":
+        model.to_channels_last()
+    state = TrainingState.new(model, train_cfg)
+    cpu = torch.device("cpu")
+    train_step(state, data, train_cfg, cpu, precision)  # warm-up: allocations, kernel selection
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        train_step(state, data, train_cfg, cpu, precision)
+    return (time.perf_counter() - t0) / repeats
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--batch-size", type=int, default=1)
+    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--methods", default="discrete,exact")
+    args = parser.parse_args()
+    precisions = ["fp32"] + (["bf16"] if bf16_supported(torch.device("cpu")) else [])
+    with tempfile.TemporaryDirectory() as tmp:
+        demos = Demonstrations(generate("block-insertion-cube", 2, "train", tmp, render="ortho", progress=False))
+        print(f"preset {args.preset}, batch {args.batch_size}, {torch.get_num_threads()} threads; seconds per training step (both modules)")
+        print("| variant | method | " + " | ".join(precisions) + " | speed-up | 5000 steps (fastest) |")
+        print("|---|---|" + "---|" * len(precisions) + "---|---|")
+        for attention, transport in (("ic", "cr"), ("ic", "qr"), ("fc", "cr"), ("fc", "qr")):
+            cfg = ModelConfig.preset(args.preset, attention=attention, transport=transport)
+            data = StepData(demos, cfg)
+            for method in args.methods.split(","):
+                train_cfg = TrainConfig(method=method, batch_size=args.batch_size)
+                times = [seconds_per_step(data, cfg, train_cfg, p, args.repeats) for p in precisions]
+                ratio = f"{times[0] / times[-1]:.2f}x" if len(times) > 1 else "-"
+                cells = " | ".join(f"{t:.3f} s" for t in times)
+                print(f"| {attention}-{transport} | {method} | {cells} | {ratio} | {5000 * min(times) / 60:.0f} min |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
