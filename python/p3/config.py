@@ -117,7 +117,10 @@ class ModelConfig:
 @dataclass(frozen=True)
 class TrainConfig:
     """How a model is trained. Rotation bins and negatives default to the paper's: 18 bins over pi
-    (or 17 negatives) for picking, 36 bins over 2*pi (or 35 negatives) for placing."""
+    (or 17 negatives) for picking, 36 bins over 2*pi (or 35 negatives) for placing.
+    `symmetric_labels`: places equivalent under the object's rotational symmetry (a cube turned by 90
+    degrees about its centre) are correct answers of the transport, not negatives. Picks need nothing
+    more than their angles mod pi: a grasp turned about the object's centre moves off the pick pixel."""
 
     method: str = "discrete"
     steps: int = 1000
@@ -128,6 +131,7 @@ class TrainConfig:
     pick_negatives: int = 17
     place_negatives: int = 35
     augment: bool = True
+    symmetric_labels: bool = False
     snapshots: tuple[int, ...] = ()
     seed: int = 0
 
@@ -139,6 +143,9 @@ class TrainConfig:
             _fail("lr", "a positive learning rate", self.lr)
         for name in ("pick_bins", "place_bins", "pick_negatives", "place_negatives"):
             _int_at_least(name, getattr(self, name), 1)
+        for flag in ("augment", "symmetric_labels"):
+            if not isinstance(getattr(self, flag), bool):
+                _fail(flag, "True or False", getattr(self, flag))
         for s in self.snapshots:
             _int_at_least("snapshots", s, 1)
         _int_at_least("seed", self.seed, 0)

@@ -48,16 +48,53 @@ PRECISIONS = ("auto", "fp32", "bf16")
 
 @dataclass
 class Batch:
-    """Observations (B, 4, H, W) and labels: pick and place pixels (B, 2) (row, col) and angles (B,)."""
+    """Observations (B, 4, H, W) and labels: pick and place pixels (B, 2) (row, col) and angles (B,).
+
+    Optionally the places equivalent to the demonstrated one under the object's rotational symmetry:
+    `equivalent_px` (B, J, 2) gripper pixels of the object turned about its centre by
+    `equivalent_rotations` (B, J) radians, where `equivalent_valid` (B, J) (objects of lower order, or
+    outside the image, have invalid rows)."""
 
     obs: torch.Tensor
     pick_px: torch.Tensor
     place_px: torch.Tensor
     pick_theta: torch.Tensor
     place_theta: torch.Tensor
+    equivalent_px: torch.Tensor | None = None
+    equivalent_rotations: torch.Tensor | None = None
+    equivalent_valid: torch.Tensor | None = None
 
     def to(self, device: torch.device) -> Batch:
-        return Batch(*(t.to(device) for t in (self.obs, self.pick_px, self.place_px, self.pick_theta, self.place_theta)))
+        return Batch(*(None if t is None else t.to(device) for t in self.tensors()))
+
+    def tensors(self) -> tuple:
+        return (self.obs, self.pick_px, self.place_px, self.pick_theta, self.place_theta, self.equivalent_px, self.equivalent_rotations, self.equivalent_valid)
+
+
+def equivalent_places(objects: np.ndarray, picks: np.ndarray, places: np.ndarray, orders: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The gripper poses that put the object where the demonstrated place does, up to its symmetry: for
+    each step, the object centre `objects` (N, 2) (world, at the pick), the pick and place (N, 3) and
+    the order k (N,), the place turned about the object's centre at the place by 2*pi*j/k for
+    j = 1 .. k - 1. Returns positions (N, J, 2), rotations (N, J) and validity (N, J), J = max k - 1
+    (continuous symmetry, order 0, counts as none)."""
+    k = np.where(orders > 0, orders, 1)
+    n, j_max = len(k), int(k.max()) - 1
+    pos = np.zeros((n, max(j_max, 0), 2))
+    rot = np.zeros((n, max(j_max, 0)))
+    valid = np.zeros((n, max(j_max, 0)), bool)
+    c, s = np.cos(picks[:, 2]), np.sin(picks[:, 2])
+    d = objects - picks[:, :2]
+    in_gripper = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)  # R(-theta) d
+    c, s = np.cos(places[:, 2]), np.sin(places[:, 2])
+    centre = places[:, :2] + np.stack([c * in_gripper[:, 0] - s * in_gripper[:, 1], s * in_gripper[:, 0] + c * in_gripper[:, 1]], axis=1)
+    arm = places[:, :2] - centre
+    for j in range(1, j_max + 1):
+        a = 2 * np.pi * j / k
+        ca, sa = np.cos(a), np.sin(a)
+        pos[:, j - 1] = centre + np.stack([ca * arm[:, 0] - sa * arm[:, 1], sa * arm[:, 0] + ca * arm[:, 1]], axis=1)
+        rot[:, j - 1] = a
+        valid[:, j - 1] = j < k
+    return pos, rot, valid
 
 
 class StepData:
@@ -65,16 +102,23 @@ class StepData:
 
     def __init__(self, demos: Demonstrations, cfg: ModelConfig, episodes: int | None = None) -> None:
         chosen = list(range(len(demos)))[: episodes if episodes is not None else len(demos)]
-        heights, colors, picks, places = [], [], [], []
+        heights, colors, picks, places, centres, orders = [], [], [], [], [], []
         for i in chosen:
             ep = demos[i]
             heights.append(ep.height[: ep.steps])
             colors.append(ep.color[: ep.steps])
             picks.append(ep.pick)
             places.append(ep.place)
+            # The object's pose when the episode began: until it is picked, only pushes move it.
+            centres.append(np.array([ep.scene["objects"][int(o)][1][:2] for o in ep.object_index]))
+            orders.append(ep.symmetry)
         self.obs = prepare_observations(np.concatenate(heights), np.concatenate(colors), cfg.downsample)
         self.pick = torch.as_tensor(np.concatenate(picks), dtype=torch.float64)
         self.place = torch.as_tensor(np.concatenate(places), dtype=torch.float64)
+        pos, rot, valid = equivalent_places(np.concatenate(centres), self.pick.numpy(), self.place.numpy(), np.concatenate(orders))
+        self.equivalent_xy = torch.as_tensor(pos)  # (N, J, 2) world
+        self.equivalent_rotations = torch.as_tensor(rot, dtype=torch.float32)
+        self.equivalent_valid = torch.as_tensor(valid)
         self.cfg = cfg
         self.episodes = len(chosen)
 
@@ -84,12 +128,20 @@ class StepData:
     def batch(self, index: torch.Tensor) -> Batch:
         shape = self.cfg.image_shape
         grid = self.cfg.workspace
+        b, j = len(index), self.equivalent_xy.shape[1]
+        xy = self.equivalent_xy[index].reshape(b * j, 2)
+        (x0, x1), (y0, y1), _ = grid.bounds
+        inside = (xy[:, 0] >= x0) & (xy[:, 0] < x1) & (xy[:, 1] >= y0) & (xy[:, 1] < y1)
+        equivalent_px = pixels_of(torch.cat([xy, torch.zeros(b * j, 1, dtype=xy.dtype)], 1), grid.bounds, grid.pixel_size, shape)
         return Batch(
             obs=self.obs[index],
             pick_px=pixels_of(self.pick[index], grid.bounds, grid.pixel_size, shape),
             place_px=pixels_of(self.place[index], grid.bounds, grid.pixel_size, shape),
             pick_theta=self.pick[index, 2].float(),
             place_theta=self.place[index, 2].float(),
+            equivalent_px=equivalent_px.view(b, j, 2),
+            equivalent_rotations=self.equivalent_rotations[index],
+            equivalent_valid=self.equivalent_valid[index] & inside.view(b, j),
         )
 
 
@@ -133,7 +185,17 @@ def augment(batch: Batch, generator: torch.Generator, tries: int = 10) -> Batch:
     sy = -s * dx + c * dy + centre[1]
     grid = torch.stack([(sx - 0.5) * 2 / (w - 1) - 1, (sy - 0.5) * 2 / (h - 1) - 1], dim=-1)
     obs = F.grid_sample(batch.obs, grid, mode="nearest", padding_mode="zeros", align_corners=True)
-    return Batch(obs, pick_px, place_px, batch.pick_theta + phi, batch.place_theta + phi)
+    moved_batch = Batch(obs, pick_px, place_px, batch.pick_theta + phi, batch.place_theta + phi)
+    if batch.equivalent_px is not None and batch.equivalent_px.shape[1] > 0:
+        j = batch.equivalent_px.shape[1]
+        eq = moved(batch.equivalent_px.reshape(b * j, 2), phi.repeat_interleave(j), shift.repeat_interleave(j, dim=0)).view(b, j, 2)
+        inside = (eq[..., 0] >= 0) & (eq[..., 0] < h) & (eq[..., 1] >= 0) & (eq[..., 1] < w)
+        moved_batch.equivalent_px = eq.clamp(min=0)
+        moved_batch.equivalent_px[..., 0].clamp_(max=h - 1)
+        moved_batch.equivalent_px[..., 1].clamp_(max=w - 1)
+        moved_batch.equivalent_rotations = batch.equivalent_rotations
+        moved_batch.equivalent_valid = batch.equivalent_valid & inside
+    return moved_batch
 
 
 def _pixel_targets(px: torch.Tensor, w: int) -> torch.Tensor:
@@ -164,7 +226,11 @@ def attention_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator
 
 def transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
     """Cross-entropy over (rotation, row, col) of the place: the rotations are `place_bins` bins spanning
-    2*pi (discrete), or the exact rotation from pick to place and `place_negatives` random ones (exact)."""
+    2*pi (discrete), or the exact rotation from pick to place and `place_negatives` random ones (exact).
+    With `cfg.symmetric_labels` (and a batch that carries its equivalent places) see
+    `_symmetric_transport_loss`."""
+    if cfg.symmetric_labels and batch.equivalent_px is not None and batch.equivalent_px.shape[1] > 0:
+        return _symmetric_transport_loss(model, batch, cfg, generator)
     b, _, h, w = batch.obs.shape
     dev = batch.obs.device
     delta = torch.remainder(batch.place_theta - batch.pick_theta, TAU)
@@ -180,6 +246,44 @@ def transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator
     r = rotations.shape[1]
     target = bins * h * w + _pixel_targets(batch.place_px, w)
     return F.cross_entropy(logits.reshape(b, r * h * w), target)
+
+
+def _symmetric_transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
+    """The transport's cross-entropy when every place equivalent under the object's symmetry is a
+    correct answer: the probability of all of them together is maximised (-log of their sum). Discrete:
+    the bin of each equivalent rotation at its own place pixel. Exact: the J equivalent rotations join the
+    demonstrated one as positives, and the negatives (`place_negatives` - J of them, so the cost is
+    unchanged) are drawn at least 5 degrees from every positive."""
+    b, _, h, w = batch.obs.shape
+    dev = batch.obs.device
+    delta = torch.remainder(batch.place_theta - batch.pick_theta, TAU)
+    eq_rot = torch.remainder(delta[:, None] + batch.equivalent_rotations, TAU)  # (B, J)
+    j = eq_rot.shape[1]
+    positives_px = torch.cat([batch.place_px[:, None], batch.equivalent_px], dim=1)  # (B, 1 + J, 2)
+    valid = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=dev), batch.equivalent_valid], dim=1)
+    if cfg.method == "discrete":
+        n = cfg.place_bins
+        rotations = (torch.arange(n, dtype=torch.float32, device=dev) * TAU / n).expand(b, n)
+        bins = torch.round(torch.cat([delta[:, None], eq_rot], dim=1) / (TAU / n)).long() % n  # (B, 1 + J)
+    else:
+        margin = math.radians(5.0)
+        # Positives repeat with the period 2*pi / k (the first equivalent rotation; 2*pi for an object
+        # without symmetry); a negative is an offset in [margin, period - margin] from the demonstrated
+        # rotation plus a random whole number of periods.
+        period = torch.where(batch.equivalent_rotations[:, 0] > 0, batch.equivalent_rotations[:, 0], torch.full((b,), TAU, device=dev))
+        count = max(cfg.place_negatives - j, 1)
+        u = torch.rand(b, count, generator=generator).to(dev)
+        copies = torch.floor(torch.rand(b, count, generator=generator).to(dev) * torch.round(TAU / period)[:, None])
+        offset = margin + u * (period[:, None] - 2 * margin)
+        negatives = torch.remainder(delta[:, None] + offset + copies * period[:, None], TAU)
+        rotations = torch.cat([delta[:, None], eq_rot, negatives], dim=1)
+        bins = torch.arange(1 + j, device=dev).expand(b, 1 + j)
+    logits = model.transport.logits(batch.obs, batch.pick_px, rotations).float()  # (B, R, H, W)
+    r = rotations.shape[1]
+    log_p = torch.log_softmax(logits.reshape(b, r * h * w), dim=1)
+    targets = bins * h * w + _pixel_targets(positives_px.reshape(-1, 2), w).view(b, 1 + j)
+    picked = log_p.gather(1, targets).masked_fill(~valid, -math.inf)
+    return -torch.logsumexp(picked, dim=1).mean()
 
 
 def bf16_supported(device: torch.device) -> bool:
@@ -285,7 +389,8 @@ def train_step(state: TrainingState, data: StepData, cfg: TrainConfig, device: t
     if cfg.augment:
         batch = augment(batch, state.generator)
     batch = batch.to(device)
-    batch.obs = batch.obs.contiguous(memory_format=torch.channels_last)
+    if precision == "bf16":
+        batch.obs = batch.obs.contiguous(memory_format=torch.channels_last)
     losses = []
     for loss_of, opt in ((attention_loss, state.opt_attention), (transport_loss, state.opt_transport)):
         opt.zero_grad(set_to_none=True)
@@ -326,7 +431,10 @@ def train(
     else:
         torch.manual_seed(train_cfg.seed)
         state = TrainingState.new(Transporter.new(model_cfg).to(dev), train_cfg)
-    state.model.to_channels_last()
+    if precision == "bf16":
+        # NHWC is what makes bf16 fast on AMX; in fp32 it gains little, and torch 2.15's oneDNN crashes
+        # in the backward pass of some small fp32 NHWC convolutions.
+        state.model.to_channels_last()
     steps = StepData(demos, model_cfg, episodes)
     run = {"model": model_cfg.to_dict(), "train": train_cfg.to_dict(), "data": str(demos.root), "episodes": steps.episodes, "device": str(dev), "precision": precision}
     atomic_write(out / "config.json", lambda p: p.write_text(json.dumps(run, indent=2)))

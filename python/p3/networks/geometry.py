@@ -21,6 +21,7 @@ def rotated_crops(x: torch.Tensor, centres: torch.Tensor, angles: torch.Tensor, 
     b, c, h, w = x.shape
     r = angles.shape[1]
     half = size // 2
+    x = x.contiguous()  # NCHW for the window gather, whatever the caller's memory format
     # An unrotated window large enough to hold the crop at any angle, then bilinear sampling inside it.
     big = int(math.ceil(size * math.sqrt(2.0))) | 1
     pad = big // 2

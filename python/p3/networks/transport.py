@@ -5,6 +5,8 @@ The correlation of a whole batch is one grouped convolution, so its cost is line
 
 from __future__ import annotations
 
+from contextlib import nullcontext
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -62,7 +64,8 @@ def correlate(keys: torch.Tensor, queries: torch.Tensor, fft: bool | None = None
     if fft is None:
         fft = s >= 9
     # In fp32 whatever autocast says: bf16's 8-bit mantissa cannot hold sums over K x S x S products.
-    with torch.autocast(keys.device.type, enabled=False):
+    device = keys.device.type
+    with torch.autocast(device, enabled=False) if torch.amp.is_autocast_available(device) else nullcontext():
         keys, queries = keys.float(), queries.float()
         if not fft:
             out = F.conv2d(keys.reshape(1, b * k, hp, wp), queries.reshape(b * r, k, s, s), groups=b)

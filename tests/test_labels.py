@@ -1,0 +1,116 @@
+"""Training labels: SE(2) augmentation moves the object and its label together, and the places
+equivalent under an object's symmetry are the core's valid places."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import p3
+from p3.config import ModelConfig, TrainConfig
+from p3.model import Transporter
+from p3.networks import rotated_crops
+from p3.training import Batch, StepData, augment, equivalent_places, transport_loss
+
+CFG = ModelConfig(downsample=2, crop_size=33)  # 6.25 mm: an L block is 11 px across
+
+
+@pytest.fixture(scope="module")
+def l_demos(tmp_path_factory):
+    return p3.data.Demonstrations(p3.data.generate("block-insertion-l", 3, "train", tmp_path_factory.mktemp("l"), render="ortho", progress=False))
+
+
+def straightened(obs: torch.Tensor, px: torch.Tensor, theta: torch.Tensor, size: int = 21) -> torch.Tensor:
+    """Height crops (B, S, S) at `px` turned back by `theta`: the object as seen from its gripper."""
+    return rotated_crops(obs[:, 3:4], px, -theta[:, None], size)[:, 0, 0]
+
+
+def mismatch(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Per-sample mean absolute height difference (B,), in metres."""
+    return (a - b).abs().flatten(1).mean(dim=1)
+
+
+def test_augmentation_moves_the_object_with_its_label(l_demos):
+    data = StepData(l_demos, CFG)
+    g = torch.Generator().manual_seed(0)
+    index = torch.arange(len(data)).repeat(4)  # each demonstration under four random motions
+    original = data.batch(index)
+    moved = augment(original, g)
+    assert not torch.equal(moved.pick_theta, original.pick_theta)
+    phi = moved.pick_theta - original.pick_theta
+    torch.testing.assert_close(moved.place_theta - original.place_theta, phi)
+    reference = straightened(original.obs, original.pick_px, original.pick_theta)
+    same = mismatch(straightened(moved.obs, moved.pick_px, moved.pick_theta), reference)
+    flipped = mismatch(straightened(moved.obs, moved.pick_px, original.pick_theta - phi), reference)
+    # Nearest-pixel sampling moves edges by up to a pixel; a wrong turn moves whole arms of the L.
+    moved_any = phi.abs() > 0.3
+    assert moved_any.sum() >= 4
+    assert float(same.max()) < 0.004, same
+    assert bool((flipped[moved_any] > 2 * same[moved_any] + 0.002).all()), (same, flipped)
+    # The place label moved the same way: the slot around it turned with the scene.
+    ref_place = straightened(original.obs, original.place_px, original.place_theta)
+    assert float(mismatch(straightened(moved.obs, moved.place_px, moved.place_theta), ref_place).max()) < 0.004
+
+
+def test_equivalent_places_are_the_cores_valid_places(tmp_path):
+    demos = p3.data.Demonstrations(p3.data.generate("block-insertion-cross", 4, "train", tmp_path, render="ortho", progress=False))
+    env = p3.make_env("block-insertion-cross", render="ortho")
+    for ep in demos:
+        env.reset(ep.seed)
+        i = int(ep.object_index[0])
+        pick = p3.SE2(*ep.pick[0])
+        valid = np.array([p.as_array() for p in env.scene.place_poses(i, pick)])
+        centre = np.array([ep.scene["objects"][i][1][:2]])
+        pos, rot, ok = equivalent_places(centre, ep.pick[:1], ep.place[:1], ep.symmetry[:1])
+        assert ep.symmetry[0] == 4 and ok.all() and pos.shape == (1, 3, 2)
+        for (x, y), a in zip(pos[0], rot[0]):
+            distance = np.hypot(valid[:, 0] - x, valid[:, 1] - y)
+            turn = np.abs(np.remainder(valid[:, 2] - (ep.place[0, 2] + a) + np.pi, 2 * np.pi) - np.pi)
+            assert np.min(distance + turn) < 1e-9
+
+
+def test_objects_without_symmetry_have_no_equivalent_places():
+    pos, rot, ok = equivalent_places(np.zeros((2, 2)), np.zeros((2, 3)), np.ones((2, 3)), np.array([1, 0]))
+    assert pos.shape == (2, 0, 2) and ok.shape == (2, 0)
+
+
+@pytest.mark.parametrize("method", ["discrete", "exact"])
+def test_symmetric_labels_reward_every_equivalent_place(method):
+    """A transport whose logits put all mass on one equivalent place (not the demonstrated one) has a
+    low loss with symmetric labels and a high one without."""
+    cfg = ModelConfig.preset("tiny")
+    h, w = cfg.image_shape
+    target = (10, 12)
+    other = (20, 5)
+
+    delta = math.radians(40.0)  # on a bin of 36, so that +90 degrees is one too
+
+    class Peaked(torch.nn.Module):
+        def logits(self, obs, pick_px, rotations):
+            out = torch.full((obs.shape[0], rotations.shape[1], h, w), -50.0)
+            # High score wherever the rotation is the demonstrated one + 90 degrees, at its pixel.
+            off = torch.remainder(rotations - (delta + math.pi / 2) + math.pi, 2 * math.pi) - math.pi
+            for bi, ri in (off.abs() < 1e-4).nonzero().tolist():
+                out[bi, ri, other[0], other[1]] = 50.0
+            return out
+
+    model = Transporter.new(cfg)
+    model.transport = Peaked()
+    batch = Batch(
+        obs=torch.zeros(1, 4, h, w),
+        pick_px=torch.tensor([[30, 16]]),
+        place_px=torch.tensor([target]),
+        pick_theta=torch.zeros(1),
+        place_theta=torch.tensor([delta]),
+        equivalent_px=torch.tensor([[other, (0, 0), (0, 1)]]),
+        equivalent_rotations=torch.tensor([[math.pi / 2, math.pi, 3 * math.pi / 2]]),
+        equivalent_valid=torch.tensor([[True, True, True]]),
+    )
+    g = torch.Generator().manual_seed(0)
+    symmetric = transport_loss(model, batch, TrainConfig(method=method, symmetric_labels=True, place_bins=36), g)
+    plain = transport_loss(model, batch, TrainConfig(method=method, place_bins=36), g)
+    # Plain labels: at best no better than a uniform guess over (rotation, pixel), log(R H W) > 10.
+    assert float(symmetric) < 1.0 and float(plain) > 10.0
