@@ -61,12 +61,12 @@ def main() -> None:
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     print("| preset | variant | training | batch | attention step | transport step | samples/s (both) |")
     print("|---|---|---|---|---|---|---|")
-    presets = [("cpu", 3)] + ([] if args.skip_paper else [("paper", 1)])
+    presets = [("fast", 3)] + ([] if args.skip_paper else [("paper", 1)])
     for preset, repeats in presets:
         for att, tr in (("ic", "cr"), ("fc", "cr"), ("ic", "qr"), ("fc", "qr")):
             cfg = ModelConfig.preset(preset, attention=att, transport=tr)
             for method in ("discrete", "exact"):
-                for b in ((1, 4, 8) if preset == "cpu" and method == "discrete" else (1,)):
+                for b in ((1, 4, 8) if preset == "fast" and method == "discrete" else (1,)):
                     ta, tt = step_time(cfg, method, b, repeats)
                     print(f"| {preset} | {att}-{tr} | {method} | {b} | {ta * 1e3:.0f} ms | {tt * 1e3:.0f} ms | {b / (ta + tt):.1f} |", flush=True)
     print()

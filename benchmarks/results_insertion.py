@@ -1,9 +1,10 @@
 """The results table of RESULTS.md: cube and L insertion, 10 and 100 demonstrations, a fixed step budget
-on the `cpu` preset, the baseline (discrete training, discrete inference) against the paper's method
+on a preset (`fast` by default), the baseline (discrete training, discrete inference) against the paper's method
 (exact training, iterative inference with step scaling 4), both ic-cr, evaluated closed loop on test
 episodes in the simulator.
 
     python benchmarks/results_insertion.py --steps 400 --test 20 --out runs/results
+    python benchmarks/results_insertion.py --no-skips ...   # the backbone before skip connections
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ def main() -> None:
     parser.add_argument("--out", default="runs/results")
     parser.add_argument("--tasks", default="block-insertion-cube,block-insertion-l")
     parser.add_argument("--demos", default="10,100")
+    parser.add_argument("--preset", default="fast")
+    parser.add_argument("--no-skips", action="store_true", help="the plain hourglass backbone")
     args = parser.parse_args()
     root = Path(args.out)
     results = {}
@@ -42,7 +45,7 @@ def main() -> None:
         for n in (int(d) for d in args.demos.split(",")):
             train_dir = generate(task, n, "train", root / f"{task}-train-{n}", render="cameras", progress=False)
             for name, (method, inference) in METHODS.items():
-                cfg = ModelConfig.preset("cpu", attention="ic", transport="cr")
+                cfg = ModelConfig.preset(args.preset, attention="ic", transport="cr", skips=not args.no_skips)
                 ckpt = train(train_dir, root / f"{task}-{n}-{method}", cfg, TrainConfig(method=method, steps=args.steps, lr=args.lr), progress=False)
                 model, _ = load_checkpoint(ckpt)
                 result = evaluate(model, test_dir, inference, progress=False)

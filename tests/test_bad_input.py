@@ -19,17 +19,17 @@ CASES = [
     # (description, call, exception type, fragment of the message)
     ("NaN pose", lambda: SE2(NAN, 0, 0), p3.NonFiniteError, "finite"),
     ("inf theta", lambda: SE2(0, 0, float("inf")), p3.NonFiniteError, "finite"),
-    ("string pose", lambda: SE2("a", 0, 0), TypeError, ""),
+    ("string pose", lambda: SE2("a", 0, 0), TypeError, "must be real number"),
     ("ragged poses", lambda: p3.se2.compose(np.zeros((4, 2)), np.zeros((4, 3))), p3.ShapeError, "expected shape (N, 3)"),
     ("3-D poses", lambda: p3.se2.inverse(np.zeros((2, 3, 3))), p3.ShapeError, "(N, 3)"),
-    ("mismatched batch", lambda: p3.se2.compose(np.zeros((4, 3)), np.zeros((5, 3))), p3.ShapeError, "rows"),
+    ("mismatched batch", lambda: p3.se2.compose(np.zeros((4, 3)), np.zeros((5, 3))), p3.ShapeError, "expected shape 4 rows (as a)"),
     ("NaN in batch", lambda: p3.se2.inverse([[0, NAN, 0]]), p3.NonFiniteError, "finite"),
     ("string poses", lambda: p3.se2.compose(["a", "b", "c"], [0, 0, 0]), p3.DTypeError, "dtype"),
     ("complex poses", lambda: p3.se2.inverse(np.zeros(3, complex)), p3.DTypeError, "dtype"),
-    ("nested ragged list", lambda: p3.se2.inverse([[0, 0, 0], [0, 0]]), p3.ShapeError, "a"),
+    ("nested ragged list", lambda: p3.se2.inverse([[0, 0, 0], [0, 0]]), p3.ShapeError, "could not read an array"),
     ("points not (N, 2)", lambda: SE2().transform_points(np.zeros((3, 3))), p3.ShapeError, "(N, 2)"),
     ("NaN points", lambda: SE2().transform_points([[NAN, 0]]), p3.NonFiniteError, "points"),
-    ("pose of wrong length", lambda: p3.se2.transform_points([0, 0], [[0, 0]]), p3.ShapeError, "pose"),
+    ("pose of wrong length", lambda: p3.se2.transform_points([0, 0], [[0, 0]]), p3.ShapeError, "pose: expected shape (3,)"),
     ("symmetry order 0", lambda: p3.se2.angle_distance(0.0, 1.0, 0), p3.InvalidParameterError, "order"),
     ("symmetry order float", lambda: p3.se2.angle_distance(0.0, 1.0, 2.5), p3.InvalidParameterError, "order"),
     ("angle NaN", lambda: p3.se2.angle_distance(NAN, 1.0, 1), p3.NonFiniteError, "finite"),
@@ -40,13 +40,13 @@ CASES = [
     ("inverted bounds", lambda: Workspace(bounds=((1, 0), (0, 1), (0, 1))), p3.InvalidParameterError, "x_min"),
     ("bounds not pairs", lambda: Workspace(bounds=((0, 1, 2), (0, 1), (0, 1))), p3.InvalidParameterError, "bounds"),
     ("tiny pixel size", lambda: Workspace(pixel_size=1e-9), p3.InvalidParameterError, "metres"),
-    ("xy not (N, 2)", lambda: Workspace().world_to_pixel(np.zeros(5)), p3.ShapeError, "xy"),
-    ("NaN xy", lambda: Workspace().world_to_pixel([[NAN, 0]]), p3.NonFiniteError, "xy"),
+    ("xy not (N, 2)", lambda: Workspace().world_to_pixel(np.zeros(5)), p3.ShapeError, "xy: expected shape (N, 2)"),
+    ("NaN xy", lambda: Workspace().world_to_pixel([[NAN, 0]]), p3.NonFiniteError, "xy must be finite"),
     ("singular intrinsics", lambda: Camera(np.zeros((3, 3)), np.eye(4), (4, 4)), p3.InvalidParameterError, "intrinsics"),
     ("zero focal length", lambda: Camera([[0, 0, 1], [0, 450, 1], [0, 0, 1]], np.eye(4), (4, 4)), p3.InvalidParameterError, "singular"),
     ("intrinsics 4x4", lambda: Camera(np.eye(4), np.eye(4), (4, 4)), p3.ShapeError, "intrinsics"),
     ("pose not rigid", lambda: Camera(K, np.diag([2.0, 1, 1, 1]), (4, 4)), p3.InvalidParameterError, "rotation"),
-    ("pose NaN", lambda: Camera(K, np.full((4, 4), NAN), (4, 4)), p3.NonFiniteError, "pose"),
+    ("pose NaN", lambda: Camera(K, np.full((4, 4), NAN), (4, 4)), p3.NonFiniteError, "pose must be finite"),
     ("negative image size", lambda: Camera(K, np.eye(4), (-4, 4)), p3.InvalidParameterError, "image_size"),
     ("empty image size", lambda: Camera(K, np.eye(4), (0, 4)), p3.InvalidParameterError, "image_size"),
     ("integer depth", lambda: p3.projection.depth_to_points(np.ones((4, 4), np.uint16), K), p3.DTypeError, "millimetres"),
@@ -83,6 +83,7 @@ CASES = [
 
 @pytest.mark.parametrize(("description", "call", "exc", "fragment"), CASES, ids=[c[0] for c in CASES])
 def test_bad_input_raises_a_clear_exception(description, call, exc, fragment):
+    assert len(fragment) >= 4, f"{description}: match words that name the problem"
     with pytest.raises(exc) as info:
         call()
     assert fragment in str(info.value), f"{description}: {info.value}"
@@ -129,6 +130,7 @@ def _cube_scene(targets=True):
 
 @pytest.mark.parametrize(("description", "call", "exc", "fragment"), SCENE_CASES, ids=[c[0] for c in SCENE_CASES])
 def test_bad_scene_input_raises_a_clear_exception(description, call, exc, fragment):
+    assert len(fragment) >= 4, f"{description}: match words that name the problem"
     with pytest.raises(exc) as info:
         call()
     assert fragment in str(info.value), f"{description}: {info.value}"

@@ -1,12 +1,37 @@
+"""The examples run and print what they say they compute."""
+
+import re
 import runpy
 from pathlib import Path
 
 import pytest
 
-EXAMPLES = sorted((Path(__file__).parents[1] / "examples").glob("*.py"))
+EXAMPLES = Path(__file__).parents[1] / "examples"
 
 
-@pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
-def test_example_runs(path, capsys):
-    runpy.run_path(str(path), run_name="__main__")
-    assert capsys.readouterr().out
+def run(name: str, capsys) -> str:
+    runpy.run_path(str(EXAMPLES / name), run_name="__main__")
+    return capsys.readouterr().out
+
+
+def test_every_example_has_a_check():
+    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(CHECKS)
+
+
+def check_fuse_cameras(out: str) -> None:
+    # The example's box spans x 0.45 to 0.55 m, y -0.05 to 0.05 m and is 40 mm tall; the fused
+    # heightmap must find it within a pixel (3.125 mm) of its sides.
+    assert "heightmap (320, 160), max height 40.0 mm" in out
+    found = re.search(r"x = ([-\d.]+) to ([-\d.]+) m, y = ([-\d.]+) to ([-\d.]+) m", out)
+    assert found, out
+    x0, x1, y0, y1 = map(float, found.groups())
+    for got, want in ((x0, 0.45), (x1, 0.55), (y0, -0.05), (y1, 0.05)):
+        assert abs(got - want) <= 0.0032, out
+
+
+CHECKS = {"fuse_cameras.py": check_fuse_cameras}
+
+
+@pytest.mark.parametrize("name", sorted(CHECKS))
+def test_example_prints_what_it_computes(name, capsys):
+    CHECKS[name](run(name, capsys))

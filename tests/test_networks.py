@@ -82,8 +82,10 @@ def test_the_pick_rotation_search_finds_the_angle_of_an_asymmetric_object(theta)
 
 
 @pytest.mark.parametrize("transport", ["cr", "qr"])
-@pytest.mark.parametrize("delta", [0.5, 2.0, -2.5])
-def test_the_transport_finds_the_rotation_and_position_of_the_place(transport, delta):
+@pytest.mark.parametrize(("delta", "pick_theta"), [(0.5, 0.0), (2.0, 1.1), (-2.5, 2.4), (1.0, -2.8)])
+def test_the_transport_finds_the_rotation_and_position_of_the_place(transport, delta, pick_theta):
+    """The object turns by delta between pick and place whatever the gripper's yaw, so the place's
+    yaw is the pick's plus delta (a composition that dropped or subtracted the pick's yaw fails here)."""
     h, w = CFG.image_shape
     cfg = ModelConfig.preset("tiny", transport=transport, key_channels=1)
     norm = p3.networks.InputNorm()
@@ -93,10 +95,10 @@ def test_the_transport_finds_the_rotation_and_position_of_the_place(transport, d
     pick_px, place_px = (20, 10), (44, 22)
     obs = l_shape(h, w, pick_px, 0.0, channel=0) + l_shape(h, w, place_px, delta, channel=1)
     ws = model.workspace
-    pick = p3.SE2(*ws.pixel_to_world([pick_px])[0], 0.0)
+    pick = p3.SE2(*ws.pixel_to_world([pick_px])[0], pick_theta)
     for search in (RotationSearch("discrete", 72), RotationSearch("iterative", 12, 3, 4)):
         place, _ = predict_place(model, obs, pick, search)
-        assert abs(math.remainder(place.theta - delta, 2 * math.pi)) < math.radians(8), search
+        assert abs(math.remainder(place.theta - (pick_theta + delta), 2 * math.pi)) < math.radians(8), search
         np.testing.assert_array_equal(ws.world_to_pixel([[place.x, place.y]])[0], place_px)
 
 
@@ -125,6 +127,31 @@ def test_iterative_angles_follow_the_paper():
     for pick_s, place_s in ((6, 12), (4, 8), (2, 4)):
         cfg = InferenceConfig.iterative(pick_s, place_s)
         assert (cfg.pick.iterations, cfg.pick.n, cfg.place.n) == (3, 6, 12)
+        for i in (1, 2):
+            np.testing.assert_allclose(np.diff(candidate_angles(cfg.pick, math.pi, i, 0.3)), math.pi / 6 / pick_s**i)
+            np.testing.assert_allclose(np.diff(candidate_angles(cfg.place, 2 * math.pi, i, 0.3)), 2 * math.pi / 12 / place_s**i)
+
+
+@pytest.mark.parametrize(("pick_s", "place_s"), [(6, 12), (4, 8), (2, 4)])
+def test_inference_tries_the_angles_of_each_round(pick_s, place_s):
+    """The angles the networks are actually asked about, round by round, are the configured search's:
+    the first round spans the range, each next one is the last step over s, centred on the best."""
+    model = Transporter.new(CFG).eval()
+    cfg = InferenceConfig.iterative(pick_s, place_s)
+    tried = {"pick": [], "place": []}
+    rotation_logits, queries = model.attention.rotation_logits, model.transport.queries
+    model.attention.rotation_logits = lambda maps, px, angles: tried["pick"].append(angles[0].tolist()) or rotation_logits(maps, px, angles)
+    model.transport.queries = lambda base, px, rotations: tried["place"].append(rotations[0].tolist()) or queries(base, px, rotations)
+    obs = torch.rand(1, 4, *CFG.image_shape, generator=torch.Generator().manual_seed(0))
+    predict(model, obs, cfg)
+    for key, span, n, s in (("pick", math.pi, 6, pick_s), ("place", 2 * math.pi, 12, place_s)):
+        rounds = tried[key]
+        assert len(rounds) == 3 and all(len(r) == n for r in rounds)
+        np.testing.assert_allclose(rounds[0], np.arange(n) * span / n, atol=1e-6)
+        for i in (1, 2):
+            np.testing.assert_allclose(np.diff(rounds[i]), span / n / s**i, rtol=1e-4)
+            # Centred on one of the last round's angles.
+            assert np.min(np.abs(np.array(rounds[i - 1]) - np.mean(rounds[i]))) < 1e-5
 
 
 @pytest.fixture(scope="module")
@@ -145,8 +172,12 @@ def test_each_variant_overfits_one_demonstration(one_demo, tmp_path, attention, 
     ps = cfg.pixel_size
     assert math.hypot(pick.x - ep.pick[0, 0], pick.y - ep.pick[0, 1]) <= ps
     assert math.hypot(place.x - ep.place[0, 0], place.y - ep.place[0, 1]) <= ps
+    # A 2-jaw grasp at theta and theta + pi is the same grasp: predict_pick reports it in [-pi/2, pi/2],
+    # and the place then comes out turned by pi too. Compare the physical grasps, mod pi.
     assert abs(math.remainder(pick.theta - ep.pick[0, 2], math.pi)) < math.radians(5)
-    assert abs(math.remainder(place.theta - ep.place[0, 2], 2 * math.pi)) < math.radians(5)
+    assert abs(math.remainder(place.theta - ep.place[0, 2], math.pi)) < math.radians(5)
+    # And the place follows the predicted pick: its yaw minus the pick's is the demonstrated rotation.
+    assert abs(math.remainder((place.theta - pick.theta) - (ep.place[0, 2] - ep.pick[0, 2]), math.pi)) < math.radians(8)
 
 
 @pytest.mark.parametrize(
@@ -187,3 +218,19 @@ def test_training_resumes_and_checkpoints_are_checked(one_demo, tmp_path):
     bad.write_bytes(b"garbage")
     with pytest.raises(CheckpointError, match="bad.pt"):
         load_checkpoint(bad)
+
+
+@pytest.mark.parametrize("preset", ["paper", "cpu", "fast", "tiny"])
+def test_network_pixels_are_the_core_workspace_pixels(preset):
+    """The torch-side conversions (batched, differentiable) agree with the core's Workspace, which
+    defines the grid once."""
+    cfg = ModelConfig.preset(preset)
+    ws = cfg.workspace
+    assert ws.shape == cfg.image_shape
+    rng = np.random.default_rng(0)
+    (x0, x1), (y0, y1), _ = ws.bounds
+    xy = np.stack([rng.uniform(x0, x1, 500), rng.uniform(y0, y1, 500)], axis=1)
+    poses = torch.from_numpy(np.concatenate([xy, np.zeros((500, 1))], axis=1))
+    np.testing.assert_array_equal(p3.networks.pixels_of(poses, ws.bounds, ws.pixel_size, cfg.image_shape).numpy(), ws.world_to_pixel(xy))
+    rc = ws.world_to_pixel(xy)
+    np.testing.assert_allclose(p3.networks.world_of(torch.from_numpy(rc), ws.bounds, ws.pixel_size).numpy(), ws.pixel_to_world(rc), atol=1e-12)

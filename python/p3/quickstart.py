@@ -1,7 +1,9 @@
-"""`p3 quickstart`: the paper's comparison in a few minutes on a CPU. Demonstrations of cube insertion,
-a short training of the baseline (discrete training and inference, ic-cr) and of the paper's method
+"""`p3 quickstart`: the whole pipeline in a few minutes on a CPU. Demonstrations of cube insertion, a
+short training of the baseline (discrete training and inference, ic-cr) and of the paper's method
 (exact training, iterative inference with step scaling 4), the evaluation of both, the comparison
-table and a picture of the pick and place heatmaps."""
+table and a picture of the pick and place heatmaps. It runs on the `fast` preset (12.5 mm pixels) to
+fit its budget, which is too coarse and too short for a policy that succeeds; RESULTS.md has what the
+`cpu` preset reaches."""
 
 from __future__ import annotations
 
@@ -54,7 +56,7 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
     return out
 
 
-def run(out: str = "p3-quickstart", demos: int = 10, steps: int = 500, preset: str = "cpu", lr: float = 1e-3) -> dict:
+def run(out: str = "p3-quickstart", demos: int = 10, steps: int = 500, preset: str = "fast", lr: float = 1e-3) -> dict:
     root = Path(out)
     t0 = time.perf_counter()
     _log(f"p3 quickstart: {TASK}, {demos} demonstrations, {steps} training steps per model, preset {preset!r}, writing to {root}/")

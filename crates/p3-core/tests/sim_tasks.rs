@@ -7,10 +7,11 @@ use p3_core::oracle::{Oracle, SplitMix64};
 use p3_core::se2::Pose2;
 use p3_core::sim::{Env, RenderMode, task_names};
 
-/// Rolls the oracle out on `n` seeds and returns how many episodes end with every object placed.
-fn solved(task: &str, n: u64) -> u64 {
+/// Rolls the oracle out on `n` seeds and returns the seeds of the episodes that do not end with every
+/// object placed.
+fn unsolved(task: &str, n: u64) -> Vec<u64> {
     let mut env = Env::new(task, RenderMode::Ortho).unwrap();
-    let mut ok = 0;
+    let mut failed = Vec::new();
     for seed in 0..n {
         env.reset(seed).unwrap();
         let mut oracle = Oracle::new(seed);
@@ -20,19 +21,32 @@ fn solved(task: &str, n: u64) -> u64 {
             }
         }
         let objects = env.scene().unwrap().objects().len();
-        ok += u64::from((0..objects).all(|i| env.is_placed(i).unwrap()));
+        if !(0..objects).all(|i| env.is_placed(i).unwrap()) {
+            failed.push(seed);
+        }
     }
-    ok
+    failed
 }
 
 macro_rules! oracle_solves {
-    ($($name:ident: $task:expr, $n:expr;)*) => {$(
-        #[test]
-        fn $name() {
-            let ok = solved($task, $n);
-            assert!(ok * 100 >= 99 * $n, "{}: the oracle solved {ok} of {} episodes", $task, $n);
-        }
-    )*};
+    ($($name:ident: $task:expr, $n:expr;)*) => {
+        $(
+            #[test]
+            fn $name() {
+                let failed = unsolved($task, $n);
+                // Up to 1% may fail (a block spawned so that no grasp clears the fixture wall).
+                assert!(
+                    failed.len() as u64 * 100 <= $n,
+                    "{}: the oracle failed {} of {} episodes, seeds {failed:?}",
+                    $task,
+                    failed.len(),
+                    $n
+                );
+            }
+        )*
+        /// The tasks that have an oracle test above.
+        const ORACLE_TESTED: &[&str] = &[$($task),*];
+    };
 }
 
 oracle_solves! {
@@ -49,7 +63,11 @@ oracle_solves! {
 
 #[test]
 fn every_registered_task_has_an_oracle_test() {
-    assert_eq!(task_names().len(), 9);
+    let mut registered = task_names();
+    let mut tested: Vec<String> = ORACLE_TESTED.iter().map(|t| t.to_string()).collect();
+    registered.sort_unstable();
+    tested.sort_unstable();
+    assert_eq!(registered, tested);
 }
 
 /// A pick near the oracle's, off by up to 12 mm and 25 degrees, and the oracle's place for it.
@@ -137,6 +155,7 @@ fn long_randomised_runs_stay_finite_and_do_not_explode() {
         "assembling-kits-unseen",
     ] {
         let mut env = Env::new(task, RenderMode::Ortho).unwrap();
+        let [[x0, x1], [y0, y1], _] = env.workspace().bounds();
         for seed in 0..40 {
             env.reset(seed).unwrap();
             let mut oracle = Oracle::new(seed);
@@ -164,9 +183,10 @@ fn long_randomised_runs_stay_finite_and_do_not_explode() {
                         b.to_array().iter().all(|v| v.is_finite()),
                         "{task} seed {seed}: NaN pose"
                     );
+                    // An object's centre stays on the table (a pushed object may hang over its edge).
                     assert!(
-                        b.x.abs() < 2.0 && b.y.abs() < 2.0,
-                        "{task} seed {seed}: object flew to {b:?}"
+                        (x0..=x1).contains(&b.x) && (y0..=y1).contains(&b.y),
+                        "{task} seed {seed}: object left the workspace, to {b:?}"
                     );
                 }
                 if let (Some(i), false) = (r.object_index, r.grasped) {

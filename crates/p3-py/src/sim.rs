@@ -8,7 +8,7 @@ use p3_core::sim::{self, Env, Failure, RenderMode, SimParams, StepResult};
 use pyo3::prelude::*;
 
 use crate::arrays::to_numpy;
-use crate::errors::{IntoPy, InvalidParameterError};
+use crate::errors::IntoPy;
 use crate::oracle::PyScene;
 use crate::se2::PySE2;
 use crate::workspace::PyWorkspace;
@@ -26,17 +26,14 @@ pub struct PyObservation {
     camera_images: Py<PyAny>,
 }
 
-fn observation(
-    py: Python<'_>,
-    obs: sim::Observation,
-    cameras: &[(usize, usize)],
-) -> PyResult<PyObservation> {
+fn observation(py: Python<'_>, obs: sim::Observation) -> PyResult<PyObservation> {
     let (r, c) = (obs.heightmap.rows, obs.heightmap.cols);
     let mut images = Vec::new();
-    for ((color, depth), &(h, w)) in obs.cameras.into_iter().zip(cameras) {
+    for cam in obs.cameras {
+        let (h, w) = (cam.rows, cam.cols);
         images.push((
-            to_numpy(py, color, &[h, w, 3])?,
-            to_numpy(py, depth, &[h, w])?,
+            to_numpy(py, cam.color, &[h, w, 3])?,
+            to_numpy(py, cam.depth, &[h, w])?,
         ));
     }
     Ok(PyObservation {
@@ -112,40 +109,14 @@ fn step_result(r: StepResult, obs: PyObservation, py: Python<'_>) -> PyResult<Py
 #[pyclass(name = "Env", module = "p3")]
 pub struct PyEnv(Env);
 
-impl PyEnv {
-    fn camera_sizes(&self, render: bool) -> Vec<(usize, usize)> {
-        if render {
-            p3_core::projection::Camera::ravens_default()
-                .iter()
-                .map(|c| c.image_size())
-                .collect()
-        } else {
-            vec![]
-        }
-    }
-}
-
 #[pymethods]
 impl PyEnv {
     #[new]
     #[pyo3(signature = (task, render = "ortho", depth_noise = 0.0))]
     fn new(task: &str, render: &str, depth_noise: f64) -> PyResult<Self> {
-        let mode = match render {
-            "ortho" => RenderMode::Ortho,
-            "cameras" => RenderMode::Cameras,
-            other => {
-                return Err(InvalidParameterError::new_err(format!(
-                    "invalid render: expected \"ortho\" or \"cameras\", got {other:?}"
-                )));
-            }
-        };
-        if !(depth_noise.is_finite() && depth_noise >= 0.0) {
-            return Err(InvalidParameterError::new_err(format!(
-                "invalid depth_noise: expected a standard deviation >= 0 metres, got {depth_noise}"
-            )));
-        }
+        let mode: RenderMode = render.parse().py_err()?;
         let mut env = Env::new(task, mode).py_err()?;
-        env.depth_noise = depth_noise;
+        env.set_depth_noise(depth_noise).py_err()?;
         Ok(PyEnv(env))
     }
 
@@ -179,15 +150,13 @@ impl PyEnv {
     fn reset(&mut self, py: Python<'_>, seed: u64) -> PyResult<PyObservation> {
         let env = &mut self.0;
         let obs = py.detach(|| env.reset(seed)).py_err()?;
-        let cams = self.camera_sizes(!obs.cameras.is_empty());
-        observation(py, obs, &cams)
+        observation(py, obs)
     }
 
     fn observe(&self, py: Python<'_>) -> PyResult<PyObservation> {
         let env = &self.0;
         let obs = py.detach(|| env.observe()).py_err()?;
-        let cams = self.camera_sizes(!obs.cameras.is_empty());
-        observation(py, obs, &cams)
+        observation(py, obs)
     }
 
     fn step(&mut self, py: Python<'_>, pick: PySE2, place: PySE2) -> PyResult<PyStepResult> {
@@ -198,19 +167,12 @@ impl PyEnv {
                 Ok::<_, p3_core::Error>((r, env.observe()?))
             })
             .py_err()?;
-        let cams = self.camera_sizes(!obs.cameras.is_empty());
-        let o = observation(py, obs, &cams)?;
+        let o = observation(py, obs)?;
         step_result(r, o, py)
     }
 
     /// Whether object `i` lies flat inside a target slot of its shape.
     fn is_placed(&self, object_index: usize) -> PyResult<bool> {
-        let n = self.0.scene().py_err()?.objects().len();
-        if object_index >= n {
-            return Err(InvalidParameterError::new_err(format!(
-                "invalid object_index: the scene has {n} objects, got {object_index}"
-            )));
-        }
         self.0.is_placed(object_index).py_err()
     }
 }
@@ -268,20 +230,9 @@ pub fn simulate_grasp(
 ) -> PyResult<PyGraspResult> {
     let s = shapes::by_name(shape).py_err()?;
     let mut params = SimParams::default();
-    for (name, value, slot) in [
-        ("grip_force", grip_force, &mut params.grip_force),
-        ("table_friction", table_friction, &mut params.table_friction),
-        ("pad_friction", pad_friction, &mut params.pad_friction),
-    ] {
-        if let Some(v) = value {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(InvalidParameterError::new_err(format!(
-                    "invalid {name}: must be > 0, got {v}"
-                )));
-            }
-            *slot = v;
-        }
-    }
+    params.grip_force = grip_force.unwrap_or(params.grip_force);
+    params.table_friction = table_friction.unwrap_or(params.table_friction);
+    params.pad_friction = pad_friction.unwrap_or(params.pad_friction);
     let gripper = GripperParams::default();
     let r = py
         .detach(|| sim::simulate_grasp(s, &object_pose.0, &pick.0, &gripper, &params))

@@ -33,6 +33,29 @@ pub struct SimParams {
     pub gravity: f64,
 }
 
+impl SimParams {
+    /// Checks that every parameter is finite and positive.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the first parameter that is not.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("dt", self.dt),
+            ("table_friction", self.table_friction),
+            ("pad_friction", self.pad_friction),
+            ("object_mass", self.object_mass),
+            ("grip_force", self.grip_force),
+            ("closing_speed", self.closing_speed),
+            ("gravity", self.gravity),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::invalid(name, format!("must be > 0, got {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for SimParams {
     fn default() -> Self {
         SimParams {

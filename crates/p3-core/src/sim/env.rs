@@ -33,12 +33,40 @@ pub enum RenderMode {
     Ortho,
 }
 
+impl std::str::FromStr for RenderMode {
+    type Err = Error;
+
+    /// `"cameras"` or `"ortho"`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for any other name.
+    fn from_str(name: &str) -> Result<RenderMode> {
+        match name {
+            "cameras" => Ok(RenderMode::Cameras),
+            "ortho" => Ok(RenderMode::Ortho),
+            other => Err(Error::invalid(
+                "render",
+                format!("expected \"ortho\" or \"cameras\", got {other:?}"),
+            )),
+        }
+    }
+}
+
+/// One camera's raw images: `(H, W, 3)` colour and `(H, W)` depth (metres), row-major.
+#[derive(Clone, Debug)]
+pub struct CameraImages {
+    pub rows: usize,
+    pub cols: usize,
+    pub color: Vec<u8>,
+    pub depth: Vec<f32>,
+}
+
 /// An observation: the fused heightmap and colormap, and with camera rendering the raw images.
 #[derive(Clone, Debug)]
 pub struct Observation {
     pub heightmap: Heightmap,
-    /// Per camera: `(H, W, 3)` colour and `(H, W)` depth.
-    pub cameras: Vec<(Vec<u8>, Vec<f32>)>,
+    /// Per camera, its images (none with the ortho render).
+    pub cameras: Vec<CameraImages>,
 }
 
 /// Why a pick-and-place failed.
@@ -95,7 +123,7 @@ pub struct Env {
     fixture: FixtureParams,
     params: SimParams,
     /// Standard deviation of the camera depth noise (metres); 0 for none.
-    pub depth_noise: f64,
+    depth_noise: f64,
     scene: Option<Scene>,
     /// Per object, the height it rests at (0 on the table, more on top of something).
     bases: Vec<f64>,
@@ -121,6 +149,25 @@ impl Env {
             seed: 0,
             steps: 0,
         })
+    }
+
+    /// Sets the standard deviation of the camera depth noise (metres; 0 for none).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a negative or non-finite value.
+    pub fn set_depth_noise(&mut self, sigma: f64) -> Result<()> {
+        if !(sigma.is_finite() && sigma >= 0.0) {
+            return Err(Error::invalid(
+                "depth_noise",
+                format!("expected a standard deviation >= 0 metres, got {sigma}"),
+            ));
+        }
+        self.depth_noise = sigma;
+        Ok(())
+    }
+
+    pub fn depth_noise(&self) -> f64 {
+        self.depth_noise
     }
 
     pub fn task(&self) -> &Task {
@@ -220,10 +267,20 @@ impl Env {
                 let colors: Vec<&[u8]> = images.iter().map(|(c, _)| c.as_slice()).collect();
                 let depths: Vec<&[f32]> = images.iter().map(|(_, d)| d.as_slice()).collect();
                 let heightmap = projection::fuse(&self.cameras, &colors, &depths, &self.workspace)?;
-                Observation {
-                    heightmap,
-                    cameras: images,
-                }
+                let cameras = images
+                    .into_iter()
+                    .zip(&self.cameras)
+                    .map(|((color, depth), c)| {
+                        let (rows, cols) = c.image_size();
+                        CameraImages {
+                            rows,
+                            cols,
+                            color,
+                            depth,
+                        }
+                    })
+                    .collect();
+                Observation { heightmap, cameras }
             }
         })
     }
@@ -405,9 +462,19 @@ impl Env {
     }
 
     /// Whether object `i` lies flat inside a target slot of its shape.
+    /// Whether object `i` rests flat inside a slot of its shape.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] before the first reset or for an index past the scene's objects.
     pub fn is_placed(&self, i: usize) -> Result<bool> {
         let scene = self.scene()?;
-        let o = scene.objects()[i];
+        let n = scene.objects().len();
+        let Some(&o) = scene.objects().get(i) else {
+            return Err(Error::invalid(
+                "object_index",
+                format!("the scene has {n} objects, got {i}"),
+            ));
+        };
         let shape = &shapes::library()[o.shape];
         Ok(self.bases[i] == 0.0
             && scene.targets().iter().any(|t| {
@@ -471,6 +538,7 @@ pub fn simulate_grasp(
 ) -> Result<super::ClosingResult> {
     ensure_finite("object_pose", &object_pose.to_array())?;
     ensure_finite("pick", &pick.to_array())?;
+    params.validate()?;
     let half = pre_opening(&shape.footprint.transformed(object_pose), pick, gripper);
     close_jaws(shape, pick.relative(object_pose), half, gripper, params)
 }

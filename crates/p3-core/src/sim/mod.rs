@@ -6,5 +6,5 @@ pub mod env;
 pub mod tasks;
 
 pub use closing::{ClosingResult, SimParams, close_jaws};
-pub use env::{Env, Failure, Observation, RenderMode, StepResult, simulate_grasp};
+pub use env::{CameraImages, Env, Failure, Observation, RenderMode, StepResult, simulate_grasp};
 pub use tasks::{Split, Task, task_names};
