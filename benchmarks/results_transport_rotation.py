@@ -50,7 +50,8 @@ def main() -> None:
         test_dir = generate(task, args.test, "test", root / f"{task}-test-{args.test}", progress=False)
         train_dir = generate(task, n, "train", root / f"{task}-train-{n}", progress=False)
         cfg = ModelConfig(attention="ic", **model_over)
-        tc = TrainConfig(**{**dict(method="discrete", steps=args.steps, batch_size=4, lr=args.lr), **train_over})
+        # One-hot position labels, as in the runs before the fix, so that the two compare.
+        tc = TrainConfig(**{**dict(method="discrete", steps=args.steps, batch_size=4, lr=args.lr, position_sigma=0.0), **train_over})
         run_dir = root / f"{name}-{args.precision}"
         start = time.perf_counter()
         ckpt = train(train_dir, run_dir, cfg, tc, precision=args.precision, progress=False)

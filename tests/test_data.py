@@ -101,3 +101,38 @@ def test_cli_demos_and_show(tmp_path):
         assert im.size == (2 * 160 * 3 + 8, 320 * 3)
     r = subprocess.run([sys.executable, "-m", "p3.cli", "demos", "--task", "nope", "--n", "1", "--out", str(tmp_path / "x")], capture_output=True, text=True)
     assert r.returncode == 2 and "known: block-insertion-l" in r.stderr
+
+
+@pytest.mark.parametrize(("split", "start", "seeds"), [("test", 1001, [1001, 1003]), ("test", 1000, [1001, 1003]), ("train", 7, [8, 10]), ("train", 0, [0, 2])])
+def test_seed_start_keeps_the_split_parity(tmp_path, split, start, seeds):
+    d = Demonstrations(generate("block-insertion-cube", 2, split, tmp_path, render="ortho", progress=False, seed_start=start))
+    assert [e.seed for e in d] == seeds
+    # The same episodes as generating from the split's beginning would give at those seeds.
+    env = p3.make_env("block-insertion-cube", render="ortho")
+    env.reset(seeds[0])
+    np.testing.assert_allclose(d[0].scene["objects"][0][1], env.scene.objects[0][1].as_array())
+
+
+def test_episodes_record_the_symmetry_of_each_moved_object(tmp_path):
+    kits = Demonstrations(generate("assembling-kits", 1, "train", tmp_path / "kits", render="ortho", progress=False))
+    ep = kits[0]
+    names = [ep.scene["objects"][i][0] for i in ep.object_index]
+    assert ep.symmetry.tolist() == [p3.shapes.shape_info(n).symmetry_order or 0 for n in names]
+    # Files from before the field existed: it follows from the scene.
+    path = ep.path
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files if k != "symmetry"}
+    np.savez_compressed(path, **arrays)
+    assert Demonstrations(tmp_path / "kits")[0].symmetry.tolist() == ep.symmetry.tolist()
+
+
+def test_cli_demos_seed_start(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "p3.cli", "demos", "--task", "block-insertion-l", "--n", "1", "--split", "test", "--seed-start", "501", "--out", str(tmp_path), "--render", "ortho", "--quiet"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    assert Demonstrations(tmp_path)[0].seed == 501
+    r = subprocess.run([sys.executable, "-m", "p3.cli", "demos", "--task", "block-insertion-l", "--n", "1", "--seed-start", "-3", "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    assert r.returncode == 2 and "invalid seed_start" in r.stderr

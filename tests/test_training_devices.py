@@ -147,3 +147,50 @@ def test_a_training_step_in_bf16_changes_the_weights_and_stays_finite(tmp_path):
     assert math.isfinite(la) and math.isfinite(lt)
     assert all(p.dtype == torch.float32 for p in model.transport.parameters())  # autocast keeps fp32 weights
     assert any(not torch.equal(a, b) for a, b in zip(before, model.transport.parameters()))
+
+
+def test_an_interrupted_run_continues_from_its_resume_state(tmp_path, monkeypatch):
+    demos = p3.data.generate("block-insertion-cube", 2, "train", tmp_path / "d", render="ortho", progress=False)
+    tc = TrainConfig(steps=5, batch_size=2, method="exact", seed=2)
+    straight = train(demos, tmp_path / "straight", CFG, tc, precision="fp32", progress=False, resume_every=2)
+    real_step = p3.training.train_step
+    calls = []
+
+    def interrupted(state, *args):
+        if len(calls) == 4:
+            raise KeyboardInterrupt  # killed during the fifth step
+        calls.append(1)
+        return real_step(state, *args)
+
+    monkeypatch.setattr(p3.training, "train_step", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        train(demos, tmp_path / "killed", CFG, tc, precision="fp32", progress=False, resume_every=2)
+    assert torch.load(tmp_path / "killed" / "resume.pt", weights_only=True)["step"] == 4
+    monkeypatch.setattr(p3.training, "train_step", real_step)
+    resumed = train(demos, tmp_path / "killed", CFG, tc, precision="fp32", progress=False, resume_every=2)
+    assert not (tmp_path / "killed" / "resume.pt").exists()
+    a, b = torch.load(straight, weights_only=True), torch.load(resumed, weights_only=True)
+    for name, value in a["transport"].items():
+        torch.testing.assert_close(value, b["transport"][name], rtol=0, atol=0)
+    (tmp_path / "killed" / "resume.pt").write_bytes(b"garbage")
+    with pytest.raises(p3.model.CheckpointError, match="resume.pt"):
+        train(demos, tmp_path / "killed", CFG, TrainConfig(steps=9, batch_size=2, method="exact", seed=2), progress=False)
+
+
+def test_an_overfitted_demonstration_is_found_between_pixel_centres(tmp_path):
+    """One demonstration whose pick and place lie off the pixel centres (here 0.99/0.90 and 0.46/0.81
+    of a pixel), overfitted with soft position labels: refined positions are within a quarter of a
+    pixel, the plain argmax is not."""
+    demos = p3.data.generate("block-insertion-l", 1, "train", tmp_path / "d", render="ortho", progress=False)
+    cfg = ModelConfig.preset("tiny", transport="qr")
+    tc = TrainConfig(method="exact", steps=250, batch_size=2, lr=1e-3, augment=False, position_sigma=0.5)
+    model, _ = p3.model.load_checkpoint(train(demos, tmp_path / "m", cfg, tc, precision="fp32", progress=False))
+    ep = p3.data.Demonstrations(demos)[0]
+    obs = p3.model.prepare_observations(ep.height[:1], ep.color[:1], cfg.downsample)
+    ps = cfg.pixel_size
+    errors = {}
+    for subpixel in (False, True):
+        pick, place = predict(model.eval(), obs, InferenceConfig.iterative(subpixel=subpixel))
+        errors[subpixel] = (math.hypot(pick.x - ep.pick[0, 0], pick.y - ep.pick[0, 1]) / ps, math.hypot(place.x - ep.place[0, 0], place.y - ep.place[0, 1]) / ps)
+    assert max(errors[True]) < 0.25, errors
+    assert max(errors[False]) > 0.25, errors  # the labels really are off-centre

@@ -120,7 +120,10 @@ class TrainConfig:
     (or 17 negatives) for picking, 36 bins over 2*pi (or 35 negatives) for placing.
     `symmetric_labels`: places equivalent under the object's rotational symmetry (a cube turned by 90
     degrees about its centre) are correct answers of the transport, not negatives. Picks need nothing
-    more than their angles mod pi: a grasp turned about the object's centre moves off the pick pixel."""
+    more than their angles mod pi: a grasp turned about the object's centre moves off the pick pixel.
+    `position_sigma`: position labels are a Gaussian of this many pixels around the label's exact
+    position, so that positions can be read between pixel centres (0: one-hot at the label's pixel, as
+    in Transporter Networks)."""
 
     method: str = "discrete"
     steps: int = 1000
@@ -132,6 +135,7 @@ class TrainConfig:
     place_negatives: int = 35
     augment: bool = True
     symmetric_labels: bool = False
+    position_sigma: float = 0.5
     snapshots: tuple[int, ...] = ()
     seed: int = 0
 
@@ -143,6 +147,8 @@ class TrainConfig:
             _fail("lr", "a positive learning rate", self.lr)
         for name in ("pick_bins", "place_bins", "pick_negatives", "place_negatives"):
             _int_at_least(name, getattr(self, name), 1)
+        if isinstance(self.position_sigma, bool) or not (isinstance(self.position_sigma, (int, float)) and math.isfinite(self.position_sigma) and self.position_sigma >= 0):
+            _fail("position_sigma", "a standard deviation >= 0 pixels", self.position_sigma)
         for flag in ("augment", "symmetric_labels"):
             if not isinstance(getattr(self, flag), bool):
                 _fail(flag, "True or False", getattr(self, flag))

@@ -31,28 +31,61 @@ def _log(msg: str) -> None:
     print(msg, flush=True)
 
 
+def _draw_gripper(ax, pose, ws, colour: str, label: str) -> None:
+    """A 2-jaw gripper at `pose` on an image of the workspace (x along columns, y along rows): the
+    closing axis as a line between two jaw ticks, and its centre."""
+    (x0, _), (y0, _), _ = ws.bounds
+    ps = ws.pixel_size
+    col, row = (pose.x - x0) / ps - 0.5, (pose.y - y0) / ps - 0.5
+    half = 0.035 / ps  # half of a 70 mm opening, in pixels
+    dc, dr = half * np.cos(pose.theta), half * np.sin(pose.theta)
+    ax.plot([col - dc, col + dc], [row - dr, row + dr], color=colour, lw=2, label=label)
+    for sign in (-1, 1):
+        jc, jr = col + sign * dc, row + sign * dr
+        tick = 0.4 * half
+        ax.plot([jc - tick * np.sin(pose.theta), jc + tick * np.sin(pose.theta)], [jr + tick * np.cos(pose.theta), jr - tick * np.cos(pose.theta)], color=colour, lw=2)
+    ax.plot([col], [row], marker="o", color=colour, ms=3)
+
+
 def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceConfig, out: Path) -> Path:
-    """Observation, pick heatmap and place heatmap (best rotation per pixel) of the first test episode."""
-    from PIL import Image
+    """The first test episode's observation with the predicted and the demonstrated pick and place
+    drawn on it, the pick heatmap and the place heatmap (best rotation per pixel), with colour bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    from ._core import SE2, Workspace
 
     ep = demos[0]
     x = prepare_observations(ep.height[:1], ep.color[:1], model.cfg.downsample)
-    pick, pick_logits = predict_pick(model, x, inference.pick)
-    _, place_logits = predict_place(model, x, pick, inference.place)
+    pick, pick_logits = predict_pick(model, x, inference.pick, inference.subpixel)
+    place, place_logits = predict_place(model, x, pick, inference.place, inference.subpixel)
+    full = Workspace()
 
-    def heat(logits: torch.Tensor) -> np.ndarray:
-        p = torch.softmax(logits.reshape(-1), 0).reshape(logits.shape).numpy()
-        t = p / max(float(p.max()), 1e-12)
-        rgb = np.stack([255 * t, 255 * np.sqrt(t) * 0.6, 255 * (1 - t) * 0.5], axis=-1)
-        return rgb.astype(np.uint8)
+    def probability(logits: torch.Tensor) -> np.ndarray:
+        return torch.softmax(logits.reshape(-1).float(), 0).reshape(logits.shape).numpy()
 
-    scale = 4 * model.cfg.downsample
-    color = np.repeat(np.repeat(ep.color[0], 4, 0), 4, 1)
-    pick_img = np.repeat(np.repeat(heat(pick_logits), scale, 0), scale, 1)
-    place_img = np.repeat(np.repeat(heat(place_logits.max(dim=0).values), scale, 0), scale, 1)
-    gap = np.full((color.shape[0], 8, 3), 255, np.uint8)
-    canvas = np.concatenate([color, gap, pick_img, gap, place_img], axis=1)
-    atomic_write(out, lambda tmp: Image.fromarray(canvas).save(tmp, format="PNG"))
+    fig, axes = plt.subplots(1, 3, figsize=(10, 7.5), constrained_layout=True)
+    axes[0].imshow(ep.color[0])
+    _draw_gripper(axes[0], SE2(*ep.pick[0]), full, "white", "demonstrated pick")
+    _draw_gripper(axes[0], SE2(*ep.place[0]), full, "cyan", "demonstrated place")
+    _draw_gripper(axes[0], pick, full, "orange", "predicted pick")
+    _draw_gripper(axes[0], place, full, "magenta", "predicted place")
+    rows, cols = full.shape
+    axes[0].set_xlim(-0.5, cols - 0.5)
+    axes[0].set_ylim(rows - 0.5, -0.5)
+    axes[0].legend(loc="lower left", fontsize=7, framealpha=0.7)
+    axes[0].set_title(f"observation (seed {ep.seed})")
+    for ax, p, title in ((axes[1], probability(pick_logits), "pick probability"), (axes[2], probability(place_logits).max(axis=0), "place probability, best rotation")):
+        im = ax.imshow(p, cmap="magma", extent=(-0.5, cols - 0.5, rows - 0.5, -0.5))  # on the observation's pixels
+        ax.set_title(title)
+        fig.colorbar(im, ax=ax, shrink=0.6)
+    for ax in axes:
+        ax.set_xlabel("column (x), 3.125 mm")
+        ax.set_ylabel("row (y)")
+    atomic_write(out, lambda tmp: fig.savefig(tmp, format="png", dpi=90))
+    plt.close(fig)
     return out
 
 

@@ -50,7 +50,9 @@ PRECISIONS = ("auto", "fp32", "bf16")
 class Batch:
     """Observations (B, 4, H, W) and labels: pick and place pixels (B, 2) (row, col) and angles (B,).
 
-    Optionally the places equivalent to the demonstrated one under the object's rotational symmetry:
+    Optionally `pick_rc` and `place_rc` (B, 2): the labels' continuous pixel coordinates (row, col),
+    pixel (i, j) spanning [i, i + 1) x [j, j + 1), for labels between pixel centres (None: the centres);
+    and the places equivalent to the demonstrated one under the object's rotational symmetry:
     `equivalent_px` (B, J, 2) gripper pixels of the object turned about its centre by
     `equivalent_rotations` (B, J) radians, where `equivalent_valid` (B, J) (objects of lower order, or
     outside the image, have invalid rows)."""
@@ -63,12 +65,31 @@ class Batch:
     equivalent_px: torch.Tensor | None = None
     equivalent_rotations: torch.Tensor | None = None
     equivalent_valid: torch.Tensor | None = None
+    pick_rc: torch.Tensor | None = None
+    place_rc: torch.Tensor | None = None
 
     def to(self, device: torch.device) -> Batch:
         return Batch(*(None if t is None else t.to(device) for t in self.tensors()))
 
     def tensors(self) -> tuple:
-        return (self.obs, self.pick_px, self.place_px, self.pick_theta, self.place_theta, self.equivalent_px, self.equivalent_rotations, self.equivalent_valid)
+        return (
+            self.obs,
+            self.pick_px,
+            self.place_px,
+            self.pick_theta,
+            self.place_theta,
+            self.equivalent_px,
+            self.equivalent_rotations,
+            self.equivalent_valid,
+            self.pick_rc,
+            self.place_rc,
+        )
+
+    def continuous(self, which: str) -> torch.Tensor:
+        """The continuous (row, col) of the "pick" or "place" label (pixel centres where not given)."""
+        rc = self.pick_rc if which == "pick" else self.place_rc
+        px = self.pick_px if which == "pick" else self.place_px
+        return rc if rc is not None else px.to(torch.float32) + 0.5
 
 
 def equivalent_places(objects: np.ndarray, picks: np.ndarray, places: np.ndarray, orders: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -133,6 +154,9 @@ class StepData:
         (x0, x1), (y0, y1), _ = grid.bounds
         inside = (xy[:, 0] >= x0) & (xy[:, 0] < x1) & (xy[:, 1] >= y0) & (xy[:, 1] < y1)
         equivalent_px = pixels_of(torch.cat([xy, torch.zeros(b * j, 1, dtype=xy.dtype)], 1), grid.bounds, grid.pixel_size, shape)
+        def continuous(poses: torch.Tensor) -> torch.Tensor:
+            return torch.stack([(poses[:, 1] - y0) / grid.pixel_size, (poses[:, 0] - x0) / grid.pixel_size], dim=1).float()
+
         return Batch(
             obs=self.obs[index],
             pick_px=pixels_of(self.pick[index], grid.bounds, grid.pixel_size, shape),
@@ -142,6 +166,8 @@ class StepData:
             equivalent_px=equivalent_px.view(b, j, 2),
             equivalent_rotations=self.equivalent_rotations[index],
             equivalent_valid=self.equivalent_valid[index] & inside.view(b, j),
+            pick_rc=continuous(self.pick[index]),
+            place_rc=continuous(self.place[index]),
         )
 
 
@@ -154,23 +180,29 @@ def augment(batch: Batch, generator: torch.Generator, tries: int = 10) -> Batch:
     centre = torch.tensor([w / 2.0, h / 2.0])
     phi = torch.zeros(b)
     shift = torch.zeros(b, 2)
-    pick_px, place_px = batch.pick_px.clone(), batch.place_px.clone()
+    pick_rc, place_rc = batch.continuous("pick").clone(), batch.continuous("place").clone()
     todo = torch.ones(b, dtype=torch.bool)
 
-    def moved(px: torch.Tensor, phi: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
-        p = torch.stack([px[:, 1] + 0.5, px[:, 0] + 0.5], dim=1) - centre  # (x = col, y = row) about the centre
+    def moved_rc(rc: torch.Tensor, phi: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
+        p = torch.stack([rc[:, 1], rc[:, 0]], dim=1) - centre  # (x = col, y = row) about the centre
         c, s = torch.cos(phi), torch.sin(phi)
         q = torch.stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]], dim=1) + centre + shift
-        return torch.stack([torch.floor(q[:, 1]), torch.floor(q[:, 0])], dim=1).long()
+        return torch.stack([q[:, 1], q[:, 0]], dim=1)
+
+    def moved(px: torch.Tensor, phi: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
+        return torch.floor(moved_rc(px.to(torch.float32) + 0.5, phi, shift)).long()
+
+    def within(rc: torch.Tensor) -> torch.Tensor:
+        return (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
 
     for _ in range(tries):
         cand_phi = torch.rand(b, generator=generator) * TAU - math.pi
         cand_shift = torch.randn(b, 2, generator=generator) * (min(h, w) / 6.0)
-        a, p = moved(batch.pick_px, cand_phi, cand_shift), moved(batch.place_px, cand_phi, cand_shift)
-        inside = (a[:, 0] >= 0) & (a[:, 0] < h) & (a[:, 1] >= 0) & (a[:, 1] < w) & (p[:, 0] >= 0) & (p[:, 0] < h) & (p[:, 1] >= 0) & (p[:, 1] < w)
+        a, p = moved_rc(batch.continuous("pick"), cand_phi, cand_shift), moved_rc(batch.continuous("place"), cand_phi, cand_shift)
+        inside = within(a) & within(p)
         take = todo & inside
         phi[take], shift[take] = cand_phi[take], cand_shift[take]
-        pick_px[take], place_px[take] = a[take], p[take]
+        pick_rc[take], place_rc[take] = a[take], p[take]
         todo &= ~inside
         if not todo.any():
             break
@@ -185,7 +217,15 @@ def augment(batch: Batch, generator: torch.Generator, tries: int = 10) -> Batch:
     sy = -s * dx + c * dy + centre[1]
     grid = torch.stack([(sx - 0.5) * 2 / (w - 1) - 1, (sy - 0.5) * 2 / (h - 1) - 1], dim=-1)
     obs = F.grid_sample(batch.obs, grid, mode="nearest", padding_mode="zeros", align_corners=True)
-    moved_batch = Batch(obs, pick_px, place_px, batch.pick_theta + phi, batch.place_theta + phi)
+    moved_batch = Batch(
+        obs,
+        torch.floor(pick_rc).long(),
+        torch.floor(place_rc).long(),
+        batch.pick_theta + phi,
+        batch.place_theta + phi,
+        pick_rc=pick_rc,
+        place_rc=place_rc,
+    )
     if batch.equivalent_px is not None and batch.equivalent_px.shape[1] > 0:
         j = batch.equivalent_px.shape[1]
         eq = moved(batch.equivalent_px.reshape(b * j, 2), phi.repeat_interleave(j), shift.repeat_interleave(j, dim=0)).view(b, j, 2)
@@ -202,6 +242,27 @@ def _pixel_targets(px: torch.Tensor, w: int) -> torch.Tensor:
     return px[:, 0] * w + px[:, 1]
 
 
+def position_targets(rc: torch.Tensor, h: int, w: int, sigma: float) -> torch.Tensor:
+    """Soft position labels (B, H * W): a Gaussian of `sigma` pixels around the continuous label
+    positions `rc` (B, 2), sampled at the pixel centres and normalised. Its logarithm is quadratic, so
+    a network that fits it has logits whose parabola vertex (`p3.inference.refine_peak`) is the label."""
+    rows = torch.arange(h, device=rc.device, dtype=torch.float32) + 0.5
+    cols = torch.arange(w, device=rc.device, dtype=torch.float32) + 0.5
+    d2 = (rows[None, :, None] - rc[:, 0, None, None]) ** 2 + (cols[None, None, :] - rc[:, 1, None, None]) ** 2  # (B, H, W)
+    return torch.softmax(-d2.reshape(len(rc), h * w) / (2 * sigma**2), dim=1)
+
+
+def _position_loss(logits: torch.Tensor, batch: Batch, which: str, sigma: float) -> torch.Tensor:
+    """Cross-entropy of position logits (B, H, W) against the label: one-hot at its pixel (sigma = 0,
+    as in Transporter Networks) or soft around its continuous position."""
+    b, h, w = logits.shape
+    flat = logits.reshape(b, h * w).float()
+    if sigma == 0:
+        px = batch.pick_px if which == "pick" else batch.place_px
+        return F.cross_entropy(flat, _pixel_targets(px, w))
+    return F.cross_entropy(flat, position_targets(batch.continuous(which), h, w, sigma))
+
+
 
 def attention_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
     """Cross-entropy of the pick position over pixels plus that of the pick rotation: over `pick_bins`
@@ -209,7 +270,7 @@ def attention_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator
     logits, maps = model.attention.features(batch.obs)  # (B, H, W)
     b, h, w = logits.shape
     dev = logits.device
-    position = F.cross_entropy(logits.reshape(b, h * w).float(), _pixel_targets(batch.pick_px, w))
+    position = _position_loss(logits, batch, "pick", cfg.position_sigma)
     theta = torch.remainder(batch.pick_theta, math.pi)  # the 2-jaw gripper: angles mod pi
     if cfg.method == "discrete":
         n = cfg.pick_bins
@@ -244,8 +305,14 @@ def transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator
         bins = torch.zeros(b, dtype=torch.long, device=dev)
     logits = model.transport.logits(batch.obs, batch.pick_px, rotations).float()  # (B, R, H, W)
     r = rotations.shape[1]
-    target = bins * h * w + _pixel_targets(batch.place_px, w)
-    return F.cross_entropy(logits.reshape(b, r * h * w), target)
+    if cfg.position_sigma == 0:
+        target = bins * h * w + _pixel_targets(batch.place_px, w)
+        return F.cross_entropy(logits.reshape(b, r * h * w), target)
+    # The label's rotation, softly at the place: -sum q log p over that rotation's pixels.
+    log_p = torch.log_softmax(logits.reshape(b, r * h * w), dim=1).view(b, r, h * w)
+    at_rotation = log_p[torch.arange(b, device=dev), bins]  # (B, H * W)
+    q = position_targets(batch.continuous("place"), h, w, cfg.position_sigma)
+    return -(q * at_rotation).sum(dim=1).mean()
 
 
 def _symmetric_transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
@@ -325,9 +392,23 @@ def _device(name: str | None) -> torch.device:
     return torch.device(name)
 
 
+RESUME_FILE = "resume.pt"
+
+
 def _latest_checkpoint(out: Path) -> Path | None:
+    """The newest state in `out`: the last snapshot `step-NNNNNN.pt`, or the periodic `resume.pt`
+    where that is further along."""
     found = sorted(out.glob("step-*.pt"))
-    return found[-1] if found else None
+    latest = found[-1] if found else None
+    resume = out / RESUME_FILE
+    if resume.is_file():
+        try:
+            step = torch.load(resume, map_location="cpu", weights_only=True)["step"]
+        except Exception as e:  # torch raises many kinds for a bad file
+            raise CheckpointError(f"{resume}: unreadable resume state ({type(e).__name__}: {e}); delete it to resume from the last snapshot") from None
+        if latest is None or step > int(latest.stem.split("-")[1]):
+            return resume
+    return latest
 
 
 def _comparable(train_cfg: dict) -> dict:
@@ -412,12 +493,14 @@ def train(
     device: str | None = None,
     precision: str = "auto",
     progress: bool = True,
+    resume_every: int | None = 250,
 ) -> Path:
     """Trains attention and transport on `data` for `train_cfg.steps` steps, writing `step-NNNNNN.pt`
-    checkpoints at the snapshot steps and the last step into `out`. Resumes from the newest checkpoint in
-    `out` (whose settings must match): resumed and uninterrupted runs give the same weights. `precision`
-    is "auto" (bf16 autocast where the device supports it natively), "fp32" or "bf16". Returns the last
-    checkpoint's path."""
+    checkpoints at the snapshot steps and the last step into `out`, and every `resume_every` steps the
+    state to continue from (`resume.pt`, replaced each time; None: only the snapshots). Resumes from the
+    newest state in `out` (whose settings must match): resumed and uninterrupted runs give the same
+    weights. `precision` is "auto" (bf16 autocast where the device supports it natively), "fp32" or
+    "bf16". Returns the last checkpoint's path."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -448,6 +531,9 @@ def train(
             _progress(state.step, train_cfg.steps, la, lt, t0, start)
         if state.step in snapshots:
             latest = state.save(out / f"step-{state.step:06d}.pt", model_cfg, train_cfg)
+        elif resume_every and state.step % resume_every == 0:
+            state.save(out / RESUME_FILE, model_cfg, train_cfg)
+    (out / RESUME_FILE).unlink(missing_ok=True)  # the last snapshot holds the final state
     return latest
 
 

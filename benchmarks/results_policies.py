@@ -1,0 +1,135 @@
+"""The result of the issue "Policies that succeed": cube and L insertion from 10 demonstrations at the
+`cpu` preset, the baseline (ic-cr, discrete training and inference, plain argmax) against ic-qr and fc-qr
+(exact training, iterative inference with step scaling 4, sub-pixel refinement), snapshots at 1000,
+2000 and 5000 steps, 20 camera-rendered test episodes, several training seeds; a table (mean and spread
+over seeds) and learning curves (execution error and success against steps).
+
+Resumable at every level: training continues from its last state (`resume.pt` every 250 steps), and a
+snapshot's evaluation is not redone. Run it again with the same arguments to continue.
+
+    python benchmarks/results_policies.py --out runs/policies                      # everything
+    python benchmarks/results_policies.py --tasks block-insertion-cube --models baseline,ic-qr --seeds 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from p3.config import InferenceConfig, ModelConfig, TrainConfig
+from p3.data import generate
+from p3.evaluation import evaluate, write_results
+from p3.files import atomic_write
+from p3.model import load_checkpoint
+from p3.training import train
+
+# name -> (attention, transport, training method, soft position labels (pixels), inference)
+MODELS = {
+    "baseline": ("ic", "cr", "discrete", 0.0, InferenceConfig.discrete(subpixel=False)),
+    "ic-qr": ("ic", "qr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
+    "fc-qr": ("fc", "qr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
+}
+KEYS = ("attention_mm", "attention_deg", "transport_mm", "transport_deg", "execution_mm", "execution_deg", "success_rate")
+
+
+def curves_png(rows: list[dict], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    tasks = sorted({r["task"] for r in rows})
+    fig, axes = plt.subplots(len(tasks), 3, figsize=(12, 3.2 * len(tasks)), squeeze=False, constrained_layout=True)
+    for t, task in enumerate(tasks):
+        for name in MODELS:
+            mine = [r for r in rows if r["task"] == task and r["model"] == name]
+            steps = sorted({r["step"] for r in mine})
+            if not steps:
+                continue
+            for ax, key, label in zip(axes[t], ("execution_mm", "execution_deg", "success_rate"), ("execution error (mm)", "execution error (deg)", "success")):
+                values = [[r[key] for r in mine if r["step"] == s] for s in steps]
+                mean = np.array([np.mean(v) for v in values])
+                lo, hi = np.array([np.min(v) for v in values]), np.array([np.max(v) for v in values])
+                ax.plot(steps, mean, marker="o", label=name)
+                ax.fill_between(steps, lo, hi, alpha=0.2)
+                ax.set_title(f"{task}: {label}")
+                ax.set_xlabel("training steps")
+        axes[t][0].legend()
+    atomic_write(out, lambda tmp: fig.savefig(tmp, format="png", dpi=90))
+    plt.close(fig)
+
+
+def table(rows: list[dict]) -> str:
+    lines = [
+        "| task | model | step | seeds | attention mm | attention deg | transport mm | transport deg | execution mm | execution deg | success |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    groups = sorted({(r["task"], r["model"], r["step"]) for r in rows}, key=lambda g: (g[0], list(MODELS).index(g[1]), g[2]))
+    for task, name, step in groups:
+        mine = [r for r in rows if (r["task"], r["model"], r["step"]) == (task, name, step)]
+
+        def cell(key: str, scale: float = 1.0, fmt: str = ".2f") -> str:
+            v = np.array([r[key] for r in mine]) * scale
+            return f"{v.mean():{fmt}}" + (f" ± {v.std():{fmt}}" if len(v) > 1 else "")
+
+        lines.append(
+            f"| {task} | {name} | {step} | {len(mine)} | {cell('attention_mm')} | {cell('attention_deg')} | {cell('transport_mm')} | "
+            f"{cell('transport_deg')} | {cell('execution_mm')} | {cell('execution_deg')} | {cell('success_rate', 100, '.0f')}% |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--tasks", default="block-insertion-cube,block-insertion-l")
+    parser.add_argument("--models", default="baseline,ic-qr,fc-qr")
+    parser.add_argument("--seeds", default="0")
+    parser.add_argument("--snapshots", default="1000,2000,5000")
+    parser.add_argument("--demos", type=int, default=10)
+    parser.add_argument("--test", type=int, default=20)
+    parser.add_argument("--lr", type=float, default=1e-4)
+    parser.add_argument("--batch-size", type=int, default=1)
+    parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--out", default="runs/policies")
+    args = parser.parse_args()
+    root = Path(args.out)
+    root.mkdir(parents=True, exist_ok=True)
+    snapshots = [int(s) for s in args.snapshots.split(",")]
+    rows_path = root / "rows.json"
+    rows: list[dict] = json.loads(rows_path.read_text()) if rows_path.exists() else []
+    done = {(r["task"], r["model"], r["seed"], r["step"]) for r in rows}
+    t0 = time.perf_counter()
+    for task in args.tasks.split(","):
+        train_dir = generate(task, args.demos, "train", root / f"{task}-train-{args.demos}", progress=False)
+        test_dir = generate(task, args.test, "test", root / f"{task}-test-{args.test}", progress=False)
+        for name in args.models.split(","):
+            attention, transport, method, sigma, inference = MODELS[name]
+            cfg = ModelConfig.preset(args.preset, attention=attention, transport=transport)
+            for seed in (int(s) for s in args.seeds.split(",")):
+                run_dir = root / f"{task}-{name}-seed{seed}"
+                for step in snapshots:
+                    if (task, name, seed, step) in done:
+                        continue
+                    tc = TrainConfig(
+                        method=method, steps=step, batch_size=args.batch_size, lr=args.lr, seed=seed, snapshots=tuple(snapshots), position_sigma=sigma
+                    )
+                    ckpt = train(train_dir, run_dir, cfg, tc, progress=False)
+                    model, _ = load_checkpoint(ckpt)
+                    result = evaluate(model, test_dir, inference, progress=False)
+                    write_results(result, run_dir / f"eval-{step:06d}")
+                    rows.append({"task": task, "model": name, "seed": seed, "step": step, **{k: result["summary"][k] for k in KEYS}})
+                    atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
+                    atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
+                    curves_png(rows, root / "curves.png")
+                    s = result["summary"]
+                    print(f"{task} {name} seed {seed} step {step}: execution {s['execution_mm']:.2f} mm / {s['execution_deg']:.2f} deg, "
+                          f"success {100 * s['success_rate']:.0f}% ({time.perf_counter() - t0:.0f} s)", flush=True)
+    print(table(rows))
+
+
+if __name__ == "__main__":
+    main()
