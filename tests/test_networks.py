@@ -173,11 +173,11 @@ def test_each_variant_overfits_one_demonstration(one_demo, tmp_path, attention, 
     assert math.hypot(pick.x - ep.pick[0, 0], pick.y - ep.pick[0, 1]) <= ps
     assert math.hypot(place.x - ep.place[0, 0], place.y - ep.place[0, 1]) <= ps
     # A 2-jaw grasp at theta and theta + pi is the same grasp: predict_pick reports it in [-pi/2, pi/2],
-    # and the place then comes out turned by pi too. Compare the physical grasps, mod pi.
+    # and the place then comes out turned by pi too, so yaws are compared mod pi (the physical grasp).
+    # Each module fits its label within half a rotation bin (bins are 10 degrees wide for both); the
+    # place's yaw is the predicted pick's plus the transport's rotation, which is checked on its own.
     assert abs(math.remainder(pick.theta - ep.pick[0, 2], math.pi)) < math.radians(5)
-    assert abs(math.remainder(place.theta - ep.place[0, 2], math.pi)) < math.radians(5)
-    # And the place follows the predicted pick: its yaw minus the pick's is the demonstrated rotation.
-    assert abs(math.remainder((place.theta - pick.theta) - (ep.place[0, 2] - ep.pick[0, 2]), math.pi)) < math.radians(8)
+    assert abs(math.remainder((place.theta - pick.theta) - (ep.place[0, 2] - ep.pick[0, 2]), math.pi)) < math.radians(5)
 
 
 @pytest.mark.parametrize(

@@ -145,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--episodes", type=int, default=None, help="use only the first N demonstrations")
     tr.add_argument("--no-augment", action="store_true", help="no SE(2) data augmentation")
     tr.add_argument("--symmetric-labels", action="store_true", help="places equivalent under the object's symmetry are correct, not negatives")
-    tr.add_argument("--position-sigma", type=float, default=0.5, help="soft position labels, in pixels (0: one-hot, as in the paper)")
+    tr.add_argument("--position-sigma", type=float, default=0.0, help="soft position labels of this many pixels, for positions between pixel centres (0: one-hot, as in the paper)")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     tr.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto", help="bf16 autocast where supported natively (auto), or force one")

@@ -135,7 +135,7 @@ class TrainConfig:
     place_negatives: int = 35
     augment: bool = True
     symmetric_labels: bool = False
-    position_sigma: float = 0.5
+    position_sigma: float = 0.0
     snapshots: tuple[int, ...] = ()
     seed: int = 0
 

@@ -14,9 +14,23 @@ import torch
 
 from .config import ModelConfig, TrainConfig
 from .model import Transporter
-from .training import Batch, augment, transport_loss
+from .training import Batch, attention_loss, augment, transport_loss
 
-__all__ = ["CROP", "H", "PICK", "PLACE", "W", "batch", "l_mask", "place_rotation_error_deg", "scene", "train_transport"]
+__all__ = [
+    "CROP",
+    "H",
+    "PICK",
+    "PLACE",
+    "W",
+    "batch",
+    "l_mask",
+    "pick_batch",
+    "pick_rotation_error_deg",
+    "place_rotation_error_deg",
+    "scene",
+    "train_attention",
+    "train_transport",
+]
 
 H, W, CROP = 80, 40, 17
 PICK, PLACE = (20, 20), (58, 20)
@@ -106,3 +120,42 @@ def train_transport(
         transport_loss(model, b, tc, g).backward()
         opt.step()
     return model, place_rotation_error_deg(model, train_set), place_rotation_error_deg(model, test)
+
+
+def pick_batch(yaws: np.ndarray) -> Batch:
+    """Scenes for rows of (block yaw, slot yaw) labelled for picking: the gripper at the block's corner
+    pixel with the block's yaw (a grasp is the same turned by pi)."""
+    b = batch(yaws)
+    b.pick_theta = torch.tensor(yaws[:, 0], dtype=torch.float32)
+    return b
+
+
+def pick_rotation_error_deg(model: Transporter, data: Batch, n: int = 36) -> float:
+    """Mean error (mod pi) of the best of `n` pick rotations at the labelled pixel, in degrees."""
+    angles = (torch.arange(n) * math.pi / n).expand(len(data.obs), n)
+    with torch.no_grad():
+        _, maps = model.attention.features(data.obs)
+        scores = model.attention.rotation_logits(maps, data.pick_px, angles)
+    best = angles[0, scores.argmax(dim=1)]
+    error = torch.remainder(best - data.pick_theta + math.pi / 2, math.pi) - math.pi / 2
+    return math.degrees(float(error.abs().mean()))
+
+
+def train_attention(cfg: ModelConfig, steps: int = 200, scenes: int = 50, seed: int = 0, lr: float = 1e-3) -> tuple[Transporter, float, float]:
+    """Trains the attention alone (exact, batch 4) on `scenes` random scenes; returns the model and its
+    mean pick rotation error in degrees on them and on 50 held-out ones (chance: 45)."""
+    rng = np.random.default_rng(seed)
+    train_set = pick_batch(rng.uniform(-math.pi, math.pi, (scenes, 2)))
+    test = pick_batch(rng.uniform(-math.pi, math.pi, (50, 2)))
+    torch.manual_seed(seed)
+    model = Transporter.new(cfg)
+    opt = torch.optim.Adam(model.attention.parameters(), lr=lr)
+    g = torch.Generator().manual_seed(seed)
+    tc = TrainConfig(method="exact")
+    for _ in range(steps):
+        i = torch.randint(scenes, (4,), generator=g)
+        b = Batch(train_set.obs[i], train_set.pick_px[i], train_set.place_px[i], train_set.pick_theta[i], train_set.place_theta[i])
+        opt.zero_grad()
+        attention_loss(model, b, tc, g).backward()
+        opt.step()
+    return model, pick_rotation_error_deg(model, train_set), pick_rotation_error_deg(model, test)
