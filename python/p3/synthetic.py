@@ -112,8 +112,7 @@ def train_transport(
     g = torch.Generator().manual_seed(seed)
     tc = TrainConfig(method="discrete")
     for _ in range(steps):
-        i = torch.randint(scenes, (4,), generator=g)
-        b = Batch(train_set.obs[i], train_set.pick_px[i], train_set.place_px[i], train_set.pick_theta[i], train_set.place_theta[i])
+        b = train_set.select(torch.randint(scenes, (4,), generator=g))
         if augmented:
             b = augment(b, g)
         opt.zero_grad()
@@ -153,8 +152,7 @@ def train_attention(cfg: ModelConfig, steps: int = 200, scenes: int = 50, seed: 
     g = torch.Generator().manual_seed(seed)
     tc = TrainConfig(method="exact")
     for _ in range(steps):
-        i = torch.randint(scenes, (4,), generator=g)
-        b = Batch(train_set.obs[i], train_set.pick_px[i], train_set.place_px[i], train_set.pick_theta[i], train_set.place_theta[i])
+        b = train_set.select(torch.randint(scenes, (4,), generator=g))
         opt.zero_grad()
         attention_loss(model, b, tc, g).backward()
         opt.step()

@@ -85,6 +85,10 @@ class Batch:
             self.place_rc,
         )
 
+    def select(self, index: torch.Tensor) -> Batch:
+        """The samples at `index` (B',)."""
+        return Batch(*(None if t is None else t[index] for t in self.tensors()))
+
     def continuous(self, which: str) -> torch.Tensor:
         """The continuous (row, col) of the "pick" or "place" label (pixel centres where not given)."""
         rc = self.pick_rc if which == "pick" else self.place_rc

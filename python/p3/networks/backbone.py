@@ -57,7 +57,7 @@ class ResNet43(nn.Module):
 
         self.conv1 = nn.Conv2d(cin, c(64), 3, padding=1)
         ch = c(64)
-        down, self.up = [], []
+        down = []
         for f, stride in ((64, 1), (128, 2), (256, 2), (512, 2), (256, 1)):
             stage, ch = _stage(ch, c(f), stride)
             down.append(stage)
