@@ -257,14 +257,5 @@ pub fn friction_radius(shape: &str) -> PyResult<f64> {
 /// The simulator's physical parameters as a dict (SI units), for cross-checks.
 #[pyfunction]
 pub fn sim_params() -> Vec<(&'static str, f64)> {
-    let p = SimParams::default();
-    vec![
-        ("dt", p.dt),
-        ("table_friction", p.table_friction),
-        ("pad_friction", p.pad_friction),
-        ("object_mass", p.object_mass),
-        ("grip_force", p.grip_force),
-        ("closing_speed", p.closing_speed),
-        ("gravity", p.gravity),
-    ]
+    SimParams::default().named().to_vec()
 }

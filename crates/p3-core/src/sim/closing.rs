@@ -34,12 +34,9 @@ pub struct SimParams {
 }
 
 impl SimParams {
-    /// Checks that every parameter is finite and positive.
-    ///
-    /// # Errors
-    /// [`Error::InvalidParameter`] naming the first parameter that is not.
-    pub fn validate(&self) -> Result<()> {
-        for (name, v) in [
+    /// Every parameter with its name.
+    pub fn named(&self) -> [(&'static str, f64); 7] {
+        [
             ("dt", self.dt),
             ("table_friction", self.table_friction),
             ("pad_friction", self.pad_friction),
@@ -47,7 +44,15 @@ impl SimParams {
             ("grip_force", self.grip_force),
             ("closing_speed", self.closing_speed),
             ("gravity", self.gravity),
-        ] {
+        ]
+    }
+
+    /// Checks that every parameter is finite and positive.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the first parameter that is not.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in self.named() {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::invalid(name, format!("must be > 0, got {v}")));
             }
