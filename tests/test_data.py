@@ -2,6 +2,7 @@ import json
 import os
 import subprocess
 import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -136,3 +137,34 @@ def test_cli_demos_seed_start(tmp_path):
     assert Demonstrations(tmp_path)[0].seed == 501
     r = subprocess.run([sys.executable, "-m", "p3.cli", "demos", "--task", "block-insertion-l", "--n", "1", "--seed-start", "-3", "--out", str(tmp_path / "x")], capture_output=True, text=True)
     assert r.returncode == 2 and "invalid seed_start" in r.stderr
+
+
+def test_parallel_generation_writes_the_same_files_as_serial(tmp_path):
+    # 64 episodes: enough for the pool to start two workers (smaller jobs stay in one process).
+    serial = generate("block-insertion-cube", 64, "train", tmp_path / "serial", render="ortho", progress=False, workers=1)
+    parallel = generate("block-insertion-cube", 64, "train", tmp_path / "parallel", render="ortho", progress=False, workers=2)
+    names = sorted(p.name for p in serial.glob("episode_*.npz"))
+    assert len(names) == 64 and names == sorted(p.name for p in parallel.glob("episode_*.npz"))
+    for name in names:
+        assert (serial / name).read_bytes() == (parallel / name).read_bytes(), name
+    # No temporary file is left behind by the workers.
+    assert not list(parallel.glob(".*.tmp"))
+
+
+def test_episode_files_do_not_depend_on_when_they_were_written(tmp_path):
+    arrays = {"a": np.arange(5), "b": np.zeros((2, 3), np.float32)}
+    first = p3.data.write_episode(tmp_path / "one.npz", arrays).read_bytes()
+    second = p3.data.write_episode(tmp_path / "two.npz", arrays).read_bytes()
+    assert first == second
+    # The entries carry a fixed timestamp, not the time of writing (np.savez_compressed's).
+    with zipfile.ZipFile(tmp_path / "two.npz") as z:
+        assert {i.date_time for i in z.infolist()} == {(1980, 1, 1, 0, 0, 0)}
+    with np.load(tmp_path / "two.npz") as z:
+        np.testing.assert_array_equal(z["a"], arrays["a"])
+        assert z["b"].dtype == np.float32 and z["b"].shape == (2, 3)
+
+
+@pytest.mark.parametrize("workers", [0, -1, 1.5, True])
+def test_bad_worker_counts_are_named(tmp_path, workers):
+    with pytest.raises(p3.P3Error, match="workers"):
+        generate("block-insertion-cube", 1, "train", tmp_path, render="ortho", progress=False, workers=workers)

@@ -33,7 +33,7 @@ def _shapes(args: argparse.Namespace) -> int:
 def _demos(args: argparse.Namespace) -> int:
     from p3.data import generate
 
-    root = generate(args.task, args.n, args.split, args.out, render=args.render, progress=not args.quiet, seed_start=args.seed_start)
+    root = generate(args.task, args.n, args.split, args.out, render=args.render, progress=not args.quiet, seed_start=args.seed_start, workers=args.workers)
     print(f"{args.n} {args.split} demonstrations of {args.task} in {root}")
     return 0
 
@@ -121,6 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     demos.add_argument("--out", required=True, help="output directory (resumes if it holds some episodes)")
     demos.add_argument("--render", choices=("cameras", "ortho"), default="cameras", help="observation rendering")
     demos.add_argument("--seed-start", type=int, default=0, help="first seed (the split's parity is kept: train even, test odd)")
+    demos.add_argument("--workers", type=int, default=None, help="processes recording episodes in parallel (default: one per core)")
     demos.add_argument("--quiet", action="store_true", help="no progress bar")
     demos.set_defaults(func=_demos)
 

@@ -10,12 +10,14 @@ read; generation resumes where it stopped.
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import re
 import sys
 import time
 import zipfile
 from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +28,7 @@ from ._core import Gripper, Oracle, P3Error, shape_info
 from .files import atomic_write
 from .sim import make_env, split_seed
 
-__all__ = ["DataError", "Demonstrations", "Episode", "StepDataset", "generate", "observation_tensor"]
+__all__ = ["DataError", "Demonstrations", "Episode", "StepDataset", "generate", "observation_tensor", "write_episode"]
 
 FORMAT = "p3-demonstrations"
 FORMAT_VERSION = 1
@@ -123,6 +125,46 @@ def record_episode(env, seed: int) -> dict:
     }
 
 
+# Every entry of an episode file gets this timestamp, so that a file depends on its seed only (the same
+# bytes from a serial and a parallel run, today or next year).
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+def write_episode(path: str | os.PathLike, arrays: dict) -> Path:
+    """Writes an episode's arrays atomically as a compressed `.npz` that `np.load` reads; the bytes
+    depend only on the arrays (no timestamps), unlike `np.savez_compressed`."""
+
+    def write(tmp: Path) -> None:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as z:
+            for key, value in arrays.items():
+                info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_TIME)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                with z.open(info, "w", force_zip64=True) as f:
+                    np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+
+    return atomic_write(path, write)
+
+
+def _check_count(name: str, value, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise P3Error(f"invalid {name}: expected an integer >= {minimum}, got {value!r}")
+
+
+# One environment per worker process, made by the pool's initializer.
+_worker_env = None
+
+
+def _init_worker(task: str, render: str) -> None:
+    global _worker_env
+    _worker_env = make_env(task, render=render)
+
+
+def _record_and_write(job: tuple[int, str]) -> int:
+    seed, path = job
+    write_episode(path, record_episode(_worker_env, seed))
+    return seed
+
+
 def generate(
     task: str,
     n: int,
@@ -131,14 +173,17 @@ def generate(
     render: str = "cameras",
     progress: bool = True,
     seed_start: int = 0,
+    workers: int | None = None,
 ) -> Path:
     """Writes `n` oracle demonstrations of `task` into `out`, skipping episodes that are already there:
     the first `n` seeds of `split` (even seeds for "train", odd ones for "test") from `seed_start` on.
-    Returns the directory."""
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise P3Error(f"invalid n: expected an integer >= 1, got {n!r}")
-    if isinstance(seed_start, bool) or not isinstance(seed_start, int) or seed_start < 0:
-        raise P3Error(f"invalid seed_start: expected an integer >= 0, got {seed_start!r}")
+    `workers` processes record and write them in parallel (default: one per core; 1: in this process);
+    the files are the same either way. Returns the directory."""
+    _check_count("n", n, 1)
+    _check_count("seed_start", seed_start, 0)
+    if workers is None:
+        workers = os.cpu_count() or 1
+    _check_count("workers", workers, 1)
     first = (seed_start + (split == "train")) // 2  # index of the split's first seed >= seed_start
     env = make_env(task, render=render)
     root = Path(out)
@@ -153,20 +198,29 @@ def generate(
                 raise DataError(f"{meta_path}: holds {key} {old.get(key)!r}, not {meta[key]!r}: use another directory")
     else:
         atomic_write(meta_path, lambda p: p.write_text(json.dumps(meta, indent=2)))
+    seeds = [split_seed(split, first + i) for i in range(n)]
+    todo = [(seed, str(root / f"episode_{seed:06d}.npz")) for seed in seeds]
+    todo = [job for job in todo if not os.path.exists(job[1])]
     start = time.perf_counter()
-    for i in range(n):
-        seed = split_seed(split, first + i)
-        path = root / f"episode_{seed:06d}.npz"
-        if not path.exists():
-            arrays = record_episode(env, seed)
-
-            def write(tmp: Path, arrays=arrays) -> None:
-                with open(tmp, "wb") as f:
-                    np.savez_compressed(f, **arrays)
-
-            atomic_write(path, write)
-        if progress:
-            _progress(i + 1, n, start)
+    done = n - len(todo)
+    # Starting a process costs about as much as a few dozen episodes: small jobs stay in this process.
+    workers = min(workers, max(1, len(todo) // 32))
+    if workers == 1:
+        for seed, path in todo:
+            write_episode(path, record_episode(env, seed))
+            done += 1
+            if progress:
+                _progress(done, n, start)
+    else:
+        # Fresh interpreters ("spawn"), not forks: the parent may hold threads (rayon's, torch's).
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(task, render)) as pool:
+            for _ in pool.map(_record_and_write, todo, chunksize=max(1, min(16, len(todo) // (4 * workers)))):
+                done += 1
+                if progress:
+                    _progress(done, n, start)
+    if progress and not todo:
+        _progress(n, n, start)
     return root
 
 

@@ -15,9 +15,9 @@
 use rayon::prelude::*;
 
 use crate::error::{Error, Result, ensure_finite, ensure_rows};
-use crate::oracle::{Scene, inside_slot};
+use crate::oracle::{Scene, Target, inside_slot};
 use crate::poseset::PoseSet;
-use crate::se2::{Pose2, angle_distance};
+use crate::se2::{Pose2, SymmetricAngle};
 use crate::shapes;
 
 /// Predictions closer than this (metres) to a valid pose count as hits.
@@ -134,27 +134,44 @@ impl Segment {
     }
 }
 
-/// The metric rule for one predicted pose against the candidates, rotation compared with symmetry
-/// `order` (`None`: every orientation is equivalent, the rotation error is 0).
-///
-/// A first pass finds the hits (rotation computed only for them) and the smallest distance; only a
-/// miss needs the second pass, for the rotation at the nearest candidate (ties to the smaller rotation).
-#[inline]
-pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, order: Option<u32>) -> PoseError {
-    let rotation = |t: f64| order.map_or(0.0, |k| angle_distance(theta, t, k));
-    let other = |s: &PoseSet| {
-        let (t, r) = s.error([x, y], theta, order.unwrap_or(1));
-        (t, if order.is_some() { r } else { 0.0 })
-    };
-    let hit_d2 = HIT_RADIUS * HIT_RADIUS;
-    let mut hit: Option<(f64, f64)> = None;
-    // Rotation ties (within rounding) go to the nearer pose: the symmetric turns of one target all have
-    // the same rotation error modulo the symmetry.
-    let mut offer_hit = |t: f64, r: f64| {
-        if hit.is_none_or(|(bt, br)| r < br - TIE || (r <= br + TIE && t < bt)) {
-            hit = Some((t, r));
+/// How a metric compares rotations: modulo a symmetry, or not at all (every orientation equivalent).
+#[derive(Clone, Copy, Debug)]
+pub struct RotationRule {
+    symmetry: Option<SymmetricAngle>,
+    order: u32,
+}
+
+impl RotationRule {
+    /// Symmetry `order` (`None`: continuous symmetry, the rotation error is always 0).
+    pub fn new(order: Option<u32>) -> Self {
+        RotationRule {
+            symmetry: order.map(SymmetricAngle::new),
+            order: order.unwrap_or(1),
         }
-    };
+    }
+
+    #[inline(always)]
+    fn error(self, theta: f64, t: f64) -> f64 {
+        self.symmetry.map_or(0.0, |s| s.distance(theta, t))
+    }
+
+    fn set_error(self, s: &PoseSet, x: f64, y: f64, theta: f64) -> (f64, f64) {
+        let (t, r) = s.error([x, y], theta, self.order);
+        (t, if self.symmetry.is_some() { r } else { 0.0 })
+    }
+}
+
+/// The metric rule for one predicted pose against the candidates, rotation compared by `rule`.
+///
+/// A first pass finds the smallest distance; a second one, over the nearby candidates only, either
+/// chooses among the hits or, for a miss, takes the rotation at the nearest candidate (ties to the
+/// smaller rotation). Inside a group both passes run without branches: predictions fall anywhere, so
+/// "is this segment nearer, is it a hit?" is a coin flip the processor would mispredict, and computing
+/// every segment's rotation costs less than one misprediction.
+#[inline]
+pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, rule: RotationRule) -> PoseError {
+    let rotation = |t: f64| rule.error(theta, t);
+    let hit_d2 = HIT_RADIUS * HIT_RADIUS;
     // A group whose circle lies farther than both the hit radius and some group's farthest point
     // holds neither a hit nor the nearest candidate. Scenes have a handful of groups: their centre
     // distances stay in a small array (recomputed past it).
@@ -179,68 +196,71 @@ pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, order: Option<u32>
         }) - g.radius
     };
     let skip = min_far.max(HIT_RADIUS) + TIE;
-    // The nearest segment so far, its distance and angle, and whether another one ties with it (then a
-    // second pass picks the smallest rotation among the tied ones).
-    let (mut min_d2, mut min_t, mut min_theta, mut tied) =
-        (f64::INFINITY, f64::INFINITY, 0.0, false);
+    let mut min_d2 = f64::INFINITY;
     for (i, g) in c.groups.iter().enumerate() {
         if near(i, g) > skip {
             continue;
         }
         for s in &g.segments {
             let d2 = s.distance2(x, y);
-            if d2 < hit_d2 {
-                offer_hit(d2.sqrt(), rotation(s.theta));
-            }
-            // |d - min_t| <= TIE in squared terms: |d2 - min_d2| <= 2 * TIE * min_t (+ TIE^2).
-            let band = 2.0 * TIE * min_t.min(1e3) + TIE * TIE;
-            if d2 < min_d2 {
-                tied = min_d2 - d2 <= band;
-                min_d2 = d2;
-                min_t = d2.sqrt();
-                min_theta = s.theta;
-            } else if d2 - min_d2 <= band {
-                tied = true;
-            }
+            min_d2 = if d2 < min_d2 { d2 } else { min_d2 };
         }
     }
-    let min_d2 = min_d2;
+    // Other sets (arcs: round objects) are rare and dearer; their errors are computed where needed.
+    let others = || c.others.iter().map(|s| rule.set_error(s, x, y, theta));
     let mut nearest = min_d2.sqrt();
-    for s in &c.others {
-        let (t, r) = other(s);
+    let mut other_hit = false;
+    for (t, _) in others() {
         nearest = nearest.min(t);
-        if t < HIT_RADIUS {
-            offer_hit(t, r);
-        }
+        other_hit |= t < HIT_RADIUS;
     }
-    if let Some((translation, rotation)) = hit {
+    // Hits: the smallest rotation; rotation ties (within rounding) go to the nearer pose, as the
+    // symmetric turns of one target all have the same rotation error modulo the symmetry.
+    // (squared distance, rotation) of the best hit so far; the root is taken once, for the winner.
+    let (mut hit_d, mut hit_r) = (f64::INFINITY, f64::INFINITY);
+    let mut offer = |d2: f64, r: f64, is_hit: bool| {
+        let better = is_hit & ((r < hit_r - TIE) | ((r <= hit_r + TIE) & (d2 < hit_d)));
+        hit_d = if better { d2 } else { hit_d };
+        hit_r = if better { r } else { hit_r };
+    };
+    if min_d2 < hit_d2 || other_hit {
+        for (i, g) in c.groups.iter().enumerate() {
+            if near(i, g) > HIT_RADIUS + TIE {
+                continue;
+            }
+            for s in &g.segments {
+                let d2 = s.distance2(x, y);
+                offer(d2, rotation(s.theta), d2 < hit_d2);
+            }
+        }
+        for (t, r) in others() {
+            offer(t * t, r, t < HIT_RADIUS);
+        }
         return PoseError {
-            translation,
-            rotation,
+            translation: hit_d.sqrt(),
+            rotation: hit_r,
             hit: true,
         };
     }
-    if !tied && c.others.is_empty() {
-        return PoseError {
-            translation: nearest,
-            rotation: rotation(min_theta),
-            hit: false,
-        };
-    }
+    // A miss: the smallest rotation among the candidates as near as the nearest (within rounding).
+    let reach = nearest + TIE;
+    let reach2 = reach * reach;
     let mut rot = f64::INFINITY;
     for (i, g) in c.groups.iter().enumerate() {
-        if near(i, g) > nearest + TIE {
+        if near(i, g) > reach {
             continue;
         }
         for s in &g.segments {
-            if s.distance2(x, y).sqrt() <= nearest + TIE {
-                rot = rot.min(rotation(s.theta));
-            }
+            let r = rotation(s.theta);
+            rot = if (s.distance2(x, y) <= reach2) & (r < rot) {
+                r
+            } else {
+                rot
+            };
         }
     }
-    for s in &c.others {
-        let (t, r) = other(s);
-        if t <= nearest + TIE {
+    for (t, r) in others() {
+        if t <= reach {
             rot = rot.min(r);
         }
     }
@@ -251,25 +271,182 @@ pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, order: Option<u32>
     }
 }
 
-fn map_poses<T: Send, F>(poses: &[f64], f: F) -> Result<Vec<T>>
-where
-    F: Fn(f64, f64, f64) -> T + Sync,
-{
-    let n = ensure_rows("poses", poses.len(), 3)?;
-    ensure_finite("poses", poses)?;
-    let g = |p: &[f64]| f(p[0], p[1], p[2]);
-    Ok(if n >= PARALLEL_MIN_LEN {
-        poses.par_chunks_exact(3).map(g).collect()
-    } else {
-        poses.chunks_exact(3).map(g).collect()
-    })
+/// Units the batched metrics write in: metres and radians times these factors.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Units {
+    pub length: f64,
+    pub angle: f64,
 }
 
-/// Attention errors of predicted picks, a flat `(N, 3)` buffer of `(x, y, theta)`.
+impl Units {
+    /// Metres and radians, the core's units.
+    pub const SI: Units = Units {
+        length: 1.0,
+        angle: 1.0,
+    };
+    /// Millimetres and degrees, the units of p3's results.
+    pub const MM_DEG: Units = Units {
+        length: 1e3,
+        angle: 180.0 / std::f64::consts::PI,
+    };
+}
+
+/// Where a batched metric writes its results: one entry per prediction in each column (translation,
+/// rotation, and the hit or inside flag), so that callers (the Python binding) hand over their output
+/// arrays and nothing is copied.
+pub struct Columns<'a> {
+    pub translation: &'a mut [f64],
+    pub rotation: &'a mut [f64],
+    pub flag: &'a mut [bool],
+}
+
+/// One metric's rule for one pose: `(translation, rotation, flag)` in metres and radians.
+trait Metric {
+    fn error(&self, x: f64, y: f64, theta: f64) -> (f64, f64, bool);
+}
+
+/// Attention and transport errors: the best pose among candidates.
+struct Nearest<'a> {
+    sets: &'a Candidates,
+    rule: RotationRule,
+}
+
+impl Metric for Nearest<'_> {
+    #[inline(always)]
+    fn error(&self, x: f64, y: f64, theta: f64) -> (f64, f64, bool) {
+        let e = best_error(self.sets, x, y, theta, self.rule);
+        (e.translation, e.rotation, e.hit)
+    }
+}
+
+/// Execution errors: against the nearest free target of the object's shape.
+struct Execution<'a> {
+    targets: &'a [Target],
+    shape: &'a shapes::Shape,
+    clearance: f64,
+}
+
+impl Metric for Execution<'_> {
+    #[inline(always)]
+    fn error(&self, x: f64, y: f64, theta: f64) -> (f64, f64, bool) {
+        let target = self
+            .targets
+            .iter()
+            .min_by(|a, b| {
+                let da = (a.pose.x - x).hypot(a.pose.y - y);
+                let db = (b.pose.x - x).hypot(b.pose.y - y);
+                da.total_cmp(&db)
+            })
+            .expect("free targets are not empty");
+        let pose = Pose2::new(x, y, theta);
+        (
+            (target.pose.x - x).hypot(target.pose.y - y),
+            self.shape.symmetry.angle_distance(theta, target.pose.theta),
+            inside_slot(self.shape, &pose, target, self.clearance),
+        )
+    }
+}
+
+/// Runs `m` on every `(x, y, theta)` row of `poses` (in parallel for large batches) and writes its
+/// `(translation, rotation, flag)` into `out`, scaled to `units`.
+fn fill<M: Metric + Sync>(poses: &[f64], units: Units, out: Columns<'_>, m: M) -> Result<()> {
+    let n = ensure_rows("poses", poses.len(), 3)?;
+    for (name, len) in [
+        ("translation", out.translation.len()),
+        ("rotation", out.rotation.len()),
+        ("flag", out.flag.len()),
+    ] {
+        if len != n {
+            return Err(Error::shape(name, format!("({n},)"), format!("({len},)")));
+        }
+    }
+    // The finiteness check rides along with the evaluation (one pass over the input); a non-finite row
+    // is then looked up again for the message.
+    let finite = if n >= PARALLEL_MIN_LEN {
+        poses
+            .par_chunks(3 * CHUNK_ROWS)
+            .zip(
+                out.translation.par_chunks_mut(CHUNK_ROWS).zip(
+                    out.rotation
+                        .par_chunks_mut(CHUNK_ROWS)
+                        .zip(out.flag.par_chunks_mut(CHUNK_ROWS)),
+                ),
+            )
+            .map(|(p, (t, (r, h)))| fill_rows(p, units, t, r, h, &m))
+            .reduce(|| true, |a, b| a & b)
+    } else {
+        fill_rows(poses, units, out.translation, out.rotation, out.flag, &m)
+    };
+    if finite {
+        Ok(())
+    } else {
+        ensure_finite("poses", poses)
+    }
+}
+
+/// Rows per parallel work item of [`fill`].
+const CHUNK_ROWS: usize = 1024;
+
+/// The rows of one chunk; `true` when every input value was finite.
+#[inline(always)]
+fn fill_rows<M: Metric>(
+    p: &[f64],
+    units: Units,
+    t: &mut [f64],
+    r: &mut [f64],
+    h: &mut [bool],
+    m: &M,
+) -> bool {
+    let mut finite = true;
+    for (((p, t), r), h) in p.chunks_exact(3).zip(t).zip(r).zip(h) {
+        let (x, y, theta) = (p[0], p[1], p[2]);
+        let (et, er, eh) = m.error(x, y, theta);
+        *t = et * units.length;
+        *r = er * units.angle;
+        *h = eh;
+        finite &= x.is_finite() & y.is_finite() & theta.is_finite();
+    }
+    finite
+}
+
+/// Columns of `n` zeros, filled by `fill` and read back as `T`s (the core's `Vec` API).
+fn collect<T>(
+    n: usize,
+    run: impl FnOnce(Columns<'_>) -> Result<()>,
+    make: impl Fn(f64, f64, bool) -> T,
+) -> Result<Vec<T>> {
+    let (mut t, mut r, mut h) = (vec![0.0; n], vec![0.0; n], vec![false; n]);
+    run(Columns {
+        translation: &mut t,
+        rotation: &mut r,
+        flag: &mut h,
+    })?;
+    Ok(t.into_iter()
+        .zip(r)
+        .zip(h)
+        .map(|((t, r), h)| make(t, r, h))
+        .collect())
+}
+
+fn pose_error(translation: f64, rotation: f64, hit: bool) -> PoseError {
+    PoseError {
+        translation,
+        rotation,
+        hit,
+    }
+}
+
+/// Attention errors of predicted picks, a flat `(N, 3)` buffer of `(x, y, theta)`, written into `out`.
 ///
 /// # Errors
-/// [`Error::InvalidParameter`] when the scene has no valid pick; shape and NaN errors of the buffer.
-pub fn attention_errors(scene: &Scene, picks: &[f64]) -> Result<Vec<PoseError>> {
+/// [`Error::InvalidParameter`] when the scene has no valid pick; shape and NaN errors of the buffer and
+/// shape errors of the columns.
+pub fn attention_errors_into(
+    scene: &Scene,
+    picks: &[f64],
+    units: Units,
+    out: Columns<'_>,
+) -> Result<()> {
     let sets = Candidates::new(scene.valid_picks());
     if sets.is_empty() {
         return Err(Error::invalid(
@@ -277,27 +454,63 @@ pub fn attention_errors(scene: &Scene, picks: &[f64]) -> Result<Vec<PoseError>> 
             "it has no valid pick (every object is placed or cannot be grasped)",
         ));
     }
-    map_poses(picks, |x, y, t| best_error(&sets, x, y, t, Some(2)))
+    let rule = RotationRule::new(Some(2));
+    fill(picks, units, out, Nearest { sets: &sets, rule })
 }
 
-/// Transport errors of predicted places of object `object` picked at `true_pick`.
+/// [`attention_errors_into`] in metres and radians, as a vector.
 ///
 /// # Errors
-/// As [`Scene::place_sets`], and shape and NaN errors of the buffer.
+/// As [`attention_errors_into`].
+pub fn attention_errors(scene: &Scene, picks: &[f64]) -> Result<Vec<PoseError>> {
+    let n = ensure_rows("poses", picks.len(), 3)?;
+    collect(
+        n,
+        |out| attention_errors_into(scene, picks, Units::SI, out),
+        pose_error,
+    )
+}
+
+/// Transport errors of predicted places of object `object` picked at `true_pick`, written into `out`.
+///
+/// # Errors
+/// As [`Scene::place_sets`], and shape and NaN errors of the buffer and the columns.
+pub fn transport_errors_into(
+    scene: &Scene,
+    object: usize,
+    true_pick: &Pose2,
+    places: &[f64],
+    units: Units,
+    out: Columns<'_>,
+) -> Result<()> {
+    let valid = scene.place_sets(object, true_pick)?;
+    // The poses of one target (its symmetric turns) come together: group them.
+    let per_target = valid.len() / scene.free_targets(object)?.len();
+    let sets = Candidates::new(valid.iter().enumerate().map(|(i, s)| (i / per_target, s)));
+    let rule = RotationRule::new(
+        shapes::library()[scene.objects()[object].shape]
+            .symmetry
+            .order(),
+    );
+    fill(places, units, out, Nearest { sets: &sets, rule })
+}
+
+/// [`transport_errors_into`] in metres and radians, as a vector.
+///
+/// # Errors
+/// As [`transport_errors_into`].
 pub fn transport_errors(
     scene: &Scene,
     object: usize,
     true_pick: &Pose2,
     places: &[f64],
 ) -> Result<Vec<PoseError>> {
-    let valid = scene.place_sets(object, true_pick)?;
-    // The poses of one target (its symmetric turns) come together: group them.
-    let per_target = valid.len() / scene.free_targets(object)?.len();
-    let sets = Candidates::new(valid.iter().enumerate().map(|(i, s)| (i / per_target, s)));
-    let order = shapes::library()[scene.objects()[object].shape]
-        .symmetry
-        .order();
-    map_poses(places, |x, y, t| best_error(&sets, x, y, t, order))
+    let n = ensure_rows("poses", places.len(), 3)?;
+    collect(
+        n,
+        |out| transport_errors_into(scene, object, true_pick, places, Units::SI, out),
+        pose_error,
+    )
 }
 
 /// Error of a final object pose after execution.
@@ -311,15 +524,18 @@ pub struct ExecutionError {
     pub inside: bool,
 }
 
-/// Execution errors of final poses of object `object`, a flat `(N, 3)` buffer.
+/// Execution errors of final poses of object `object`, a flat `(N, 3)` buffer, written into `out`
+/// (the flag: inside the slot).
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] for a bad index or an object without a free target; buffer errors.
-pub fn execution_errors(
+pub fn execution_errors_into(
     scene: &Scene,
     object: usize,
     final_poses: &[f64],
-) -> Result<Vec<ExecutionError>> {
+    units: Units,
+    out: Columns<'_>,
+) -> Result<()> {
     let free = scene.free_targets(object)?;
     let shape = &shapes::library()[scene.objects()[object].shape];
     if free.is_empty() {
@@ -332,21 +548,35 @@ pub fn execution_errors(
         ));
     }
     let targets: Vec<_> = free.iter().map(|&s| scene.targets()[s]).collect();
-    let clearance = scene.fixture().clearance;
-    map_poses(final_poses, |x, y, theta| {
-        let target = targets
-            .iter()
-            .min_by(|a, b| {
-                let da = (a.pose.x - x).hypot(a.pose.y - y);
-                let db = (b.pose.x - x).hypot(b.pose.y - y);
-                da.total_cmp(&db)
-            })
-            .expect("free targets are not empty");
-        let pose = Pose2::new(x, y, theta);
-        ExecutionError {
-            translation: (target.pose.x - x).hypot(target.pose.y - y),
-            rotation: shape.symmetry.angle_distance(theta, target.pose.theta),
-            inside: inside_slot(shape, &pose, target, clearance),
-        }
-    })
+    fill(
+        final_poses,
+        units,
+        out,
+        Execution {
+            targets: &targets,
+            shape,
+            clearance: scene.fixture().clearance,
+        },
+    )
+}
+
+/// [`execution_errors_into`] in metres and radians, as a vector.
+///
+/// # Errors
+/// As [`execution_errors_into`].
+pub fn execution_errors(
+    scene: &Scene,
+    object: usize,
+    final_poses: &[f64],
+) -> Result<Vec<ExecutionError>> {
+    let n = ensure_rows("poses", final_poses.len(), 3)?;
+    collect(
+        n,
+        |out| execution_errors_into(scene, object, final_poses, Units::SI, out),
+        |translation, rotation, inside| ExecutionError {
+            translation,
+            rotation,
+            inside,
+        },
+    )
 }

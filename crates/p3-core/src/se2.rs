@@ -49,18 +49,42 @@ pub fn wrap_angle(angle: f64) -> f64 {
 /// Never; an `order` of 0 is treated as 1 (validate at the boundary with [`try_angle_distance`]).
 #[inline]
 pub fn angle_distance(a: f64, b: f64, order: u32) -> f64 {
-    let period = TAU / f64::from(order.max(1));
-    let d = a - b;
-    // `d mod period` through an integer truncation: much faster than `rem_euclid`'s exact remainder
-    // (or a libm `floor` call on baseline x86-64) and off by at most a rounding error; the clamp keeps
-    // the result in [0, pi/order]. Angles beyond 2^53 turns are not meaningful anyway.
-    let q = d / period;
-    let mut turns = q as i64 as f64;
-    if turns > q {
-        turns -= 1.0;
+    SymmetricAngle::new(order).distance(a, b)
+}
+
+/// [`angle_distance`] for one symmetry order, its period and the period's inverse computed once: the
+/// metrics' hot loops call it per candidate and a division per call would dominate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SymmetricAngle {
+    period: f64,
+    inv_period: f64,
+}
+
+impl SymmetricAngle {
+    /// An `order` of 0 is treated as 1, as in [`angle_distance`].
+    pub fn new(order: u32) -> Self {
+        let k = f64::from(order.max(1));
+        SymmetricAngle {
+            period: TAU / k,
+            inv_period: k / TAU,
+        }
     }
-    let r = d - period * turns;
-    r.min(period - r).clamp(0.0, period / 2.0)
+
+    /// `min_j |wrap(a - b - period * j)|`, in [0, period / 2].
+    #[inline(always)]
+    pub fn distance(self, a: f64, b: f64) -> f64 {
+        let d = a - b;
+        // `d mod period` through an integer truncation: much faster than `rem_euclid`'s exact
+        // remainder (or a libm `floor` call on baseline x86-64) and off by at most a rounding error; the
+        // clamp keeps the result in [0, period / 2]. Angles beyond 2^53 turns are not meaningful anyway.
+        let q = d * self.inv_period;
+        let mut turns = q as i64 as f64;
+        if turns > q {
+            turns -= 1.0;
+        }
+        let r = d - self.period * turns;
+        r.min(self.period - r).clamp(0.0, self.period * 0.5)
+    }
 }
 
 /// [`angle_distance`] over slices of equal length (or one of length 1, broadcast), into `out`.

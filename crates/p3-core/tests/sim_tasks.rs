@@ -128,7 +128,7 @@ fn digest(task: &str, seeds: u64) -> u64 {
 fn the_same_seed_and_actions_give_bit_identical_results() {
     // Golden digest of perturbed pick-and-places. If the simulator changes on purpose, re-mint it:
     // run this test, and copy the digest it prints into EXPECTED.
-    const EXPECTED: [u64; 2] = [15598539695940976896, 3501169747223022645];
+    const EXPECTED: [u64; 2] = [15598539695940976896, 6839225211877359535];
     let now = [
         digest("block-insertion-cube", 12),
         digest("assembling-kits", 4),

@@ -1,7 +1,7 @@
 //! Bindings of `p3_core::metrics`: batched errors in mm and degrees.
 
 use numpy::{PyArrayDyn, PyReadonlyArrayDyn};
-use p3_core::metrics::{self, PoseError};
+use p3_core::metrics::{self, Columns, Units};
 use pyo3::prelude::*;
 
 use crate::arrays::{rows, to_numpy};
@@ -15,32 +15,28 @@ type Errors<'py> = (
     Bound<'py, PyArrayDyn<bool>>,
 );
 
-fn to_arrays<'py, T>(
+/// Runs a core metric that writes millimetres and degrees straight into three fresh columns of `n`
+/// entries, which become the numpy arrays (moved, not copied), with the GIL released meanwhile.
+fn columns<'py>(
     py: Python<'py>,
-    errors: &[T],
-    f: impl Fn(&T) -> (f64, f64, bool),
+    n: usize,
+    run: impl Send + FnOnce(Columns<'_>) -> p3_core::Result<()>,
 ) -> PyResult<Errors<'py>> {
-    let n = errors.len();
-    let (mut t, mut r, mut h) = (
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-    );
-    for e in errors {
-        let (a, b, c) = f(e);
-        t.push(a * 1e3);
-        r.push(b.to_degrees());
-        h.push(c);
-    }
+    // Zeroed allocations of this size are fresh pages from the OS: nothing is written twice.
+    let (mut t, mut r, mut h) = (vec![0.0; n], vec![0.0; n], vec![false; n]);
+    py.detach(|| {
+        run(Columns {
+            translation: &mut t,
+            rotation: &mut r,
+            flag: &mut h,
+        })
+    })
+    .py_err()?;
     Ok((
         to_numpy(py, t, &[n])?,
         to_numpy(py, r, &[n])?,
         to_numpy(py, h, &[n])?,
     ))
-}
-
-fn pose_errors<'py>(py: Python<'py>, errors: &[PoseError]) -> PyResult<Errors<'py>> {
-    to_arrays(py, errors, |e| (e.translation, e.rotation, e.hit))
 }
 
 /// `(translation_mm, rotation_deg, hit)` of `(N, 3)` predicted picks.
@@ -52,8 +48,9 @@ pub fn attention_error<'py>(
 ) -> PyResult<Errors<'py>> {
     let p = rows(&picks, "picks", 3)?;
     let s = &scene.0;
-    let errors = py.detach(|| metrics::attention_errors(s, &p)).py_err()?;
-    pose_errors(py, &errors)
+    columns(py, p.len() / 3, |out| {
+        metrics::attention_errors_into(s, &p, Units::MM_DEG, out)
+    })
 }
 
 /// `(translation_mm, rotation_deg, hit)` of `(N, 3)` predicted places of one object.
@@ -67,10 +64,9 @@ pub fn transport_error<'py>(
 ) -> PyResult<Errors<'py>> {
     let p = rows(&places, "places", 3)?;
     let s = &scene.0;
-    let errors = py
-        .detach(|| metrics::transport_errors(s, object_index, &true_pick.0, &p))
-        .py_err()?;
-    pose_errors(py, &errors)
+    columns(py, p.len() / 3, |out| {
+        metrics::transport_errors_into(s, object_index, &true_pick.0, &p, Units::MM_DEG, out)
+    })
 }
 
 /// `(translation_mm, rotation_deg, inside)` of `(N, 3)` final poses of one object.
@@ -83,8 +79,7 @@ pub fn execution_error<'py>(
 ) -> PyResult<Errors<'py>> {
     let p = rows(&final_poses, "final_poses", 3)?;
     let s = &scene.0;
-    let errors = py
-        .detach(|| metrics::execution_errors(s, object_index, &p))
-        .py_err()?;
-    to_arrays(py, &errors, |e| (e.translation, e.rotation, e.inside))
+    columns(py, p.len() / 3, |out| {
+        metrics::execution_errors_into(s, object_index, &p, Units::MM_DEG, out)
+    })
 }

@@ -335,9 +335,17 @@ impl Env {
         )?;
         let after_close = pick.compose(&closing.object_in_gripper);
         if !closing.held {
-            // The jaws may have pushed it; it stays where they left it.
-            self.move_object(i, after_close, 0.0)?;
-            result.object_pose = Some(after_close);
+            // The jaws may have pushed it; it stays where they left it if it is free to lie there. The
+            // closing simulation knows only the jaws and the object, so a push into a wall, the kit
+            // board or another object is blocked instead: the object stays where it was.
+            let left =
+                if self.bases[i] == 0.0 && self.resting_height(&before, i, &after_close) == 0.0 {
+                    self.move_object(i, after_close, 0.0)?;
+                    after_close
+                } else {
+                    object.pose
+                };
+            result.object_pose = Some(left);
             result.failure = Some(Failure::NothingGrasped);
             return Ok(finish(result, self));
         }
