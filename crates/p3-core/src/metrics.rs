@@ -243,7 +243,8 @@ pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, rule: RotationRule
         };
     }
     // A miss: the smallest rotation among the candidates as near as the nearest (within rounding).
-    let reach = nearest + TIE;
+    // Relative as well: far away, TIE is below the resolution of the squared distances.
+    let reach = nearest * (1.0 + 1e-12) + TIE;
     let reach2 = reach * reach;
     let mut rot = f64::INFINITY;
     for (i, g) in c.groups.iter().enumerate() {
@@ -360,8 +361,8 @@ fn fill<M: Metric + Sync>(poses: &[f64], units: Units, out: Columns<'_>, m: M) -
             return Err(Error::shape(name, format!("({n},)"), format!("({len},)")));
         }
     }
-    // The finiteness check rides along with the evaluation (one pass over the input); a non-finite row
-    // is then looked up again for the message.
+    // The range check rides along with the evaluation (one pass over the input); a bad row is then
+    // looked up again for the message.
     let finite = if n >= PARALLEL_MIN_LEN {
         poses
             .par_chunks(3 * CHUNK_ROWS)
@@ -378,16 +379,30 @@ fn fill<M: Metric + Sync>(poses: &[f64], units: Units, out: Columns<'_>, m: M) -
         fill_rows(poses, units, out.translation, out.rotation, out.flag, &m)
     };
     if finite {
-        Ok(())
-    } else {
-        ensure_finite("poses", poses)
+        return Ok(());
     }
+    ensure_finite("poses", poses)?;
+    let (row, v) = poses
+        .chunks_exact(3)
+        .enumerate()
+        .find_map(|(i, p)| p.iter().find(|v| v.abs() > MAX_POSE_VALUE).map(|v| (i, *v)))
+        .expect("a value out of range");
+    Err(Error::invalid(
+        "poses",
+        format!(
+            "row {row} holds {v:e}: p3 evaluates poses within {MAX_POSE_VALUE:e} metres and radians of \
+             the origin (farther, squared distances overflow and angles lose their turns)"
+        ),
+    ))
 }
+
+/// The largest coordinate (metres) or angle (radians) the metrics accept.
+pub const MAX_POSE_VALUE: f64 = 1e6;
 
 /// Rows per parallel work item of [`fill`].
 const CHUNK_ROWS: usize = 1024;
 
-/// The rows of one chunk; `true` when every input value was finite.
+/// The rows of one chunk; `true` when every input value was finite and within [`MAX_POSE_VALUE`].
 #[inline(always)]
 fn fill_rows<M: Metric>(
     p: &[f64],
@@ -404,7 +419,10 @@ fn fill_rows<M: Metric>(
         *t = et * units.length;
         *r = er * units.angle;
         *h = eh;
-        finite &= x.is_finite() & y.is_finite() & theta.is_finite();
+        // Also false for NaN; the comparison is cheaper than is_finite on each.
+        finite &= (x.abs() <= MAX_POSE_VALUE)
+            & (y.abs() <= MAX_POSE_VALUE)
+            & (theta.abs() <= MAX_POSE_VALUE);
     }
     finite
 }

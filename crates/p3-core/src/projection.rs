@@ -202,6 +202,9 @@ pub fn depth_to_points(
         ));
     }
     let mut out = vec![f64::NAN; depth.len() * 3];
+    if out.is_empty() {
+        return Ok(out); // an image without pixels (and chunks of zero length are not allowed)
+    }
     out.par_chunks_mut(cols * 3)
         .enumerate()
         .for_each(|(v, row)| {

@@ -324,6 +324,17 @@ where
     out
 }
 
+/// `out`, unless finite inputs overflowed into a non-finite result (coordinates near f64's limit).
+fn overflow_checked(out: Vec<f64>) -> Result<Vec<f64>> {
+    match out.iter().find(|v| !v.is_finite()) {
+        None => Ok(out),
+        Some(v) => Err(Error::NonFinite {
+            name: "result".to_owned(),
+            value: format!("{v} (the inputs are too large: the arithmetic overflowed)"),
+        }),
+    }
+}
+
 fn pose_at(flat: &[f64], i: usize) -> Pose2 {
     let i = if flat.len() == 3 { 0 } else { i };
     Pose2::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2])
@@ -340,10 +351,11 @@ fn checked_pair(a: &[f64], b: &[f64]) -> Result<usize> {
 /// Batched `a[i] * b[i]` over flat `(N, 3)` buffers; a single pose on either side is broadcast.
 ///
 /// # Errors
-/// [`Error::Shape`] for ragged or non-broadcastable lengths, [`Error::NonFinite`] for NaN or inf.
+/// [`Error::Shape`] for ragged or non-broadcastable lengths, [`Error::NonFinite`] for NaN or inf in the
+/// input or, when huge inputs overflow, in the result.
 pub fn compose_batch(a: &[f64], b: &[f64]) -> Result<Vec<f64>> {
     let n = checked_pair(a, b)?;
-    Ok(map_rows(n, 3, |i, row| {
+    overflow_checked(map_rows(n, 3, |i, row| {
         row.copy_from_slice(&pose_at(a, i).compose(&pose_at(b, i)).to_array())
     }))
 }
@@ -354,7 +366,7 @@ pub fn compose_batch(a: &[f64], b: &[f64]) -> Result<Vec<f64>> {
 /// As [`compose_batch`].
 pub fn relative_batch(a: &[f64], b: &[f64]) -> Result<Vec<f64>> {
     let n = checked_pair(a, b)?;
-    Ok(map_rows(n, 3, |i, row| {
+    overflow_checked(map_rows(n, 3, |i, row| {
         row.copy_from_slice(&pose_at(a, i).relative(&pose_at(b, i)).to_array())
     }))
 }
@@ -366,7 +378,7 @@ pub fn relative_batch(a: &[f64], b: &[f64]) -> Result<Vec<f64>> {
 pub fn interpolate_batch(a: &[f64], b: &[f64], t: f64) -> Result<Vec<f64>> {
     ensure_finite("t", &[t])?;
     let n = checked_pair(a, b)?;
-    Ok(map_rows(n, 3, |i, row| {
+    overflow_checked(map_rows(n, 3, |i, row| {
         row.copy_from_slice(&pose_at(a, i).interpolate(&pose_at(b, i), t).to_array())
     }))
 }
@@ -374,11 +386,11 @@ pub fn interpolate_batch(a: &[f64], b: &[f64], t: f64) -> Result<Vec<f64>> {
 /// Batched inverse over a flat `(N, 3)` buffer.
 ///
 /// # Errors
-/// [`Error::Shape`] for a ragged length, [`Error::NonFinite`] for NaN or inf.
+/// [`Error::Shape`] for a ragged length, [`Error::NonFinite`] for NaN or inf (input or overflowed result).
 pub fn inverse_batch(a: &[f64]) -> Result<Vec<f64>> {
     let n = ensure_rows("poses", a.len(), 3)?;
     ensure_finite("poses", a)?;
-    Ok(map_rows(n, 3, |i, row| {
+    overflow_checked(map_rows(n, 3, |i, row| {
         row.copy_from_slice(&pose_at(a, i).inverse().to_array())
     }))
 }
@@ -386,7 +398,8 @@ pub fn inverse_batch(a: &[f64]) -> Result<Vec<f64>> {
 /// Maps flat `(N, 2)` points by one pose (`inverse = false`) or by its inverse (`inverse = true`).
 ///
 /// # Errors
-/// [`Error::Shape`] for a ragged length, [`Error::NonFinite`] for NaN or inf in the pose or points.
+/// [`Error::Shape`] for a ragged length, [`Error::NonFinite`] for NaN or inf in the pose or points (or in
+/// the result, when huge inputs overflow).
 pub fn transform_points_batch(pose: &Pose2, points: &[f64], inverse: bool) -> Result<Vec<f64>> {
     ensure_finite("pose", &pose.to_array())?;
     let n = ensure_rows("points", points.len(), 2)?;
@@ -394,7 +407,7 @@ pub fn transform_points_batch(pose: &Pose2, points: &[f64], inverse: bool) -> Re
     // One sin/cos for the whole batch; `p' = R p + t`, or `R^T (p - t)` for the inverse.
     let (s, c) = pose.theta.sin_cos();
     let (x, y) = (pose.x, pose.y);
-    Ok(map_rows(n, 2, |i, row| {
+    overflow_checked(map_rows(n, 2, |i, row| {
         let (px, py) = (points[2 * i], points[2 * i + 1]);
         let q = if inverse {
             let (dx, dy) = (px - x, py - y);

@@ -231,6 +231,16 @@ fn a_failed_grasp_does_not_push_an_object_into_a_wall() {
 }
 
 #[test]
+fn a_failed_grasp_does_not_push_an_object_off_the_table() {
+    // Found by the benchmark-sized soak: a failed grasp near the table's edge pushed a kit object's
+    // centre out of the workspace without a failure saying so.
+    let mut env = Env::new("assembling-kits-unseen", RenderMode::Ortho).unwrap();
+    let mut report = Report::default();
+    soak_episode(&mut env, "assembling-kits-unseen", 230, &mut report);
+    assert!(report.anomalies.is_empty(), "{:#?}", report.anomalies);
+}
+
+#[test]
 #[ignore = "benchmark-sized: about 10^4 episodes, run with --release"]
 fn soak_ten_thousand_episodes() {
     let tasks = task_names().len() as u64;

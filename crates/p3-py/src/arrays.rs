@@ -3,11 +3,12 @@
 use std::borrow::Cow;
 
 use numpy::{
-    Element, PyArray1, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods,
+    AllowTypeChange, Element, PyArray1, PyArrayDyn, PyArrayLikeDyn, PyArrayMethods,
+    PyReadonlyArrayDyn, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 
-use crate::errors::ShapeError;
+use crate::errors::{DTypeError, ShapeError};
 
 fn describe(shape: &[usize]) -> String {
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
@@ -76,4 +77,26 @@ pub fn to_numpy<'py, T: Element>(
     shape: &[usize],
 ) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
     PyArray1::from_vec(py, data).reshape(shape.to_vec())
+}
+
+/// `obj` as a float64 array, converted from any integer or float dtype. Booleans, complex numbers,
+/// strings and objects are refused with a `DTypeError` naming the argument (numpy's own cast would
+/// drop imaginary parts with only a warning).
+pub fn real_array<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+) -> PyResult<PyArrayLikeDyn<'py, f64, AllowTypeChange>> {
+    let py = obj.py();
+    let a = py
+        .import("numpy")?
+        .call_method1("asarray", (obj,))
+        .map_err(|e| ShapeError::new_err(format!("{name}: could not read an array ({e})")))?;
+    let dtype = a.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if !matches!(kind.as_str(), "f" | "i" | "u") {
+        return Err(DTypeError::new_err(format!(
+            "{name}: expected a real numeric array, got dtype {dtype}"
+        )));
+    }
+    a.extract()
 }

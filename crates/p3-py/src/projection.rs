@@ -1,12 +1,10 @@
 //! Bindings of `p3_core::projection`: `Camera`, depth back-projection, heightmaps and fusion.
 
-use numpy::{
-    AllowTypeChange, PyArrayDyn, PyArrayLikeDyn, PyReadonlyArrayDyn, PyUntypedArrayMethods,
-};
+use numpy::{PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use p3_core::projection::{self, Camera, Heightmap};
 use pyo3::prelude::*;
 
-use crate::arrays::{check_shape, contiguous, rows, to_numpy};
+use crate::arrays::{check_shape, contiguous, real_array, rows, to_numpy};
 use crate::errors::{IntoPy, InvalidParameterError, ShapeError};
 use crate::workspace::PyWorkspace;
 
@@ -34,11 +32,13 @@ fn image_size(size: (i64, i64)) -> PyResult<(usize, usize)> {
 impl PyCamera {
     #[new]
     fn new(
-        intrinsics: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
-        pose: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        intrinsics: &Bound<'_, PyAny>,
+        pose: &Bound<'_, PyAny>,
         image_size: (i64, i64),
     ) -> PyResult<Self> {
+        let intrinsics = real_array(intrinsics, "intrinsics")?;
         let k = matrix3(&intrinsics, "intrinsics")?;
+        let pose = real_array(pose, "pose")?;
         check_shape(&pose, "pose", &[Some(4), Some(4)])?;
         let t = nalgebra::Matrix4::from_row_slice(&contiguous(&pose));
         Camera::try_new(k, t, self::image_size(image_size)?)
@@ -49,11 +49,12 @@ impl PyCamera {
     /// A camera at `position` turned by Euler angles `(roll, pitch, yaw)` about the fixed x, y, z axes.
     #[staticmethod]
     fn from_euler(
-        intrinsics: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        intrinsics: &Bound<'_, PyAny>,
         position: [f64; 3],
         euler_xyz: [f64; 3],
         image_size: (i64, i64),
     ) -> PyResult<Self> {
+        let intrinsics = real_array(intrinsics, "intrinsics")?;
         let k = matrix3(&intrinsics, "intrinsics")?;
         Camera::try_from_euler(k, position, euler_xyz, self::image_size(image_size)?)
             .py_err()

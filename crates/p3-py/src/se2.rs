@@ -1,11 +1,11 @@
 //! Bindings of `p3_core::se2`: the `SE2` class and the batched functions behind `p3.se2`.
 
-use numpy::{AllowTypeChange, PyArrayDyn, PyArrayLikeDyn, PyReadonlyArrayDyn};
+use numpy::{PyArrayDyn, PyReadonlyArrayDyn};
 use p3_core::se2::{self, Pose2};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
-use crate::arrays::{check_shape, contiguous, rows, to_numpy};
+use crate::arrays::{check_shape, contiguous, real_array, rows, to_numpy};
 use crate::errors::IntoPy;
 
 /// A planar pose or rigid motion (x, y in metres, theta in radians, wrapped to (-pi, pi]).
@@ -58,16 +58,18 @@ impl PySE2 {
     fn transform_points<'py>(
         &self,
         py: Python<'py>,
-        points: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+        points: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let points = real_array(points, "points")?;
         transform(py, self.0, &points, false)
     }
 
     fn inverse_transform_points<'py>(
         &self,
         py: Python<'py>,
-        points: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+        points: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let points = real_array(points, "points")?;
         transform(py, self.0, &points, true)
     }
 
@@ -83,7 +85,8 @@ impl PySE2 {
     }
 
     #[staticmethod]
-    fn from_matrix(matrix: PyArrayLikeDyn<'_, f64, AllowTypeChange>) -> PyResult<PySE2> {
+    fn from_matrix(matrix: &Bound<'_, PyAny>) -> PyResult<PySE2> {
+        let matrix = real_array(matrix, "matrix")?;
         check_shape(&matrix, "matrix", &[Some(3), Some(3)])?;
         let m = nalgebra::Matrix3::from_row_slice(&contiguous(&matrix));
         Pose2::try_from_matrix(&m).py_err().map(PySE2)

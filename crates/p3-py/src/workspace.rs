@@ -1,10 +1,10 @@
 //! Binding of `p3_core::workspace::Workspace`.
 
-use numpy::{AllowTypeChange, PyArrayDyn, PyArrayLikeDyn};
+use numpy::PyArrayDyn;
 use p3_core::workspace::{DEFAULT_BOUNDS, DEFAULT_PIXEL_SIZE, Workspace};
 use pyo3::prelude::*;
 
-use crate::arrays::{rows, to_numpy};
+use crate::arrays::{real_array, rows, to_numpy};
 use crate::errors::{IntoPy, InvalidParameterError};
 
 /// `((x_min, x_max), (y_min, y_max), (z_min, z_max))` as Python sees it.
@@ -63,8 +63,9 @@ impl PyWorkspace {
     fn world_to_pixel<'py>(
         &self,
         py: Python<'py>,
-        xy: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+        xy: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<i64>>> {
+        let xy = real_array(xy, "xy")?;
         let flat = rows(&xy, "xy", 2)?;
         let out = py.detach(|| self.0.world_to_pixel_batch(&flat)).py_err()?;
         let n = out.len() / 2;
@@ -75,8 +76,9 @@ impl PyWorkspace {
     fn pixel_to_world<'py>(
         &self,
         py: Python<'py>,
-        rc: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+        rc: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let rc = real_array(rc, "rc")?;
         let flat = rows(&rc, "rc", 2)?;
         let out = py.detach(|| self.0.pixel_to_world_batch(&flat)).py_err()?;
         let n = out.len() / 2;

@@ -337,14 +337,16 @@ impl Env {
         if !closing.held {
             // The jaws may have pushed it; it stays where they left it if it is free to lie there. The
             // closing simulation knows only the jaws and the object, so a push into a wall, the kit
-            // board or another object is blocked instead: the object stays where it was.
-            let left =
-                if self.bases[i] == 0.0 && self.resting_height(&before, i, &after_close) == 0.0 {
-                    self.move_object(i, after_close, 0.0)?;
-                    after_close
-                } else {
-                    object.pose
-                };
+            // board or another object, or off the table, is blocked instead: the object stays put.
+            let free = self.bases[i] == 0.0
+                && self.in_workspace(&after_close)
+                && self.resting_height(&before, i, &after_close) == 0.0;
+            let left = if free {
+                self.move_object(i, after_close, 0.0)?;
+                after_close
+            } else {
+                object.pose
+            };
             result.object_pose = Some(left);
             result.failure = Some(Failure::NothingGrasped);
             return Ok(finish(result, self));
