@@ -206,14 +206,21 @@ pub fn camera(prisms: &[Prism], cam: &Camera, depth_noise: f64, seed: u64) -> (V
                 .filter(|&i| boxes[i][2] <= vf && vf <= boxes[i][3])
                 .collect();
             let yn = (vf - cy) / fy;
+            // The world direction of a ray per unit of depth (camera z = 1) is `t0 * xn + row`, where
+            // `row` holds the terms that stay the same along the image row.
+            let row = [
+                t[(0, 1)] * yn + t[(0, 2)],
+                t[(1, 1)] * yn + t[(1, 2)],
+                t[(2, 1)] * yn + t[(2, 2)],
+            ];
+            let (inv_fx, x_offset) = (1.0 / fx, cx + skew * yn);
             for u in 0..w {
                 let uf = u as f64;
-                let xn = (uf - cx - skew * yn) / fx;
-                // World direction of the ray per unit of depth (camera z = 1).
+                let xn = (uf - x_offset) * inv_fx;
                 let d = [
-                    t[(0, 0)] * xn + t[(0, 1)] * yn + t[(0, 2)],
-                    t[(1, 0)] * xn + t[(1, 1)] * yn + t[(1, 2)],
-                    t[(2, 0)] * xn + t[(2, 1)] * yn + t[(2, 2)],
+                    t[(0, 0)] * xn + row[0],
+                    t[(1, 0)] * xn + row[1],
+                    t[(2, 0)] * xn + row[2],
                 ];
                 let mut best: Option<(f64, f64, [u8; 3])> = None;
                 if d[2] < 0.0 {
@@ -236,8 +243,15 @@ pub fn camera(prisms: &[Prism], cam: &Camera, depth_noise: f64, seed: u64) -> (V
                         0.0
                     };
                     drow[u] = (tp + noise) as f32;
-                    for c in 0..3 {
-                        crow[3 * u + c] = (f64::from(rgb[c]) * shade).round() as u8;
+                    let px = &mut crow[3 * u..3 * u + 3];
+                    if shade == 1.0 {
+                        px.copy_from_slice(&rgb); // the table and every top face
+                    } else {
+                        // Round half up through truncation (both non-negative): `round` is a libm call
+                        // on baseline x86-64.
+                        for c in 0..3 {
+                            px[c] = (f64::from(rgb[c]) * shade + 0.5) as u8;
+                        }
                     }
                 }
             }

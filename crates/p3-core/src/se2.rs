@@ -307,7 +307,9 @@ pub fn poses_from_flat(name: &str, flat: &[f64]) -> Result<Vec<Pose2>> {
         .collect())
 }
 
-fn map_rows<F>(n: usize, width: usize, f: F) -> Vec<f64>
+/// Rows of `width` values computed by `f`, unless finite inputs overflowed into a non-finite result
+/// (coordinates near f64's limit).
+fn map_rows<F>(n: usize, width: usize, f: F) -> Result<Vec<f64>>
 where
     F: Fn(usize, &mut [f64]) + Sync,
 {
@@ -321,18 +323,19 @@ where
             .enumerate()
             .for_each(|(i, row)| f(i, row));
     }
-    out
-}
-
-/// `out`, unless finite inputs overflowed into a non-finite result (coordinates near f64's limit).
-fn overflow_checked(out: Vec<f64>) -> Result<Vec<f64>> {
-    match out.iter().find(|v| !v.is_finite()) {
-        None => Ok(out),
-        Some(v) => Err(Error::NonFinite {
-            name: "result".to_owned(),
-            value: format!("{v} (the inputs are too large: the arithmetic overflowed)"),
-        }),
+    // Without an early exit, so that the check vectorises.
+    let finite = out.iter().fold(true, |ok, v| ok & v.is_finite());
+    if finite {
+        return Ok(out);
     }
+    let v = out
+        .iter()
+        .find(|v| !v.is_finite())
+        .expect("a non-finite value");
+    Err(Error::NonFinite {
+        name: "result".to_owned(),
+        value: format!("{v} (the inputs are too large: the arithmetic overflowed)"),
+    })
 }
 
 fn pose_at(flat: &[f64], i: usize) -> Pose2 {
@@ -355,9 +358,9 @@ fn checked_pair(a: &[f64], b: &[f64]) -> Result<usize> {
 /// input or, when huge inputs overflow, in the result.
 pub fn compose_batch(a: &[f64], b: &[f64]) -> Result<Vec<f64>> {
     let n = checked_pair(a, b)?;
-    overflow_checked(map_rows(n, 3, |i, row| {
+    map_rows(n, 3, |i, row| {
         row.copy_from_slice(&pose_at(a, i).compose(&pose_at(b, i)).to_array())
-    }))
+    })
 }
 
 /// Batched `a[i]^-1 * b[i]`, the pose of `b` in the frame of `a`.
@@ -366,9 +369,9 @@ pub fn compose_batch(a: &[f64], b: &[f64]) -> Result<Vec<f64>> {
 /// As [`compose_batch`].
 pub fn relative_batch(a: &[f64], b: &[f64]) -> Result<Vec<f64>> {
     let n = checked_pair(a, b)?;
-    overflow_checked(map_rows(n, 3, |i, row| {
+    map_rows(n, 3, |i, row| {
         row.copy_from_slice(&pose_at(a, i).relative(&pose_at(b, i)).to_array())
-    }))
+    })
 }
 
 /// Batched interpolation (see [`Pose2::interpolate`]) with one `t` for the whole batch.
@@ -378,9 +381,9 @@ pub fn relative_batch(a: &[f64], b: &[f64]) -> Result<Vec<f64>> {
 pub fn interpolate_batch(a: &[f64], b: &[f64], t: f64) -> Result<Vec<f64>> {
     ensure_finite("t", &[t])?;
     let n = checked_pair(a, b)?;
-    overflow_checked(map_rows(n, 3, |i, row| {
+    map_rows(n, 3, |i, row| {
         row.copy_from_slice(&pose_at(a, i).interpolate(&pose_at(b, i), t).to_array())
-    }))
+    })
 }
 
 /// Batched inverse over a flat `(N, 3)` buffer.
@@ -390,9 +393,9 @@ pub fn interpolate_batch(a: &[f64], b: &[f64], t: f64) -> Result<Vec<f64>> {
 pub fn inverse_batch(a: &[f64]) -> Result<Vec<f64>> {
     let n = ensure_rows("poses", a.len(), 3)?;
     ensure_finite("poses", a)?;
-    overflow_checked(map_rows(n, 3, |i, row| {
+    map_rows(n, 3, |i, row| {
         row.copy_from_slice(&pose_at(a, i).inverse().to_array())
-    }))
+    })
 }
 
 /// Maps flat `(N, 2)` points by one pose (`inverse = false`) or by its inverse (`inverse = true`).
@@ -407,7 +410,7 @@ pub fn transform_points_batch(pose: &Pose2, points: &[f64], inverse: bool) -> Re
     // One sin/cos for the whole batch; `p' = R p + t`, or `R^T (p - t)` for the inverse.
     let (s, c) = pose.theta.sin_cos();
     let (x, y) = (pose.x, pose.y);
-    overflow_checked(map_rows(n, 2, |i, row| {
+    map_rows(n, 2, |i, row| {
         let (px, py) = (points[2 * i], points[2 * i + 1]);
         let q = if inverse {
             let (dx, dy) = (px - x, py - y);
@@ -416,7 +419,7 @@ pub fn transform_points_batch(pose: &Pose2, points: &[f64], inverse: bool) -> Re
             [x + c * px - s * py, y + s * px + c * py]
         };
         row.copy_from_slice(&q);
-    }))
+    })
 }
 
 /// Wraps every angle of a slice to (-pi, pi].
