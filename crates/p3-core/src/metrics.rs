@@ -29,6 +29,10 @@ const GROUPS_CACHED: usize = 8;
 /// Errors closer than this (metres or radians) are treated as equal when choosing among poses.
 const TIE: f64 = 1e-12;
 
+/// Angles of one group this close modulo the symmetry (radians; rounding of the turns that made them)
+/// share one rotation error.
+const UNIFORM_ANGLE: f64 = 1e-12;
+
 /// Batches of at least this many predictions are evaluated in parallel.
 const PARALLEL_MIN_LEN: usize = 4096;
 
@@ -59,6 +63,9 @@ struct Group {
     centre: [f64; 2],
     radius: f64,
     segments: Vec<Segment>,
+    /// Every segment's angle is the same modulo the rule's symmetry (the symmetric turns of one
+    /// target): one rotation error serves the whole group.
+    uniform: bool,
 }
 
 /// Candidate pose sets of one metric evaluation: straight segments in spatial groups, other sets (arcs)
@@ -67,11 +74,16 @@ struct Group {
 pub struct Candidates {
     groups: Vec<Group>,
     others: Vec<PoseSet>,
+    rule: RotationRule,
 }
 
 impl Candidates {
-    /// Candidates from `(group, set)` pairs; sets sharing a group key should lie close together.
-    pub fn new<'a>(sets: impl IntoIterator<Item = (usize, &'a PoseSet)>) -> Self {
+    /// Candidates from `(group, set)` pairs, rotations compared by `rule`; sets sharing a group key
+    /// should lie close together.
+    pub fn new<'a>(
+        sets: impl IntoIterator<Item = (usize, &'a PoseSet)>,
+        rule: RotationRule,
+    ) -> Self {
         let mut groups: Vec<(usize, Vec<Segment>)> = Vec::new();
         let mut others = Vec::new();
         for (key, s) in sets {
@@ -108,14 +120,23 @@ impl Candidates {
                 let radius = ends()
                     .map(|p| (p[0] - centre[0]).hypot(p[1] - centre[1]))
                     .fold(0.0, f64::max);
+                let first = segments[0].theta;
+                let uniform = segments
+                    .iter()
+                    .all(|s| rule.error(s.theta, first) <= UNIFORM_ANGLE);
                 Group {
                     centre,
                     radius,
                     segments,
+                    uniform,
                 }
             })
             .collect();
-        Candidates { groups, others }
+        Candidates {
+            groups,
+            others,
+            rule,
+        }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -161,25 +182,30 @@ impl RotationRule {
     }
 }
 
-/// The metric rule for one predicted pose against the candidates, rotation compared by `rule`.
+/// The metric rule for one predicted pose against the candidates (rotation compared by their rule).
 ///
-/// A first pass finds the smallest distance; a second one, over the nearby candidates only, either
-/// chooses among the hits or, for a miss, takes the rotation at the nearest candidate (ties to the
-/// smaller rotation). Inside a group both passes run without branches: predictions fall anywhere, so
-/// "is this segment nearer, is it a hit?" is a coin flip the processor would mispredict, and computing
-/// every segment's rotation costs less than one misprediction.
+/// A first pass finds the smallest distance, overall and per group; a second one, over the nearby
+/// groups only, either chooses among the hits or, for a miss, takes the rotation at the nearest
+/// candidate (ties to the smaller rotation). A uniform group (the symmetric turns of one target) needs
+/// no second pass over its segments: its nearest segment and one rotation stand for all of them.
+/// Inside a group the passes run without branches: predictions fall anywhere, so "is this segment
+/// nearer, is it a hit?" is a coin flip the processor would mispredict, and computing every segment's
+/// rotation costs less than one misprediction.
 #[inline]
-pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, rule: RotationRule) -> PoseError {
+pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64) -> PoseError {
+    let rule = c.rule;
     let rotation = |t: f64| rule.error(theta, t);
     let hit_d2 = HIT_RADIUS * HIT_RADIUS;
     // A group whose circle lies farther than both the hit radius and some group's farthest point
     // holds neither a hit nor the nearest candidate. Scenes have a handful of groups: their centre
-    // distances stay in a small array (recomputed past it).
+    // distances and nearest segments stay in small arrays (past them, groups are treated as not
+    // uniform and their distances recomputed).
     let centre_distance = |g: &Group| {
         let (dx, dy) = (x - g.centre[0], y - g.centre[1]);
         (dx * dx + dy * dy).sqrt() // not hypot: it is several times slower
     };
     let mut distances = [0.0f64; GROUPS_CACHED];
+    let mut group_min = [f64::INFINITY; GROUPS_CACHED];
     let mut min_far = f64::INFINITY;
     for (i, g) in c.groups.iter().enumerate() {
         let d = centre_distance(g);
@@ -195,16 +221,22 @@ pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, rule: RotationRule
             centre_distance(g)
         }) - g.radius
     };
+    let uniform = |i: usize, g: &Group| g.uniform && i < GROUPS_CACHED;
     let skip = min_far.max(HIT_RADIUS) + TIE;
     let mut min_d2 = f64::INFINITY;
     for (i, g) in c.groups.iter().enumerate() {
         if near(i, g) > skip {
             continue;
         }
+        let mut m = f64::INFINITY;
         for s in &g.segments {
             let d2 = s.distance2(x, y);
-            min_d2 = if d2 < min_d2 { d2 } else { min_d2 };
+            m = if d2 < m { d2 } else { m };
         }
+        if i < GROUPS_CACHED {
+            group_min[i] = m;
+        }
+        min_d2 = min_d2.min(m);
     }
     // Other sets (arcs: round objects) are rare and dearer; their errors are computed where needed.
     let others = || c.others.iter().map(|s| rule.set_error(s, x, y, theta));
@@ -214,8 +246,7 @@ pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, rule: RotationRule
         nearest = nearest.min(t);
         other_hit |= t < HIT_RADIUS;
     }
-    // Hits: the smallest rotation; rotation ties (within rounding) go to the nearer pose, as the
-    // symmetric turns of one target all have the same rotation error modulo the symmetry.
+    // Hits: the smallest rotation; rotation ties (within rounding) go to the nearer pose.
     // (squared distance, rotation) of the best hit so far; the root is taken once, for the winner.
     let (mut hit_d, mut hit_r) = (f64::INFINITY, f64::INFINITY);
     let mut offer = |d2: f64, r: f64, is_hit: bool| {
@@ -226,6 +257,11 @@ pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, rule: RotationRule
     if min_d2 < hit_d2 || other_hit {
         for (i, g) in c.groups.iter().enumerate() {
             if near(i, g) > HIT_RADIUS + TIE {
+                continue;
+            }
+            if uniform(i, g) {
+                let d2 = group_min[i];
+                offer(d2, rotation(g.segments[0].theta), d2 < hit_d2);
                 continue;
             }
             for s in &g.segments {
@@ -242,13 +278,19 @@ pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64, rule: RotationRule
             hit: true,
         };
     }
-    // A miss: the smallest rotation among the candidates as near as the nearest (within rounding).
-    // Relative as well: far away, TIE is below the resolution of the squared distances.
+    // A miss: the smallest rotation among the candidates as near as the nearest (within rounding;
+    // relative as well, as far away TIE is below the resolution of the squared distances).
     let reach = nearest * (1.0 + 1e-12) + TIE;
     let reach2 = reach * reach;
     let mut rot = f64::INFINITY;
     for (i, g) in c.groups.iter().enumerate() {
         if near(i, g) > reach {
+            continue;
+        }
+        if uniform(i, g) {
+            if group_min[i] <= reach2 {
+                rot = rot.min(rotation(g.segments[0].theta));
+            }
             continue;
         }
         for s in &g.segments {
@@ -309,13 +351,12 @@ trait Metric {
 /// Attention and transport errors: the best pose among candidates.
 struct Nearest<'a> {
     sets: &'a Candidates,
-    rule: RotationRule,
 }
 
 impl Metric for Nearest<'_> {
     #[inline(always)]
     fn error(&self, x: f64, y: f64, theta: f64) -> (f64, f64, bool) {
-        let e = best_error(self.sets, x, y, theta, self.rule);
+        let e = best_error(self.sets, x, y, theta);
         (e.translation, e.rotation, e.hit)
     }
 }
@@ -465,15 +506,14 @@ pub fn attention_errors_into(
     units: Units,
     out: Columns<'_>,
 ) -> Result<()> {
-    let sets = Candidates::new(scene.valid_picks());
+    let sets = Candidates::new(scene.valid_picks(), RotationRule::new(Some(2)));
     if sets.is_empty() {
         return Err(Error::invalid(
             "scene",
             "it has no valid pick (every object is placed or cannot be grasped)",
         ));
     }
-    let rule = RotationRule::new(Some(2));
-    fill(picks, units, out, Nearest { sets: &sets, rule })
+    fill(picks, units, out, Nearest { sets: &sets })
 }
 
 /// [`attention_errors_into`] in metres and radians, as a vector.
@@ -504,13 +544,16 @@ pub fn transport_errors_into(
     let valid = scene.place_sets(object, true_pick)?;
     // The poses of one target (its symmetric turns) come together: group them.
     let per_target = valid.len() / scene.free_targets(object)?.len();
-    let sets = Candidates::new(valid.iter().enumerate().map(|(i, s)| (i / per_target, s)));
     let rule = RotationRule::new(
         shapes::library()[scene.objects()[object].shape]
             .symmetry
             .order(),
     );
-    fill(places, units, out, Nearest { sets: &sets, rule })
+    let sets = Candidates::new(
+        valid.iter().enumerate().map(|(i, s)| (i / per_target, s)),
+        rule,
+    );
+    fill(places, units, out, Nearest { sets: &sets })
 }
 
 /// [`transport_errors_into`] in metres and radians, as a vector.
