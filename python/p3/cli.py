@@ -102,6 +102,26 @@ def _quickstart(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from p3.sweep import estimate, load_grid, run_sweep
+
+    grid = load_grid(args.grid)
+    units = grid.units()
+    if args.dry_run:
+        print(f"{len(units)} units ({len(grid.snapshots)} snapshots each, {sum(len(grid.inference[u.module]) for u in units) * len(grid.snapshots)} result rows):")
+        total = 0.0
+        for unit, seconds in estimate(grid):
+            total += seconds
+            print(f"  {unit.key}: about {seconds:.0f} s of training")
+        print(f"training compute on this machine: about {total / 3600:.2f} CPU-process hours (evaluation not included)")
+        return 0
+    if args.out is None:
+        raise SystemExit("p3 sweep: error: --out is required unless --dry-run")
+    path = run_sweep(grid, args.out, workers=args.workers, ray_address=args.ray or None, use_ray=args.ray is not None, progress=not args.quiet)
+    print(f"results: {path} (pandas: p3.sweep.read_results({str(path)!r}))")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="p3",
@@ -113,6 +133,15 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(func=_info)
     shapes = sub.add_parser("shapes", help="print the object library as a markdown table (sizes in mm)")
     shapes.set_defaults(func=_shapes)
+
+    sweep = sub.add_parser("sweep", help="run a grid of module trainings and evaluations (resumable)")
+    sweep.add_argument("grid", help="grid file (TOML; see examples/grids/)")
+    sweep.add_argument("--out", help="sweep directory: demonstrations, units, results.sqlite")
+    sweep.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    sweep.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the units as Ray tasks (on the cluster at ADDRESS, else a local Ray)")
+    sweep.add_argument("--dry-run", action="store_true", help="print the units and an estimate of their compute")
+    sweep.add_argument("--quiet", action="store_true", help="no progress line")
+    sweep.set_defaults(func=_sweep)
 
     demos = sub.add_parser("demos", help="write oracle demonstrations of a task to a directory")
     demos.add_argument("--task", required=True, help="task name, e.g. block-insertion-cube")

@@ -23,6 +23,7 @@ __all__ = ["ATTENTION_VARIANTS", "InferenceConfig", "ModelConfig", "TRANSPORT_VA
 ATTENTION_VARIANTS = ("ic", "fc")  # input crop / feature crop
 TRANSPORT_VARIANTS = ("cr", "qr")  # crop rotated / query rotated
 TRAINING_METHODS = ("discrete", "exact")
+MODULES = ("attention", "transport")
 INFERENCE_METHODS = ("discrete", "iterative")
 
 # The demonstrations' grid (the core's default workspace): 3.125 mm pixels, 320 x 160.
@@ -121,6 +122,8 @@ class TrainConfig:
     `symmetric_labels`: places equivalent under the object's rotational symmetry (a cube turned by 90
     degrees about its centre) are correct answers of the transport, not negatives. Picks need nothing
     more than their angles mod pi: a grasp turned about the object's centre moves off the pick pixel.
+    `modules`: which modules are trained (the paper trains and evaluates attention and transport
+    independently; the others keep their initial weights).
     `position_sigma`: position labels are a Gaussian of this many pixels around the label's exact
     position, so that positions can be read between pixel centres (0: one-hot at the label's pixel, as
     in Transporter Networks)."""
@@ -138,9 +141,12 @@ class TrainConfig:
     position_sigma: float = 0.0
     snapshots: tuple[int, ...] = ()
     seed: int = 0
+    modules: tuple[str, ...] = MODULES
 
     def __post_init__(self) -> None:
         _choice("method", self.method, TRAINING_METHODS)
+        if isinstance(self.modules, str) or not self.modules or any(m not in MODULES for m in self.modules) or len(set(self.modules)) != len(self.modules):
+            _fail("modules", f"a non-empty selection of {MODULES}", self.modules)
         _int_at_least("steps", self.steps, 1)
         _int_at_least("batch_size", self.batch_size, 1)
         if not (isinstance(self.lr, (int, float)) and math.isfinite(self.lr) and self.lr > 0):

@@ -1,6 +1,7 @@
 """Evaluation of a trained model on test episodes, closed loop in the simulator: at each step the
 attention error of the predicted pick, the transport error of the place predicted from the oracle's
-(true) pick, and the execution error after simulating the predicted pick and place."""
+(true) pick, and the execution error after simulating the predicted pick and place; or one module
+alone along the demonstrations' own trajectories (`evaluate_module`, what sweeps record)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import metrics
-from ._core import Oracle
+from ._core import Oracle, P3Error
 from .config import InferenceConfig
 from .data import Demonstrations
 from .files import atomic_write
@@ -22,7 +23,7 @@ from .inference import predict_pick, predict_place
 from .model import Transporter, prepare_observations
 from .sim import make_env
 
-__all__ = ["evaluate", "format_table", "write_results"]
+__all__ = ["evaluate", "evaluate_module", "format_table", "write_results"]
 
 
 def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, inference: InferenceConfig, episodes: int | None = None, progress: bool = True) -> dict:
@@ -72,6 +73,55 @@ def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, infer
     if progress:
         sys.stderr.write("\n")
     return {"task": demos.task, "inference": inference.to_dict(), "steps": rows, "summary": summarize(rows)}
+
+
+def evaluate_module(
+    model: Transporter,
+    data: str | os.PathLike | Demonstrations,
+    module: str,
+    inference: InferenceConfig,
+    episodes: int | None = None,
+) -> dict:
+    """One module alone, as the paper evaluates them: along the oracle's own trajectory of each test
+    episode (the demonstration), the attention error of the predicted pick or the transport error of
+    the place predicted from the oracle's pick, at every step. Returns the per-step rows and the means
+    (`{module}_mm`, `{module}_deg`, `hit_rate`)."""
+    if module not in ("attention", "transport"):
+        raise P3Error(f"invalid module: expected 'attention' or 'transport', got {module!r}")
+    demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
+    env = make_env(demos.task, render=demos.metadata.get("render", "cameras"))
+    model.eval()
+    device = next(model.attention.parameters()).device
+    rows = []
+    for ep in list(demos)[: episodes if episodes is not None else len(demos)]:
+        obs = env.reset(ep.seed)
+        for t in range(env.max_steps):
+            scene = env.scene
+            if not scene.grasp_segments():
+                break
+            oracle = Oracle(scene, seed=ep.seed * 1000 + t)  # the demonstration's own oracle
+            i, true_pick = oracle.sample_pick()
+            true_place = oracle.sample_place(i, true_pick)
+            x = prepare_observations(obs.height, obs.color, model.cfg.downsample).to(device)
+            if module == "attention":
+                pick, _ = predict_pick(model, x, inference.pick, inference.subpixel)
+                err = metrics.attention_error(scene, [pick.as_array()])
+            else:
+                place, _ = predict_place(model, x, true_pick, inference.place, inference.subpixel)
+                err = metrics.transport_error(scene, i, true_pick, [place.as_array()])
+            rows.append({"seed": ep.seed, "step": t, f"{module}_mm": float(err[0][0]), f"{module}_deg": float(err[1][0]), "hit": bool(err[2][0])})
+            result = env.step(true_pick, true_place)
+            obs = result.observation
+            if result.done:
+                break
+    n = max(len(rows), 1)
+    summary = {
+        f"{module}_mm": sum(r[f"{module}_mm"] for r in rows) / n,
+        f"{module}_deg": sum(r[f"{module}_deg"] for r in rows) / n,
+        "hit_rate": sum(r["hit"] for r in rows) / n,
+        "steps": len(rows),
+    }
+    return {"task": demos.task, "module": module, "inference": inference.to_dict(), "steps": rows, "summary": summary}
 
 
 def summarize(rows: list[dict]) -> dict:

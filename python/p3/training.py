@@ -416,8 +416,11 @@ def _latest_checkpoint(out: Path) -> Path | None:
 
 
 def _comparable(train_cfg: dict) -> dict:
-    """The training settings a resumed run must share with its checkpoint (not its length)."""
-    return {k: v for k, v in train_cfg.items() if k not in ("steps", "snapshots")}
+    """The training settings a resumed run must share with its checkpoint (not its length). Settings
+    added since a checkpoint was written take their defaults."""
+    full = {**TrainConfig().to_dict(), **train_cfg}
+    full["modules"] = list(full["modules"])  # a tuple here, a list once through JSON or torch.load
+    return {k: v for k, v in full.items() if k not in ("steps", "snapshots")}
 
 
 @dataclass
@@ -468,7 +471,8 @@ class TrainingState:
 
 
 def train_step(state: TrainingState, data: StepData, cfg: TrainConfig, device: torch.device, precision: str = "fp32") -> tuple[float, float]:
-    """One weight update of each module on one batch; returns the two losses."""
+    """One weight update of each module of `cfg.modules` on one batch; returns the two losses (NaN for
+    a module not trained)."""
     index = torch.randint(len(data), (cfg.batch_size,), generator=state.generator)
     batch = data.batch(index)
     if cfg.augment:
@@ -477,7 +481,10 @@ def train_step(state: TrainingState, data: StepData, cfg: TrainConfig, device: t
     if precision == "bf16":
         batch.obs = batch.obs.contiguous(memory_format=torch.channels_last)
     losses = []
-    for loss_of, opt in ((attention_loss, state.opt_attention), (transport_loss, state.opt_transport)):
+    for module, loss_of, opt in (("attention", attention_loss, state.opt_attention), ("transport", transport_loss, state.opt_transport)):
+        if module not in cfg.modules:
+            losses.append(float("nan"))  # not trained: no loss
+            continue
         opt.zero_grad(set_to_none=True)
         with autocast(precision, device):
             loss = loss_of(state.model, batch, cfg, state.generator)
@@ -547,8 +554,9 @@ def _progress(step: int, total: int, la: float, lt: float, t0: float, start: int
     elapsed = max(time.perf_counter() - t0, 1e-9)
     rate = (step - start) / elapsed
     eta = (total - step) / max(rate, 1e-9)
+    losses = "".join(f"{name} loss {v:.3f}, " for name, v in (("attention", la), ("transport", lt)) if v == v)  # NaN: not trained
     stream.write(
-        f"\r[{'#' * filled}{'.' * (width - filled)}] step {step}/{total}, attention loss {la:.3f}, transport loss {lt:.3f}, "
+        f"\r[{'#' * filled}{'.' * (width - filled)}] step {step}/{total}, {losses}"
         f"{1 / max(rate, 1e-9):.2f} s/step, {eta / 60:.0f} min left "
     )
     if step == total:

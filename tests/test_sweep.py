@@ -1,0 +1,153 @@
+"""Sweeps end to end on a tiny grid: the local pool, the results store, a killed sweep resumed, a failing
+unit recorded, and bad grid files."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from p3.sweep import Grid, GridError, load_grid, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "examples" / "grids" / "tiny.toml"
+
+
+def rows(db_path: Path) -> list[tuple]:
+    with sqlite3.connect(db_path) as db:
+        return db.execute("SELECT unit, steps, inference, error_mm, error_deg, hit_rate, eval_steps FROM results ORDER BY unit, steps, inference").fetchall()
+
+
+def statuses(db_path: Path) -> dict[str, str]:
+    with sqlite3.connect(db_path) as db:
+        return dict(db.execute("SELECT unit, status FROM units"))
+
+
+@pytest.fixture(scope="module")
+def grid() -> Grid:
+    return load_grid(TINY)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(grid, tmp_path_factory) -> Path:
+    return run_sweep(grid, tmp_path_factory.mktemp("sweep"), workers=2, progress=False)
+
+
+def test_every_unit_gives_a_row_per_snapshot_and_inference_setting(grid, uninterrupted):
+    units = grid.units()
+    assert len(units) == 8  # 2 demo counts x 2 modules x 1 variant each x 2 methods
+    got = rows(uninterrupted)
+    expected = sum(len(grid.inference[u.module]) * len(grid.snapshots) for u in units)
+    assert len(got) == expected == 24
+    assert set(statuses(uninterrupted).values()) == {"done"}
+    for unit, steps, inference, mm, deg, hit, n in got:
+        assert steps in grid.snapshots and n > 0
+        assert math.isfinite(mm) and mm >= 0 and math.isfinite(deg) and 0 <= deg <= 180 and 0 <= hit <= 1
+
+
+def test_the_store_reads_as_a_table_with_every_hyperparameter(uninterrupted):
+    with sqlite3.connect(uninterrupted) as db:
+        cols = [c[1] for c in db.execute("PRAGMA table_info(results)")]
+        modules = {m for (m,) in db.execute("SELECT DISTINCT module FROM results")}
+    for c in ("task", "demos", "seed", "module", "variant", "method", "preset", "steps", "inference_method", "inference_scale", "error_mm", "error_deg", "hit_rate"):
+        assert c in cols
+    assert modules == {"attention", "transport"}
+
+
+def test_a_finished_sweep_recomputes_nothing(grid, uninterrupted):
+    before = uninterrupted.stat().st_mtime_ns
+    start = time.perf_counter()
+    run_sweep(grid, uninterrupted.parent, workers=2, progress=False)
+    assert time.perf_counter() - start < 30  # data and units are found done; no training, no evaluation
+    assert rows(uninterrupted) and uninterrupted.stat().st_mtime_ns >= before
+
+
+def test_a_killed_sweep_resumes_to_the_same_results(grid, uninterrupted, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "p3.cli", "sweep", str(TINY), "--out", str(out), "--workers", "2", "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if (out / "results.sqlite").exists():
+            try:
+                if 1 <= len(statuses(out / "results.sqlite")) < 8:
+                    break
+            except sqlite3.OperationalError:
+                pass  # the store is being created
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers, mid-run
+    proc.wait()
+    interrupted_at = len(statuses(out / "results.sqlite"))
+    run_sweep(grid, out, workers=2, progress=False)
+    assert interrupted_at < 8 or proc.returncode == 0
+    resumed, reference = rows(out / "results.sqlite"), rows(uninterrupted)
+    assert [r[:3] for r in resumed] == [r[:3] for r in reference]
+    for a, b in zip(resumed, reference):
+        assert a[3:] == pytest.approx(b[3:], rel=1e-6, abs=1e-9), a[0]
+
+
+def test_a_failing_unit_is_recorded_and_the_others_finish(grid, tmp_path):
+    out = tmp_path / "failing"
+    broken = grid.units()[0]
+    (out / "units" / broken.key).mkdir(parents=True)
+    (out / "units" / broken.key / "resume.pt").write_bytes(b"not a checkpoint")
+    db = run_sweep(grid, out, workers=2, progress=False)
+    status = statuses(db)
+    assert status.pop(broken.key) == "failed" and set(status.values()) == {"done"}
+    with sqlite3.connect(db) as con:
+        (error,) = con.execute("SELECT error FROM units WHERE unit = ?", (broken.key,)).fetchone()
+    assert "resume.pt" in error
+
+
+def test_another_grid_in_the_same_directory_is_refused(tmp_path):
+    a = tmp_path / "a.toml"
+    a.write_text(TINY.read_text())
+    b = tmp_path / "b.toml"
+    b.write_text(TINY.read_text().replace("demos = [1, 2]", "demos = [1]"))
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "grid.json").write_text("{}")
+    with pytest.raises(GridError, match="another grid"):
+        run_sweep(load_grid(b), tmp_path / "out", progress=False)
+
+
+BAD_GRIDS = [
+    ("tasks = [\n", "not valid TOML"),
+    ("demos = [1]\nsnapshots = [2]\n", "missing key 'tasks'"),
+    ('tasks = ["block-insertion-cube"]\ndemos = [1]\nsnapshots = [2]\nsnapshot = [3]\n', "unknown key"),
+    ('tasks = ["no-such-task"]\ndemos = [1]\nsnapshots = [2]\n', "key 'tasks'"),
+    ('tasks = ["block-insertion-cube"]\ndemos = [0]\nsnapshots = [2]\n', "key 'demos'"),
+    ('tasks = ["block-insertion-cube"]\ndemos = [1]\nsnapshots = "2"\n', "key 'snapshots'"),
+    ('tasks = ["block-insertion-cube"]\ndemos = [1]\nsnapshots = [2]\nattention = ["xx"]\n', "key 'attention'"),
+    ('tasks = ["block-insertion-cube"]\ndemos = [1]\nsnapshots = [2]\nlr = -1\n', "key 'lr'"),
+    ('tasks = ["block-insertion-cube"]\ndemos = [1]\nsnapshots = [2]\npreset = "huge"\n', "key 'preset'"),
+    ('tasks = ["block-insertion-cube"]\ndemos = [1]\nsnapshots = [2]\n[inference]\nattention = [{ method = "iterative", n = 6, scale = 0.5 }]\n', "inference.attention"),
+    ('tasks = ["block-insertion-cube"]\ndemos = [1]\nsnapshots = [2]\n[inference]\nplacing = []\n', "key 'inference'"),
+]
+
+
+@pytest.mark.parametrize("text,match", BAD_GRIDS)
+def test_bad_grid_files_name_the_key(tmp_path, text, match):
+    path = tmp_path / "grid.toml"
+    path.write_text(text)
+    with pytest.raises(GridError, match=match):
+        load_grid(path)
+
+
+def test_a_missing_grid_file_is_named(tmp_path):
+    with pytest.raises(GridError, match="cannot read"):
+        load_grid(tmp_path / "nope.toml")
+
+
+def test_the_example_grids_load():
+    for path in sorted((ROOT / "examples" / "grids").glob("*.toml")):
+        g = load_grid(path)
+        assert g.units(), path
