@@ -151,3 +151,21 @@ def test_the_example_grids_load():
     for path in sorted((ROOT / "examples" / "grids").glob("*.toml")):
         g = load_grid(path)
         assert g.units(), path
+
+
+def test_the_same_sweep_on_a_local_ray_gives_the_same_rows(grid, uninterrupted, tmp_path):
+    pytest.importorskip("ray", reason="Ray is in the dev extras; this machine lacks it")
+    db = run_sweep(grid, tmp_path / "ray", use_ray=True, progress=False)
+    assert set(statuses(db).values()) == {"done"}
+    ray_rows, pool_rows = rows(db), rows(uninterrupted)
+    assert [r[:3] for r in ray_rows] == [r[:3] for r in pool_rows]
+    for a, b in zip(ray_rows, pool_rows):
+        assert a[3:] == pytest.approx(b[3:], rel=1e-6, abs=1e-9), a[0]
+
+
+def test_pandas_reads_the_store(uninterrupted):
+    from p3.sweep import read_results
+
+    frame = read_results(uninterrupted.parent)
+    assert len(frame) == 24 and {"module", "variant", "method", "steps", "error_mm"} <= set(frame.columns)
+    assert frame.groupby("module")["error_deg"].mean().notna().all()
