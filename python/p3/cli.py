@@ -122,6 +122,20 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _analyze(args: argparse.Namespace) -> int:
+    from p3.analysis import analyze, load_table, plot, write_json
+
+    frame = load_table(args.results)
+    features = [f.strip() for f in args.features.split(",") if f.strip()] if args.features else None
+    result = analyze(frame, args.metric, features=features, seed=args.seed)
+    if args.json:
+        print(f"wrote {write_json(result, args.json)}")
+    if args.plots:
+        for path in plot(frame, result, args.plots):
+            print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="p3",
@@ -142,6 +156,15 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--dry-run", action="store_true", help="print the units and an estimate of their compute")
     sweep.add_argument("--quiet", action="store_true", help="no progress line")
     sweep.set_defaults(func=_sweep)
+
+    an = sub.add_parser("analyze", help="random-forest importance of the hyperparameters and the paper's selection")
+    an.add_argument("results", help="sweep directory, its results.sqlite, or a CSV with the same columns")
+    an.add_argument("--metric", required=True, help="attention_mm, attention_deg, attention_hit_rate, transport_mm, transport_deg, transport_hit_rate")
+    an.add_argument("--features", help="comma-separated hyperparameters (default: task, demos, seed, variant, method, steps, inference)")
+    an.add_argument("--json", help="write the importances and the selection to this JSON file")
+    an.add_argument("--plots", help="directory for importance and error-against-steps PNGs")
+    an.add_argument("--seed", type=int, default=0, help="random seed of the forest and the permutations")
+    an.set_defaults(func=_analyze)
 
     demos = sub.add_parser("demos", help="write oracle demonstrations of a task to a directory")
     demos.add_argument("--task", required=True, help="task name, e.g. block-insertion-cube")
