@@ -71,3 +71,48 @@ def test_the_cli_names_an_unknown_metric(tmp_path, capsys):
     planted().to_csv(csv, index=False)
     assert main(["analyze", str(csv), "--metric", "nope"]) == 2
     assert "unknown metric" in capsys.readouterr().err
+
+
+def table_frame() -> pd.DataFrame:
+    """Both modules and both task groups; the planted best: qr / exact / iterative for the transport,
+    fc / exact / iterative for the attention, each half the baseline's error."""
+    rows = []
+    for task in ("block-insertion-cube", "block-insertion-l", "assembling-kits"):
+        for module, variants in (("attention", ("ic", "fc")), ("transport", ("cr", "qr"))):
+            for variant in variants:
+                for method in ("discrete", "exact"):
+                    for inference in ("discrete", "iterative"):
+                        best = variant in ("fc", "qr") and method == "exact" and inference == "iterative"
+                        rows.append(dict(module=module, task=task, demos=10, seed=0, variant=variant, method=method, inference_method=inference, inference=inference, steps=2000, error_mm=2.0 if best else 4.0, error_deg=3.0 if best else 6.0, hit_rate=0.5))
+                        rows.append({**rows[-1], "steps": 1000, "error_mm": 9.0, "error_deg": 9.0})
+    return pd.DataFrame(rows)
+
+
+def test_table_one_compares_the_baseline_with_the_best_configuration():
+    from p3.tables import table_one, to_latex, to_markdown
+
+    rows = table_one(table_frame())
+    assert [(r["group"], r["module"]) for r in rows] == [("insertion", "attention"), ("insertion", "transport"), ("kits", "attention"), ("kits", "transport")]
+    for r in rows:
+        assert r["steps"] == 2000  # the last snapshot
+        assert r["baseline_mm"] == 4.0 and r["best_mm"] == 2.0 and r["improvement_mm"] == pytest.approx(50.0)
+        assert r["best"].startswith(("fc / exact / iterative", "qr / exact / iterative"))
+    md = to_markdown(rows)
+    assert "| insertion | transport | 4.00 | **2.00** | +50% |" in md
+    tex = to_latex(rows)
+    assert "\\textbf{2.00}" in tex and tex.startswith("\\begin{tabular}") and "50\\%" in tex
+
+
+def test_the_tables_cli_writes_markdown_and_latex(tmp_path, capsys):
+    csv = tmp_path / "results.csv"
+    table_frame().to_csv(csv, index=False)
+    assert main(["tables", str(csv), "--markdown", str(tmp_path / "t.md"), "--latex", str(tmp_path / "t.tex")]) == 0
+    assert (tmp_path / "t.md").read_text().count("\n") == 6 and "\\bottomrule" in (tmp_path / "t.tex").read_text()
+
+
+def test_table_one_names_a_missing_baseline():
+    from p3.tables import table_one
+
+    frame = table_frame()
+    with pytest.raises(AnalysisError, match="no baseline rows"):
+        table_one(frame[frame["variant"] != "cr"])

@@ -136,6 +136,20 @@ def _analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tables(args: argparse.Namespace) -> int:
+    from p3.analysis import load_table
+    from p3.tables import table_one, to_latex, to_markdown, write
+
+    rows = table_one(load_table(args.results))
+    markdown = to_markdown(rows)
+    print(markdown, end="")
+    if args.markdown:
+        print(f"wrote {write(markdown, args.markdown)}")
+    if args.latex:
+        print(f"wrote {write(to_latex(rows), args.latex)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="p3",
@@ -165,6 +179,12 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--plots", help="directory for importance and error-against-steps PNGs")
     an.add_argument("--seed", type=int, default=0, help="random seed of the forest and the permutations")
     an.set_defaults(func=_analyze)
+
+    tb = sub.add_parser("tables", help="the paper's Table I (baseline against the best configuration) from a sweep")
+    tb.add_argument("results", help="sweep directory, its results.sqlite, or a CSV with the same columns")
+    tb.add_argument("--markdown", help="write the table as Markdown to this file")
+    tb.add_argument("--latex", help="write the table as LaTeX (booktabs) to this file")
+    tb.set_defaults(func=_tables)
 
     demos = sub.add_parser("demos", help="write oracle demonstrations of a task to a directory")
     demos.add_argument("--task", required=True, help="task name, e.g. block-insertion-cube")

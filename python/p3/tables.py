@@ -1,0 +1,102 @@
+"""The paper's Table I from a sweep's results: per task group and module, the baseline's errors against
+the best configuration's, with the improvement in percent, as Markdown and LaTeX (the better entry of
+each pair in bold, as the paper marks it).
+
+The baseline is Transporter Networks as the paper runs it: discrete training and discrete inference, the
+input-crop attention (`ic`) and the crop-rotated transport (`cr`). The best configuration of a module is
+the (variant, training method, inference setting) with the lowest mean rotation error over the group's
+tasks, every row at the largest snapshot of the sweep. Means run over tasks, demonstration counts and
+seeds alike.
+
+    p3 tables runs/sweep-cpu --markdown table1.md --latex table1.tex
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .analysis import AnalysisError
+from .files import atomic_write
+
+__all__ = ["table_one", "to_latex", "to_markdown"]
+
+BASELINE = {"attention": "ic", "transport": "cr"}
+
+
+def task_group(task: str) -> str:
+    return "kits" if task.startswith("assembling-kits") else "insertion"
+
+
+def table_one(frame) -> list[dict]:
+    """One row per (task group, module): baseline and best errors (mm, degrees), improvement (%)."""
+    needed = {"module", "task", "variant", "method", "inference_method", "inference", "steps", "error_mm", "error_deg"}
+    missing = needed - set(frame.columns)
+    if missing:
+        raise AnalysisError(f"the table lacks column(s) {sorted(missing)}")
+    last = frame[frame["steps"] == frame["steps"].max()].copy()
+    last["group"] = last["task"].map(task_group)
+    out = []
+    for (group, module), rows in sorted(last.groupby(["group", "module"]), key=lambda kv: (kv[0][0] != "insertion", kv[0])):
+        base = rows[(rows["variant"] == BASELINE[module]) & (rows["method"] == "discrete") & (rows["inference_method"] == "discrete")]
+        if base.empty:
+            raise AnalysisError(f"{group} {module}: no baseline rows ({BASELINE[module]}, discrete training, discrete inference)")
+        configs = rows.groupby(["variant", "method", "inference"])[["error_mm", "error_deg"]].mean()
+        best_key = configs["error_deg"].idxmin()
+        best = configs.loc[best_key]
+        b_mm, b_deg = float(base["error_mm"].mean()), float(base["error_deg"].mean())
+        out.append(
+            {
+                "group": group,
+                "module": module,
+                "baseline_mm": b_mm,
+                "baseline_deg": b_deg,
+                "best": " / ".join(str(k) for k in best_key),
+                "best_mm": float(best["error_mm"]),
+                "best_deg": float(best["error_deg"]),
+                "improvement_mm": 100.0 * (b_mm - float(best["error_mm"])) / b_mm if b_mm else 0.0,
+                "improvement_deg": 100.0 * (b_deg - float(best["error_deg"])) / b_deg if b_deg else 0.0,
+                "steps": int(rows["steps"].iloc[0]),
+            }
+        )
+    return out
+
+
+def _pair(a: float, b: float, bold) -> tuple[str, str]:
+    """The two entries, the smaller one marked."""
+    sa, sb = f"{a:.2f}", f"{b:.2f}"
+    return (bold(sa), sb) if a < b else (sa, bold(sb)) if b < a else (sa, sb)
+
+
+def to_markdown(rows: list[dict]) -> str:
+    lines = [
+        "| task group | module | baseline mm | best mm | improvement | baseline deg | best deg | improvement | best configuration |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    bold = lambda s: f"**{s}**"  # noqa: E731
+    for r in rows:
+        bm, om = _pair(r["baseline_mm"], r["best_mm"], bold)
+        bd, od = _pair(r["baseline_deg"], r["best_deg"], bold)
+        lines.append(f"| {r['group']} | {r['module']} | {bm} | {om} | {r['improvement_mm']:+.0f}% | {bd} | {od} | {r['improvement_deg']:+.0f}% | {r['best']} |")
+    return "\n".join(lines) + "\n"
+
+
+def to_latex(rows: list[dict]) -> str:
+    bold = lambda s: f"\\textbf{{{s}}}"  # noqa: E731
+    lines = [
+        "\\begin{tabular}{llrrrrrr}",
+        "\\toprule",
+        "Task group & Module & \\multicolumn{3}{c}{Translation (mm)} & \\multicolumn{3}{c}{Rotation (deg)} \\\\",
+        " & & Baseline & Best & Impr. & Baseline & Best & Impr. \\\\",
+        "\\midrule",
+    ]
+    for r in rows:
+        bm, om = _pair(r["baseline_mm"], r["best_mm"], bold)
+        bd, od = _pair(r["baseline_deg"], r["best_deg"], bold)
+        lines.append(f"{r['group']} & {r['module']} & {bm} & {om} & {r['improvement_mm']:+.0f}\\% & {bd} & {od} & {r['improvement_deg']:+.0f}\\% \\\\")
+    lines += ["\\bottomrule", "\\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+def write(text: str, path: str | os.PathLike) -> Path:
+    return atomic_write(Path(path), lambda p: p.write_text(text))
