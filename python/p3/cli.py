@@ -110,9 +110,10 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.dry_run:
         print(f"{len(units)} units ({len(grid.snapshots)} snapshots each, {sum(len(grid.inference[u.module]) for u in units) * len(grid.snapshots)} result rows):")
         total = 0.0
+        steps = max(grid.snapshots)
         for unit, seconds in estimate(grid):
             total += seconds
-            print(f"  {unit.key}: about {seconds:.0f} s of training")
+            print(f"  {unit.key}: about {seconds:.0f} s of training ({seconds / steps:.3f} s per step)")
         print(f"training compute on this machine: about {total / 3600:.2f} CPU-process hours (evaluation not included)")
         return 0
     if args.out is None:

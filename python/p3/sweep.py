@@ -431,25 +431,29 @@ def estimate(grid: Grid, repeats: int = 3) -> list[tuple[Unit, float]]:
     from .training import StepData, TrainingState, resolve_precision, train_step
     from .model import Transporter
 
+    # The step time depends on the module, variant, method and preset, not on the task (all share the
+    # workspace's image size): one task is timed for all.
     per_step: dict[tuple, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        demos = {t: Demonstrations(generate(t, 1, "train", Path(tmp) / t, render=grid.render, progress=False)) for t in grid.tasks}
+        task = grid.tasks[0]
+        demos = Demonstrations(generate(task, 1, "train", Path(tmp) / task, render=grid.render, progress=False))
         device = torch.device("cpu")
         precision = resolve_precision(grid.precision, device)
         for u in grid.units():
-            key = (u.task, u.module, u.variant, u.method)
+            key = (u.module, u.variant, u.method)
             if key in per_step:
                 continue
             model_cfg = ModelConfig.preset(grid.preset, **{u.module: u.variant})
-            cfg = TrainConfig(method=u.method, steps=repeats + 1, batch_size=grid.batch_size, modules=(u.module,))
+            cfg = TrainConfig(method=u.method, steps=repeats + 2, batch_size=grid.batch_size, modules=(u.module,))
             state = TrainingState.new(Transporter.new(model_cfg), cfg)
             if precision == "bf16":
                 state.model.to_channels_last()
-            data = StepData(demos[u.task], model_cfg)
-            train_step(state, data, cfg, device, precision)  # warm-up
+            data = StepData(demos, model_cfg)
+            for _ in range(2):  # warm-up: the first steps build the kernels
+                train_step(state, data, cfg, device, precision)
             t0 = time.perf_counter()
             for _ in range(repeats):
                 train_step(state, data, cfg, device, precision)
             per_step[key] = (time.perf_counter() - t0) / repeats
     steps = max(grid.snapshots)
-    return [(u, per_step[(u.task, u.module, u.variant, u.method)] * steps) for u in grid.units()]
+    return [(u, per_step[(u.module, u.variant, u.method)] * steps) for u in grid.units()]
