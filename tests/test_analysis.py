@@ -107,7 +107,10 @@ def test_the_tables_cli_writes_markdown_and_latex(tmp_path, capsys):
     csv = tmp_path / "results.csv"
     table_frame().to_csv(csv, index=False)
     assert main(["tables", str(csv), "--markdown", str(tmp_path / "t.md"), "--latex", str(tmp_path / "t.tex")]) == 0
-    assert (tmp_path / "t.md").read_text().count("\n") == 6 and "\\bottomrule" in (tmp_path / "t.tex").read_text()
+    md = (tmp_path / "t.md").read_text()
+    assert md.startswith("Table I") and md.count("| insertion |") == 2 and md.count("| kits |") == 2
+    assert "Table II" not in md  # no combined models in these rows
+    assert "\\bottomrule" in (tmp_path / "t.tex").read_text()
 
 
 def test_table_one_names_a_missing_baseline():
@@ -116,3 +119,20 @@ def test_table_one_names_a_missing_baseline():
     frame = table_frame()
     with pytest.raises(AnalysisError, match="no baseline rows"):
         table_one(frame[frame["variant"] != "cr"])
+
+
+def test_table_two_compares_the_combined_models_per_task_and_demonstrations():
+    from p3.tables import table_two, two_to_markdown
+
+    rows = []
+    for task in ("block-insertion-cube", "block-insertion-l"):
+        for demos in (1, 10):
+            rows.append(dict(module="combined", task=task, demos=demos, seed=0, variant="ic-cr", method="discrete", inference_method="discrete", inference="discrete", steps=2000, error_mm=3.0, error_deg=9.0))
+            for k, v in enumerate(("ic-cr", "fc-cr", "ic-qr", "fc-qr")):
+                rows.append(dict(module="combined", task=task, demos=demos, seed=0, variant=v, method="exact", inference_method="iterative", inference="iterative", steps=2000, error_mm=2.0, error_deg=5.0 - k))
+    table = table_two(pd.DataFrame(rows))
+    assert [(r["task"], r["demos"]) for r in table] == [("block-insertion-cube", 1), ("block-insertion-cube", 10), ("block-insertion-l", 1), ("block-insertion-l", 10)]
+    assert table[0]["baseline"] == (3.0, 9.0) and table[0]["fc-qr"] == (2.0, 2.0)
+    assert "**2.00 / 2.00**" in two_to_markdown(table)
+    with pytest.raises(AnalysisError, match="no combined models"):
+        table_two(pd.DataFrame(rows[:0], columns=["module"]))

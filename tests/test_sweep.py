@@ -25,6 +25,11 @@ def rows(db_path: Path) -> list[tuple]:
         return db.execute("SELECT unit, steps, inference, error_mm, error_deg, hit_rate, eval_steps FROM results ORDER BY unit, steps, inference").fetchall()
 
 
+def numbers(row: tuple) -> list[float]:
+    """A row's measured values, NULL (not measured for this kind of unit) as NaN."""
+    return [math.nan if v is None else v for v in row[3:]]
+
+
 def statuses(db_path: Path) -> dict[str, str]:
     with sqlite3.connect(db_path) as db:
         return dict(db.execute("SELECT unit, status FROM units"))
@@ -42,14 +47,19 @@ def uninterrupted(grid, tmp_path_factory) -> Path:
 
 def test_every_unit_gives_a_row_per_snapshot_and_inference_setting(grid, uninterrupted):
     units = grid.units()
-    assert len(units) == 8  # 2 demo counts x 2 modules x 1 variant each x 2 methods
+    # 2 demo counts x 2 methods x (1 attention + 1 transport variant + 1 combined model)
+    assert len(units) == 12 and sum(u.module == "combined" for u in units) == 4
     got = rows(uninterrupted)
-    expected = sum(len(grid.inference[u.module]) * len(grid.snapshots) for u in units)
-    assert len(got) == expected == 24
+    per_unit = {"attention": 2, "transport": 1, "combined": 2}  # inference settings: the grid's, and discrete + iterative
+    assert len(got) == sum(per_unit[u.module] * len(grid.snapshots) for u in units) == 40
     assert set(statuses(uninterrupted).values()) == {"done"}
     for unit, steps, inference, mm, deg, hit, n in got:
         assert steps in grid.snapshots and n > 0
-        assert math.isfinite(mm) and mm >= 0 and math.isfinite(deg) and 0 <= deg <= 180 and 0 <= hit <= 1
+        assert math.isfinite(mm) and mm >= 0 and math.isfinite(deg) and 0 <= deg <= 180
+        assert (hit is None) == ("combined" in unit) and (hit is None or 0 <= hit <= 1)
+    with sqlite3.connect(uninterrupted) as db:
+        success = db.execute("SELECT success FROM results WHERE module = 'combined'").fetchall()
+    assert success and all(0 <= s <= 1 for (s,) in success)
 
 
 def test_the_store_reads_as_a_table_with_every_hyperparameter(uninterrupted):
@@ -58,7 +68,7 @@ def test_the_store_reads_as_a_table_with_every_hyperparameter(uninterrupted):
         modules = {m for (m,) in db.execute("SELECT DISTINCT module FROM results")}
     for c in ("task", "demos", "seed", "module", "variant", "method", "preset", "steps", "inference_method", "inference_scale", "error_mm", "error_deg", "hit_rate"):
         assert c in cols
-    assert modules == {"attention", "transport"}
+    assert modules == {"attention", "transport", "combined"}
 
 
 def test_a_finished_sweep_recomputes_nothing(grid, uninterrupted):
@@ -77,7 +87,7 @@ def test_a_killed_sweep_resumes_to_the_same_results(grid, uninterrupted, tmp_pat
     while time.time() < deadline:
         if (out / "results.sqlite").exists():
             try:
-                if 1 <= len(statuses(out / "results.sqlite")) < 8:
+                if 1 <= len(statuses(out / "results.sqlite")) < 12:
                     break
             except sqlite3.OperationalError:
                 pass  # the store is being created
@@ -88,11 +98,11 @@ def test_a_killed_sweep_resumes_to_the_same_results(grid, uninterrupted, tmp_pat
     proc.wait()
     interrupted_at = len(statuses(out / "results.sqlite"))
     run_sweep(grid, out, workers=2, progress=False)
-    assert interrupted_at < 8 or proc.returncode == 0
+    assert interrupted_at < 12 or proc.returncode == 0
     resumed, reference = rows(out / "results.sqlite"), rows(uninterrupted)
     assert [r[:3] for r in resumed] == [r[:3] for r in reference]
     for a, b in zip(resumed, reference):
-        assert a[3:] == pytest.approx(b[3:], rel=1e-6, abs=1e-9), a[0]
+        assert numbers(a) == pytest.approx(numbers(b), rel=1e-6, abs=1e-9, nan_ok=True), a[0]
 
 
 def test_a_failing_unit_is_recorded_and_the_others_finish(grid, tmp_path):
@@ -160,12 +170,12 @@ def test_the_same_sweep_on_a_local_ray_gives_the_same_rows(grid, uninterrupted, 
     ray_rows, pool_rows = rows(db), rows(uninterrupted)
     assert [r[:3] for r in ray_rows] == [r[:3] for r in pool_rows]
     for a, b in zip(ray_rows, pool_rows):
-        assert a[3:] == pytest.approx(b[3:], rel=1e-6, abs=1e-9), a[0]
+        assert numbers(a) == pytest.approx(numbers(b), rel=1e-6, abs=1e-9, nan_ok=True), a[0]
 
 
 def test_pandas_reads_the_store(uninterrupted):
     from p3.sweep import read_results
 
     frame = read_results(uninterrupted.parent)
-    assert len(frame) == 24 and {"module", "variant", "method", "steps", "error_mm"} <= set(frame.columns)
+    assert len(frame) == 40 and {"module", "variant", "method", "steps", "error_mm", "success"} <= set(frame.columns)
     assert frame.groupby("module")["error_deg"].mean().notna().all()

@@ -139,15 +139,20 @@ def _analyze(args: argparse.Namespace) -> int:
 
 def _tables(args: argparse.Namespace) -> int:
     from p3.analysis import load_table
-    from p3.tables import table_one, to_latex, to_markdown, write
+    from p3.tables import table_one, table_two, to_latex, to_markdown, two_to_latex, two_to_markdown, write
 
-    rows = table_one(load_table(args.results))
-    markdown = to_markdown(rows)
+    frame = load_table(args.results)
+    one = table_one(frame)
+    markdown, latex = "Table I\n\n" + to_markdown(one), to_latex(one)
+    if (frame["module"] == "combined").any():
+        two = table_two(frame)
+        markdown += "\nTable II\n\n" + two_to_markdown(two)
+        latex += "\n" + two_to_latex(two)
     print(markdown, end="")
     if args.markdown:
         print(f"wrote {write(markdown, args.markdown)}")
     if args.latex:
-        print(f"wrote {write(to_latex(rows), args.latex)}")
+        print(f"wrote {write(latex, args.latex)}")
     return 0
 
 
@@ -181,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--seed", type=int, default=0, help="random seed of the forest and the permutations")
     an.set_defaults(func=_analyze)
 
-    tb = sub.add_parser("tables", help="the paper's Table I (baseline against the best configuration) from a sweep")
+    tb = sub.add_parser("tables", help="the paper's Tables I and II from a sweep (Markdown and LaTeX)")
     tb.add_argument("results", help="sweep directory, its results.sqlite, or a CSV with the same columns")
     tb.add_argument("--markdown", help="write the table as Markdown to this file")
     tb.add_argument("--latex", help="write the table as LaTeX (booktabs) to this file")

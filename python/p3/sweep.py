@@ -66,7 +66,11 @@ KEYS = {
     "render": "'ortho' or 'cameras'",
     "precision": "'auto', 'fp32' or 'bf16'",
     "inference": "a table with lists 'attention' and 'transport' of rotation searches",
+    "combined": "a list of combined models such as 'ic-cr', 'fc-qr' (both modules trained together, evaluated closed loop)",
 }
+COMBINED = tuple(f"{a}-{t}" for a in ATTENTION_VARIANTS for t in TRANSPORT_VARIANTS)
+# Closed-loop settings of combined models: the paper's discrete bins, and its iterative search.
+COMBINED_INFERENCE = {"discrete": InferenceConfig.discrete(), "iterative": InferenceConfig.iterative(4, 8)}
 
 
 @dataclass(frozen=True)
@@ -88,13 +92,16 @@ class Grid:
     render: str = "ortho"
     precision: str = "auto"
     inference: dict = field(default_factory=lambda: PAPER_INFERENCE)
+    combined: tuple[str, ...] = ()
 
     def units(self) -> list[Unit]:
-        """Every module training of the grid, in a fixed order."""
+        """Every module training of the grid, then every combined model's, in a fixed order."""
         out = []
         for task, n, seed, module, method in itertools.product(self.tasks, self.demos, self.seeds, self.modules, self.methods):
             for variant in getattr(self, module):
                 out.append(Unit(task, n, seed, module, variant, method))
+        for task, n, seed, method, variant in itertools.product(self.tasks, self.demos, self.seeds, self.methods, self.combined):
+            out.append(Unit(task, n, seed, "combined", variant, method))
         return out
 
 
@@ -168,7 +175,9 @@ def load_grid(path: str | os.PathLike) -> Grid:
     kw["snapshots"] = tuple(sorted(_int_list(path, "snapshots", raw["snapshots"], 1)))
     if "seeds" in raw:
         kw["seeds"] = _int_list(path, "seeds", raw["seeds"], 0)
-    for key, options in (("modules", MODULES), ("attention", ATTENTION_VARIANTS), ("transport", TRANSPORT_VARIANTS), ("methods", TRAINING_METHODS)):
+    if "combined" in raw and raw["combined"] == []:
+        kw["combined"] = ()
+    for key, options in (("modules", MODULES), ("attention", ATTENTION_VARIANTS), ("transport", TRANSPORT_VARIANTS), ("methods", TRAINING_METHODS), ("combined", COMBINED)):
         if key in raw:
             kw[key] = _choices(path, key, raw[key], options)
     for key in ("test_episodes", "batch_size"):
@@ -215,7 +224,7 @@ CREATE TABLE IF NOT EXISTS results (
     unit TEXT NOT NULL, task TEXT, demos INTEGER, seed INTEGER, module TEXT, variant TEXT, method TEXT,
     preset TEXT, steps INTEGER, inference TEXT, inference_method TEXT, inference_n INTEGER,
     inference_iterations INTEGER, inference_scale REAL, error_mm REAL, error_deg REAL, hit_rate REAL,
-    eval_steps INTEGER, PRIMARY KEY (unit, steps, inference)
+    success REAL, eval_steps INTEGER, PRIMARY KEY (unit, steps, inference)
 );
 """
 
@@ -247,12 +256,20 @@ def _data_dirs(grid: Grid, out: Path, task: str) -> tuple[Path, Path]:
     return out / "data" / f"{task}-train", out / "data" / f"{task}-test"
 
 
+def _model_config(grid: Grid, unit: Unit) -> tuple[ModelConfig, tuple[str, ...]]:
+    """The unit's model and the modules it trains (both for a combined model)."""
+    if unit.module == "combined":
+        attention, transport = unit.variant.split("-")
+        return ModelConfig.preset(grid.preset, attention=attention, transport=transport), MODULES
+    return ModelConfig.preset(grid.preset, **{unit.module: unit.variant}), (unit.module,)
+
+
 def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> list[dict]:
     """Trains one unit (resuming what a killed sweep left) and evaluates every snapshot with every
     inference setting; returns the result rows. Runs in a worker process or a Ray task."""
     import torch
 
-    from .evaluation import evaluate_module
+    from .evaluation import evaluate, evaluate_module
     from .model import load_checkpoint
     from .training import train
 
@@ -261,7 +278,7 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> li
     unit = Unit(**unit_dict)
     root = Path(out)
     train_dir, test_dir = _data_dirs(grid, root, unit.task)
-    model_cfg = ModelConfig.preset(grid.preset, **{unit.module: unit.variant})
+    model_cfg, modules = _model_config(grid, unit)
     train_cfg = TrainConfig(
         method=unit.method,
         steps=max(grid.snapshots),
@@ -269,17 +286,24 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> li
         lr=grid.lr,
         snapshots=grid.snapshots,
         seed=unit.seed,
-        modules=(unit.module,),
+        modules=modules,
     )
     run_dir = root / "units" / unit.key
     train(train_dir, run_dir, model_cfg, train_cfg, episodes=unit.demos, precision=grid.precision, progress=False)
     rows = []
     for steps in grid.snapshots:
         model, _ = load_checkpoint(run_dir / f"step-{steps:06d}.pt")
-        for search in grid.inference[unit.module]:
-            name, inference = _inference(unit.module, search)
-            result = evaluate_module(model, test_dir, unit.module, inference, episodes=grid.test_episodes)
-            s = result["summary"]
+        if unit.module == "combined":
+            settings = [(name, cfg, {"method": name, "n": cfg.pick.n, "iterations": cfg.pick.iterations, "scale": cfg.pick.scale}) for name, cfg in COMBINED_INFERENCE.items()]
+        else:
+            settings = [(*_inference(unit.module, search), search) for search in grid.inference[unit.module]]
+        for name, inference, search in settings:
+            if unit.module == "combined":
+                s = evaluate(model, test_dir, inference, episodes=grid.test_episodes, progress=False)["summary"]
+                errors = (s["execution_mm"], s["execution_deg"], float("nan"), s["success_rate"], s["steps"])
+            else:
+                s = evaluate_module(model, test_dir, unit.module, inference, episodes=grid.test_episodes)["summary"]
+                errors = (s[f"{unit.module}_mm"], s[f"{unit.module}_deg"], s["hit_rate"], float("nan"), s["steps"])
             rows.append(
                 {
                     "unit": unit.key,
@@ -291,10 +315,7 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> li
                     "inference_n": search["n"],
                     "inference_iterations": search.get("iterations", 1),
                     "inference_scale": float(search.get("scale", 1.0)),
-                    "error_mm": s[f"{unit.module}_mm"],
-                    "error_deg": s[f"{unit.module}_deg"],
-                    "hit_rate": s["hit_rate"],
-                    "eval_steps": s["steps"],
+                    **dict(zip(("error_mm", "error_deg", "hit_rate", "success", "eval_steps"), errors)),
                 }
             )
     return rows
@@ -443,8 +464,8 @@ def estimate(grid: Grid, repeats: int = 3) -> list[tuple[Unit, float]]:
             key = (u.module, u.variant, u.method)
             if key in per_step:
                 continue
-            model_cfg = ModelConfig.preset(grid.preset, **{u.module: u.variant})
-            cfg = TrainConfig(method=u.method, steps=repeats + 2, batch_size=grid.batch_size, modules=(u.module,))
+            model_cfg, modules = _model_config(grid, u)
+            cfg = TrainConfig(method=u.method, steps=repeats + 2, batch_size=grid.batch_size, modules=modules)
             state = TrainingState.new(Transporter.new(model_cfg), cfg)
             if precision == "bf16":
                 state.model.to_channels_last()

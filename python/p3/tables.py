@@ -1,6 +1,10 @@
-"""The paper's Table I from a sweep's results: per task group and module, the baseline's errors against
-the best configuration's, with the improvement in percent, as Markdown and LaTeX (the better entry of
-each pair in bold, as the paper marks it).
+"""The paper's Tables I and II from a sweep's results, as Markdown and LaTeX.
+
+Table I: per task group and module, the baseline's errors against the best configuration's, with the
+improvement in percent (the better entry of each pair in bold, as the paper marks it). Table II: the
+execution errors of the combined models per task and number of demonstrations: the baseline (ic-cr,
+discrete training and inference) and ic-cr, fc-cr, ic-qr, fc-qr with exact training and iterative
+inference (the best entry of a row in bold).
 
 The baseline is Transporter Networks as the paper runs it: discrete training and discrete inference, the
 input-crop attention (`ic`) and the crop-rotated transport (`cr`). The best configuration of a module is
@@ -19,7 +23,7 @@ from pathlib import Path
 from .analysis import AnalysisError
 from .files import atomic_write
 
-__all__ = ["table_one", "to_latex", "to_markdown"]
+__all__ = ["table_one", "table_two", "to_latex", "to_markdown", "two_to_latex", "two_to_markdown"]
 
 BASELINE = {"attention": "ic", "transport": "cr"}
 
@@ -34,7 +38,8 @@ def table_one(frame) -> list[dict]:
     missing = needed - set(frame.columns)
     if missing:
         raise AnalysisError(f"the table lacks column(s) {sorted(missing)}")
-    last = frame[frame["steps"] == frame["steps"].max()].copy()
+    modules = frame[frame["module"].isin(tuple(BASELINE))]
+    last = modules[modules["steps"] == modules["steps"].max()].copy()
     last["group"] = last["task"].map(task_group)
     out = []
     for (group, module), rows in sorted(last.groupby(["group", "module"]), key=lambda kv: (kv[0][0] != "insertion", kv[0])):
@@ -100,3 +105,63 @@ def to_latex(rows: list[dict]) -> str:
 
 def write(text: str, path: str | os.PathLike) -> Path:
     return atomic_write(Path(path), lambda p: p.write_text(text))
+
+
+TABLE_TWO = ("ic-cr", "fc-cr", "ic-qr", "fc-qr")
+
+
+def table_two(frame) -> list[dict]:
+    """One row per (task, demonstrations): execution mm and degrees (means over seeds, last snapshot)
+    of the baseline and of each combined variant present."""
+    rows = frame[frame["module"] == "combined"]
+    if rows.empty:
+        raise AnalysisError("no combined models in these results (the grid key 'combined' lists them)")
+    last = rows[rows["steps"] == rows["steps"].max()]
+    out = []
+    for (task, demos), g in last.groupby(["task", "demos"]):
+        entry = {"task": task, "demos": int(demos)}
+        base = g[(g["variant"] == "ic-cr") & (g["method"] == "discrete") & (g["inference_method"] == "discrete")]
+        entry["baseline"] = (float(base["error_mm"].mean()), float(base["error_deg"].mean())) if len(base) else None
+        for v in TABLE_TWO:
+            ours = g[(g["variant"] == v) & (g["method"] == "exact") & (g["inference_method"] == "iterative")]
+            entry[v] = (float(ours["error_mm"].mean()), float(ours["error_deg"].mean())) if len(ours) else None
+        out.append(entry)
+    return out
+
+
+def _two_cells(r: dict, bold) -> list[str]:
+    keys = ("baseline", *TABLE_TWO)
+    present = [r[k] for k in keys if r[k] is not None]
+    best = min((v[1] for v in present), default=None)
+    cells = []
+    for k in keys:
+        v = r[k]
+        if v is None:
+            cells.append("-")
+            continue
+        text = f"{v[0]:.2f} / {v[1]:.2f}"
+        cells.append(bold(text) if v[1] == best else text)
+    return cells
+
+
+def two_to_markdown(rows: list[dict]) -> str:
+    head = "| task | demos | baseline | " + " | ".join(TABLE_TWO) + " |"
+    lines = [head, "|---|---|" + "---|" * (1 + len(TABLE_TWO)), ]
+    for r in rows:
+        lines.append(f"| {r['task']} | {r['demos']} | " + " | ".join(_two_cells(r, lambda t: f"**{t}**")) + " |")
+    lines.append("")
+    lines.append("Execution error, mm / degrees: the object's final pose against its target.")
+    return "\n".join(lines) + "\n"
+
+
+def two_to_latex(rows: list[dict]) -> str:
+    lines = [
+        "\\begin{tabular}{lr" + "r" * (1 + len(TABLE_TWO)) + "}",
+        "\\toprule",
+        "Task & Demos & Baseline & " + " & ".join(TABLE_TWO) + " \\\\",
+        "\\midrule",
+    ]
+    for r in rows:
+        lines.append(f"{r['task']} & {r['demos']} & " + " & ".join(_two_cells(r, lambda t: f"\\textbf{{{t}}}")) + " \\\\")
+    lines += ["\\bottomrule", "\\end{tabular}"]
+    return "\n".join(lines) + "\n"
