@@ -14,7 +14,7 @@ import numpy_metrics  # noqa: E402
 import numpy_reference  # noqa: E402
 import scenes  # noqa: E402
 
-__all__ = ["best_time", "numpy_metrics", "numpy_reference", "report", "scenes"]
+__all__ = ["best_time", "numpy_metrics", "numpy_reference", "oracle_episode", "report", "scenes"]
 
 
 def best_time(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.2) -> float:
@@ -40,3 +40,15 @@ def report(name: str, p3_s: float, baseline_s: float, extra: str = "") -> str:
         line += f" {extra} |"
     print(line, flush=True)
     return line
+
+
+def oracle_episode(env, seed: int) -> None:
+    """One episode of `env` (a p3.Env) driven by the oracle: reset, then pick-and-places until done."""
+    import p3
+
+    env.reset(seed)
+    for k in range(env.max_steps):
+        oracle = p3.Oracle(env.scene, seed=k)
+        i, pick = oracle.sample_pick()
+        if env.step(pick, oracle.sample_place(i, pick)).done:
+            break

@@ -19,21 +19,17 @@ from p3.data import generate
 N = 600  # episodes per measurement
 
 CAMERA_EPISODE = """
-import time, p3
+import sys, time
+sys.path.insert(0, sys.argv[1])
+from _common import oracle_episode
+import p3
 env = p3.make_env("block-insertion-cube", render="cameras")
-def episode(seed):
-    env.reset(seed)
-    for k in range(env.max_steps):
-        oracle = p3.Oracle(env.scene, seed=k)
-        i, pick = oracle.sample_pick()
-        if env.step(pick, oracle.sample_place(i, pick)).done:
-            break
-episode(0)
+oracle_episode(env, 0)
 best = float("inf")
 for _ in range(3):
     t = time.perf_counter()
     for s in range(20):
-        episode(2 * s)
+        oracle_episode(env, 2 * s)
     best = min(best, (time.perf_counter() - t) / 20)
 print(best)
 """
@@ -57,7 +53,8 @@ def main() -> None:
     print(f"| `p3 demos --render ortho`, insertion episodes/s, 2 workers vs 1 | {parallel:.0f} | {serial:.0f} | {parallel / serial:.1f}x |")
     print(f"files identical to the serial run's: {same}")
     env = dict(os.environ, RAYON_NUM_THREADS="1")
-    seconds = float(subprocess.run([sys.executable, "-c", CAMERA_EPISODE], env=env, capture_output=True, text=True, check=True).stdout)
+    here = str(Path(__file__).resolve().parent)
+    seconds = float(subprocess.run([sys.executable, "-c", CAMERA_EPISODE, here], env=env, capture_output=True, text=True, check=True).stdout)
     print(f"| camera-rendered insertion episode on one core, ms | {seconds * 1e3:.1f} | | |")
 
 

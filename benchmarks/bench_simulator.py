@@ -12,6 +12,7 @@ import math
 import time
 
 import numpy as np
+from _common import oracle_episode
 
 import p3
 
@@ -29,13 +30,7 @@ def per_second(fn, n: int) -> float:
     return n / (time.perf_counter() - start)
 
 
-def p3_episode(env: p3.Env, seed: int) -> None:
-    env.reset(seed)
-    for k in range(env.max_steps):
-        oracle = p3.Oracle(env.scene, seed=k)
-        i, pick = oracle.sample_pick()
-        if env.step(pick, oracle.sample_place(i, pick)).done:
-            break
+p3_episode = oracle_episode
 
 
 class Bullet:
