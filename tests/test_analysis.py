@@ -136,3 +136,12 @@ def test_table_two_compares_the_combined_models_per_task_and_demonstrations():
     assert "**2.00 / 2.00**" in two_to_markdown(table)
     with pytest.raises(AnalysisError, match="no combined models"):
         table_two(pd.DataFrame(rows[:0], columns=["module"]))
+
+
+def test_conditions_are_ranked_but_never_dropped():
+    frame = planted()
+    frame.loc[frame["task"] == "block-insertion-l", "error_deg"] += 50.0  # the L is much harder
+    result = analyze(frame, "transport_deg", log=lambda *_: None)
+    assert result["importance"][0]["feature"] == "task"
+    assert "task" not in [s["feature"] for s in result["selection"]] and "task" not in result["selected"]
+    assert result["selection"][0] == {"feature": "variant", "dropped": "cr"}

@@ -179,3 +179,12 @@ def test_pandas_reads_the_store(uninterrupted):
     frame = read_results(uninterrupted.parent)
     assert len(frame) == 40 and {"module", "variant", "method", "steps", "error_mm", "success"} <= set(frame.columns)
     assert frame.groupby("module")["error_deg"].mean().notna().all()
+
+
+def test_the_dry_run_lists_every_unit_with_an_estimate(capsys):
+    from p3.cli import main
+
+    assert main(["sweep", str(TINY), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("12 units (2 snapshots each, 40 result rows):")
+    assert out.count("s of training (") == 12 and "CPU-process hours" in out

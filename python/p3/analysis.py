@@ -32,6 +32,9 @@ METRICS = {
 # Hyperparameters the analysis may use; those with a single value in the rows are left out.
 FEATURES = ("task", "demos", "seed", "variant", "method", "steps", "inference")
 NUMERIC = ("demos", "seed", "steps")
+# Conditions, not choices: they explain part of the metric (and so are ranked), but the selection never
+# drops one of their values (a task or a number of demonstrations is given, not chosen).
+CONDITIONS = ("task", "demos", "seed")
 # The stopping rule: the hyperparameters matter while a forest predicts the metric from them out of
 # sample (cross-validated R^2 at least MIN_CV_R2), and the most influential one while permuting it costs
 # at least MIN_IMPORTANCE of the forest's R^2.
@@ -139,7 +142,8 @@ def analyze(frame, metric: str, features: list[str] | None = None, seed: int = 0
     for r in importance:
         log(f"  {r['feature']:<10} permutation {r['permutation']:.3f}  gini {r['gini']:.3f}")
     log(
-        f"selection: drop the worst value of the most influential hyperparameter while the hyperparameters predict the metric "
+        f"selection (conditions {', '.join(c for c in CONDITIONS if c in varying)} are ranked, never dropped): "
+        f"drop the worst value of the most influential hyperparameter while the hyperparameters predict the metric "
         f"(cross-validated R^2 at least {MIN_CV_R2}), its permutation importance is at least {MIN_IMPORTANCE} and {MIN_ROWS} rows remain"
     )
     selection = []
@@ -154,7 +158,10 @@ def analyze(frame, metric: str, features: list[str] | None = None, seed: int = 0
         if r2 < MIN_CV_R2:
             log(f"  stop: no hyperparameter matters (cross-validated R^2 {r2:.2f} over {', '.join(live)})")
             break
-        ranked = _importances(current, live, y, seed)
+        ranked = [r for r in _importances(current, live, y, seed) if r["feature"] not in CONDITIONS]
+        if not ranked:
+            log(f"  stop: only conditions ({', '.join(live)}) still vary")
+            break
         top = ranked[0]
         if top["permutation"] < MIN_IMPORTANCE:
             log(f"  stop: no hyperparameter matters (the largest permutation importance is {top['permutation']:.3f}, {top['feature']})")
@@ -162,10 +169,10 @@ def analyze(frame, metric: str, features: list[str] | None = None, seed: int = 0
         means = current.groupby(current[top["feature"]])[column].mean()
         worst = means.idxmax() if lower_better else means.idxmin()
         selection.append({"feature": top["feature"], "dropped": _plain(worst)})
-        log(f"  {top['feature']} matters most ({top['permutation']:.3f}): drop {top['feature']} = {worst!r} (mean {means[worst]:.3f}); {len(current) - int((current[top['feature']] == worst).sum())} rows remain")
+        log(f"  {top['feature']} matters most ({top['permutation']:.3f}): drop {top['feature']} = {_plain(worst)!r} (mean {means[worst]:.3f}); {len(current) - int((current[top['feature']] == worst).sum())} rows remain")
         current = current[current[top["feature"]] != worst]
     selected = {}
-    for f in varying:
+    for f in (f for f in varying if f not in CONDITIONS):
         means = current.groupby(current[f])[column].mean()
         selected[f] = _plain(means.idxmin() if lower_better else means.idxmax())
     log(f"selected: {selected}")

@@ -103,12 +103,13 @@ def _quickstart(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from p3.sweep import estimate, load_grid, run_sweep
+    from p3.sweep import COMBINED_INFERENCE, estimate, load_grid, run_sweep
 
     grid = load_grid(args.grid)
     units = grid.units()
     if args.dry_run:
-        print(f"{len(units)} units ({len(grid.snapshots)} snapshots each, {sum(len(grid.inference[u.module]) for u in units) * len(grid.snapshots)} result rows):")
+        rows = sum(len(COMBINED_INFERENCE) if u.module == "combined" else len(grid.inference[u.module]) for u in units) * len(grid.snapshots)
+        print(f"{len(units)} units ({len(grid.snapshots)} snapshots each, {rows} result rows):")
         total = 0.0
         steps = max(grid.snapshots)
         for unit, seconds in estimate(grid):
