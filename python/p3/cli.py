@@ -143,11 +143,13 @@ def _tables(args: argparse.Namespace) -> int:
     from p3.tables import table_one, table_two, to_latex, to_markdown, two_to_latex, two_to_markdown, write
 
     frame = load_table(args.results)
-    one = table_one(frame)
-    markdown, latex = "Table I\n\n" + to_markdown(one), to_latex(one)
+    markdown, latex = "", ""
+    if frame["module"].isin(("attention", "transport")).any():
+        one = table_one(frame)
+        markdown, latex = "Table I\n\n" + to_markdown(one), to_latex(one)
     if (frame["module"] == "combined").any():
         two = table_two(frame)
-        markdown += "\nTable II\n\n" + two_to_markdown(two)
+        markdown += ("\n" if markdown else "") + "Table II\n\n" + two_to_markdown(two)
         latex += "\n" + two_to_latex(two)
     print(markdown, end="")
     if args.markdown:

@@ -56,7 +56,7 @@ KEYS = {
     "demos": "a non-empty list of demonstration counts >= 1",
     "snapshots": "a non-empty list of step counts >= 1 (the largest is the training length)",
     "seeds": "a non-empty list of training seeds >= 0",
-    "modules": "a non-empty list of 'attention', 'transport'",
+    "modules": "a non-empty list of 'attention', 'transport' (empty only with combined models)",
     "attention": f"a non-empty list of attention variants {ATTENTION_VARIANTS}",
     "transport": f"a non-empty list of transport variants {TRANSPORT_VARIANTS}",
     "methods": f"a non-empty list of training methods {TRAINING_METHODS}",
@@ -177,8 +177,10 @@ def load_grid(path: str | os.PathLike) -> Grid:
         kw["seeds"] = _int_list(path, "seeds", raw["seeds"], 0)
     if "combined" in raw and raw["combined"] == []:
         kw["combined"] = ()
+    if raw.get("modules") == [] and raw.get("combined"):
+        kw["modules"] = ()  # combined models only
     for key, options in (("modules", MODULES), ("attention", ATTENTION_VARIANTS), ("transport", TRANSPORT_VARIANTS), ("methods", TRAINING_METHODS), ("combined", COMBINED)):
-        if key in raw:
+        if key in raw and key not in kw:
             kw[key] = _choices(path, key, raw[key], options)
     for key in ("test_episodes", "batch_size"):
         if key in raw:
