@@ -133,7 +133,8 @@ def test_table_two_compares_the_combined_models_per_task_and_demonstrations():
     table = table_two(pd.DataFrame(rows))
     assert [(r["task"], r["demos"]) for r in table] == [("block-insertion-cube", 1), ("block-insertion-cube", 10), ("block-insertion-l", 1), ("block-insertion-l", 10)]
     assert table[0]["baseline"] == (3.0, 9.0) and table[0]["fc-qr"] == (2.0, 2.0)
-    assert "**2.00 / 2.00**" in two_to_markdown(table)
+    md = two_to_markdown(table)
+    assert "| **2.00** / **2.00** |" in md and "| 3.00 / 9.00 |" in md  # fc-qr wins both; the baseline neither
     with pytest.raises(AnalysisError, match="no combined models"):
         table_two(pd.DataFrame(rows[:0], columns=["module"]))
 

@@ -4,7 +4,7 @@ Table I: per task group and module, the baseline's errors against the best confi
 improvement in percent (the better entry of each pair in bold, as the paper marks it). Table II: the
 execution errors of the combined models per task and number of demonstrations: the baseline (ic-cr,
 discrete training and inference) and ic-cr, fc-cr, ic-qr, fc-qr with exact training and iterative
-inference (the best entry of a row in bold).
+inference (the lowest translation and the lowest rotation of a row in bold).
 
 The baseline is Transporter Networks as the paper runs it: discrete training and discrete inference, the
 input-crop attention (`ic`) and the crop-rotated transport (`cr`). The best configuration of a module is
@@ -130,17 +130,21 @@ def table_two(frame) -> list[dict]:
 
 
 def _two_cells(r: dict, bold) -> list[str]:
+    """`mm / deg` per model; the lowest translation and the lowest rotation of the row each in bold
+    (one model may win one and lose the other)."""
     keys = ("baseline", *TABLE_TWO)
     present = [r[k] for k in keys if r[k] is not None]
-    best = min((v[1] for v in present), default=None)
+    best_mm = min(v[0] for v in present)
+    best_deg = min(v[1] for v in present)
     cells = []
     for k in keys:
         v = r[k]
         if v is None:
             cells.append("-")
             continue
-        text = f"{v[0]:.2f} / {v[1]:.2f}"
-        cells.append(bold(text) if v[1] == best else text)
+        mm = bold(f"{v[0]:.2f}") if v[0] == best_mm else f"{v[0]:.2f}"
+        deg = bold(f"{v[1]:.2f}") if v[1] == best_deg else f"{v[1]:.2f}"
+        cells.append(f"{mm} / {deg}")
     return cells
 
 
