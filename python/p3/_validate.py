@@ -45,7 +45,11 @@ def uint8_array(x: object, name: str, shape: Shape | None = None) -> np.ndarray:
     return np.asarray(a, order="C")
 
 
-def positive_int(x: object, name: str) -> int:
-    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 1:
-        raise InvalidParameterError(f"invalid {name}: expected an integer >= 1, got {x!r}")
+def int_at_least(x: object, name: str, minimum: int) -> int:
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < minimum:
+        raise InvalidParameterError(f"invalid {name}: expected an integer >= {minimum}, got {x!r}")
     return int(x)
+
+
+def positive_int(x: object, name: str) -> int:
+    return int_at_least(x, name, 1)

@@ -25,6 +25,7 @@ import numpy as np
 
 from . import __version__
 from ._core import Gripper, Oracle, P3Error, shape_info
+from ._validate import int_at_least
 from .files import atomic_write
 from .sim import make_env, split_seed
 
@@ -145,11 +146,6 @@ def write_episode(path: str | os.PathLike, arrays: dict) -> Path:
     return atomic_write(path, write)
 
 
-def _check_count(name: str, value, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise P3Error(f"invalid {name}: expected an integer >= {minimum}, got {value!r}")
-
-
 # One environment per worker process, made by the pool's initializer.
 _worker_env = None
 
@@ -179,11 +175,11 @@ def generate(
     the first `n` seeds of `split` (even seeds for "train", odd ones for "test") from `seed_start` on.
     `workers` processes record and write them in parallel (default: one per core; 1: in this process);
     the files are the same either way. Returns the directory."""
-    _check_count("n", n, 1)
-    _check_count("seed_start", seed_start, 0)
+    int_at_least(n, "n", 1)
+    int_at_least(seed_start, "seed_start", 0)
     if workers is None:
         workers = os.cpu_count() or 1
-    _check_count("workers", workers, 1)
+    int_at_least(workers, "workers", 1)
     first = (seed_start + (split == "train")) // 2  # index of the split's first seed >= seed_start
     env = make_env(task, render=render)
     root = Path(out)
