@@ -641,3 +641,89 @@ pub fn execution_errors(
         },
     )
 }
+
+/// The valid pose a prediction is measured against: the set the metric's rule chooses (among the sets
+/// within [`HIT_RADIUS`] the smallest rotation error, else the nearest set) and its pose nearest to the
+/// prediction ([`PoseSet::nearest`]). Returns the set's key with the pose; its translation and rotation
+/// from the prediction are the metric's errors. This is what an operator corrects a proposal to.
+fn nearest_valid<'a>(
+    sets: impl IntoIterator<Item = (usize, &'a PoseSet)>,
+    order: Option<u32>,
+    pose: &Pose2,
+) -> Option<(usize, Pose2)> {
+    let rule = RotationRule::new(order);
+    let (x, y, theta) = (pose.x, pose.y, pose.theta);
+    let scored: Vec<_> = sets
+        .into_iter()
+        .map(|(key, s)| {
+            let (t, r) = rule.set_error(s, x, y, theta);
+            (key, s, t, r)
+        })
+        .collect();
+    // Hits: the smallest rotation, ties (within rounding) to the nearer; a miss: the nearest, ties to
+    // the smaller rotation. As in `best_error`.
+    let hits: Vec<_> = scored.iter().filter(|c| c.2 < HIT_RADIUS).collect();
+    let chosen = if hits.is_empty() {
+        let nearest = scored.iter().map(|c| c.2).fold(f64::INFINITY, f64::min);
+        let reach = nearest * (1.0 + 1e-12) + TIE;
+        scored
+            .iter()
+            .filter(|c| c.2 <= reach)
+            .min_by(|a, b| a.3.total_cmp(&b.3))?
+    } else {
+        let smallest = hits.iter().map(|c| c.3).fold(f64::INFINITY, f64::min);
+        *hits
+            .iter()
+            .filter(|c| c.3 <= smallest + TIE)
+            .min_by(|a, b| a.2.total_cmp(&b.2))?
+    };
+    Some((chosen.0, chosen.1.nearest([x, y], theta, order)))
+}
+
+fn ensure_pose(name: &str, pose: &Pose2) -> Result<()> {
+    ensure_finite(name, &pose.to_array())?;
+    if pose.to_array().iter().any(|v| v.abs() > MAX_POSE_VALUE) {
+        return Err(Error::invalid(
+            name,
+            format!(
+                "its values must lie within +-{MAX_POSE_VALUE:e}, got {:?}",
+                pose.to_array()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The valid pick nearest to `pick` by the attention error's rule: the object it grasps and the pose
+/// on its grasp segment (gripper angle turned by 180 degrees where that is nearer). The attention error
+/// of `pick` is the translation and rotation between the two.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] when the scene has no valid pick or `pick` is out of range;
+/// [`Error::NonFinite`] for NaN or infinite values.
+pub fn nearest_pick(scene: &Scene, pick: &Pose2) -> Result<(usize, Pose2)> {
+    ensure_pose("pick", pick)?;
+    nearest_valid(scene.valid_picks(), Some(2), pick).ok_or_else(|| {
+        Error::invalid(
+            "scene",
+            "it has no valid pick (every object is placed or cannot be grasped)",
+        )
+    })
+}
+
+/// The valid place nearest to `place` by the transport error's rule, for object `object` held at
+/// `pick`: one of the poses `T_target * R(2*pi*j/k) * G`, with the rotation left as `place`'s for an
+/// object of continuous symmetry.
+///
+/// # Errors
+/// As [`Scene::place_sets`]; out-of-range and non-finite values of `place`.
+pub fn nearest_place(scene: &Scene, object: usize, pick: &Pose2, place: &Pose2) -> Result<Pose2> {
+    ensure_pose("place", place)?;
+    let valid = scene.place_sets(object, pick)?;
+    let order = shapes::library()[scene.objects()[object].shape]
+        .symmetry
+        .order();
+    nearest_valid(valid.iter().map(|s| (0, s)), order, place)
+        .map(|(_, p)| p)
+        .ok_or_else(|| Error::invalid("object", format!("object {object} has no free target")))
+}

@@ -130,6 +130,85 @@ impl PoseSet {
         }
     }
 
+    /// The pose of the set nearest to `(p, theta)` by the metric's measure ([`PoseSet::error`]): the
+    /// nearest position, with the set's angle there turned by the multiple of `2*pi/order` closest to
+    /// `theta` (`order == None`: continuous symmetry, `theta` itself). Its translation and rotation
+    /// from `(p, theta)` are the two errors `error` reports.
+    pub fn nearest(&self, p: Point, theta: f64, order: Option<u32>) -> Pose2 {
+        let turned = |t: f64| match order {
+            None => wrap_angle(theta),
+            Some(k) => {
+                let period = TAU / f64::from(k);
+                wrap_angle(t + period * ((theta - t) / period).round())
+            }
+        };
+        match self {
+            PoseSet::Segment { a, b, theta: t } => {
+                let (_, u) = point_segment_distance(p, *a, *b);
+                Pose2::new(
+                    a[0] + u * (b[0] - a[0]),
+                    a[1] + u * (b[1] - a[1]),
+                    turned(*t),
+                )
+            }
+            PoseSet::Arc {
+                centre,
+                radius,
+                offset,
+                arcs,
+            } => {
+                if *radius == 0.0 {
+                    // One position; the angle nearest `theta` among the arcs' angles.
+                    let k = order.unwrap_or(1);
+                    let best = arcs
+                        .iter()
+                        .map(|&(s, e)| {
+                            let inside = angle_to_interval(theta, s + offset, e + offset, k) == 0.0;
+                            if inside {
+                                wrap_angle(theta)
+                            } else if angle_distance(theta, s + offset, k)
+                                <= angle_distance(theta, e + offset, k)
+                            {
+                                turned(s + offset)
+                            } else {
+                                turned(e + offset)
+                            }
+                        })
+                        .min_by(|x, y| {
+                            angle_distance(theta, *x, k).total_cmp(&angle_distance(theta, *y, k))
+                        })
+                        .unwrap_or(theta);
+                    return Pose2::new(
+                        centre[0],
+                        centre[1],
+                        if order.is_none() {
+                            wrap_angle(theta)
+                        } else {
+                            best
+                        },
+                    );
+                }
+                let d = sub(p, *centre);
+                let phi = d[1].atan2(d[0]);
+                let phi = if arcs.iter().any(|&(s, e)| in_arc(phi, s, e)) {
+                    phi
+                } else {
+                    arcs.iter()
+                        .flat_map(|&(s, e)| [s, e])
+                        .min_by(|x, y| {
+                            angle_distance(phi, *x, 1).total_cmp(&angle_distance(phi, *y, 1))
+                        })
+                        .unwrap_or(phi)
+                };
+                Pose2::new(
+                    centre[0] + radius * phi.cos(),
+                    centre[1] + radius * phi.sin(),
+                    turned(phi + offset),
+                )
+            }
+        }
+    }
+
     /// The set mapped by a rigid motion.
     pub fn transformed(&self, pose: &Pose2) -> PoseSet {
         match self {

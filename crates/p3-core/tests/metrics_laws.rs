@@ -5,10 +5,12 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use p3_core::fixtures::FixtureParams;
 use p3_core::grasp::GripperParams;
-use p3_core::metrics::{attention_errors, execution_errors, transport_errors};
+use p3_core::metrics::{
+    attention_errors, execution_errors, nearest_pick, nearest_place, transport_errors,
+};
 use p3_core::oracle::{Oracle, Scene, SceneObject, Target};
 use p3_core::poseset::PoseSet;
-use p3_core::se2::Pose2;
+use p3_core::se2::{Pose2, angle_distance};
 use p3_core::shapes::{self, Symmetry, library};
 use proptest::prelude::*;
 
@@ -152,6 +154,36 @@ proptest! {
         }
         for e in attention_errors(&s, &flat(&preds, &Pose2::IDENTITY)).unwrap() {
             prop_assert!(e.rotation <= FRAC_PI_2 + 1e-12 && e.translation >= 0.0);
+        }
+    }
+
+    #[test]
+    fn the_nearest_valid_pose_is_valid_and_as_far_from_the_prediction_as_its_error(
+        (objects, targets, preds) in scene_parts(), seed in 0u64..1000,
+    ) {
+        // What an operator corrects a proposal to: a pose the metric counts as exact, at the distance
+        // (translation and symmetric rotation) the metric reports for the proposal.
+        let s = scene(&objects, &targets);
+        let (_, true_pick, _) = Oracle::new(seed).sample(&s).unwrap();
+        for p in &preds {
+            let pred = Pose2::from_array(*p);
+            let e = attention_errors(&s, p).unwrap()[0];
+            let (i, q) = nearest_pick(&s, &pred).unwrap();
+            let z = attention_errors(&s, &q.to_array()).unwrap()[0];
+            prop_assert!(z.hit && z.translation < 1e-9 && z.rotation < 1e-9, "{z:?}");
+            prop_assert!(((pred.x - q.x).hypot(pred.y - q.y) - e.translation).abs() < 1e-9);
+            prop_assert!((angle_distance(pred.theta, q.theta, 2) - e.rotation).abs() < 1e-9);
+            prop_assert!(s.valid_picks().any(|(j, _)| j == i));
+
+            let (o, _, _) = Oracle::new(seed).sample(&s).unwrap();
+            let e = transport_errors(&s, o, &true_pick, p).unwrap()[0];
+            let q = nearest_place(&s, o, &true_pick, &pred).unwrap();
+            let z = transport_errors(&s, o, &true_pick, &q.to_array()).unwrap()[0];
+            prop_assert!(z.hit && z.translation < 1e-9 && z.rotation < 1e-9, "{z:?}");
+            prop_assert!(((pred.x - q.x).hypot(pred.y - q.y) - e.translation).abs() < 1e-9);
+            let k = library()[s.objects()[o].shape].symmetry.order();
+            let rotation = k.map_or(0.0, |k| angle_distance(pred.theta, q.theta, k));
+            prop_assert!((rotation - e.rotation).abs() < 1e-9, "{rotation} vs {}", e.rotation);
         }
     }
 

@@ -4,6 +4,7 @@ use std::sync::Arc;
 
 use p3_core::fixtures::FixtureParams;
 use p3_core::grasp::GripperParams;
+use p3_core::metrics;
 use p3_core::oracle::{Oracle, Scene, SceneObject, Target};
 use p3_core::poseset::PoseSet;
 use p3_core::se2::Pose2;
@@ -212,6 +213,21 @@ impl PyScene {
             })
             .map(PySE2)
             .collect())
+    }
+
+    /// The valid pick nearest to `pick` by the attention error's rule, as `(object_index, pose)`: the
+    /// pose an operator corrects the proposal to; the attention error of `pick` is its distance to it.
+    fn nearest_pick(&self, pick: PySE2) -> PyResult<(usize, PySE2)> {
+        let (i, pose) = metrics::nearest_pick(&self.0, &pick.0).py_err()?;
+        Ok((i, PySE2(pose)))
+    }
+
+    /// The valid place nearest to `place` by the transport error's rule, for object `object_index`
+    /// held at `pick`.
+    fn nearest_place(&self, object_index: usize, pick: PySE2, place: PySE2) -> PyResult<PySE2> {
+        metrics::nearest_place(&self.0, object_index, &pick.0, &place.0)
+            .map(PySE2)
+            .py_err()
     }
 
     fn __repr__(&self) -> String {
