@@ -36,6 +36,9 @@ colors = [np.zeros((*c.image_size, 3), np.uint8) for c in cams]
 height, _ = p3.projection.fuse(cams, colors, depths, ws)
 assert height.shape == ws.shape
 assert (p3.SE2(1, 2, 0.5) @ p3.SE2(1, 2, 0.5).inverse()).x < 1e-12
+# Package data: the teaching page ships inside the wheel.
+from importlib import resources
+assert resources.files("p3.teach").joinpath("static/teach.html").read_text().startswith("<!doctype html>")
 print(f"wheel OK: p3 {p3.__version__} from {p3.__file__}")
 PY
 PATH="$clean_path" "$venv/bin/p3" --help >/dev/null

@@ -52,22 +52,28 @@ def _snapshots(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"expected comma-separated step numbers, got {text!r}") from None
 
 
-def _train(args: argparse.Namespace) -> int:
+def _train_configs(args: argparse.Namespace, steps: int):
     from p3.config import ModelConfig, TrainConfig
-    from p3.training import train
 
     model = ModelConfig.preset(args.preset, attention=args.attention, transport=args.transport)
     cfg = TrainConfig(
         method=args.method,
-        steps=args.steps,
+        steps=steps,
         batch_size=args.batch_size,
         lr=args.lr,
         augment=not args.no_augment,
         symmetric_labels=args.symmetric_labels,
         position_sigma=args.position_sigma,
-        snapshots=args.snapshots,
+        snapshots=getattr(args, "snapshots", ()),
         seed=args.seed,
     )
+    return model, cfg
+
+
+def _train(args: argparse.Namespace) -> int:
+    from p3.training import train
+
+    model, cfg = _train_configs(args, args.steps)
     path = train(args.data, args.out, model, cfg, episodes=args.episodes, device=args.device, precision=args.precision, progress=not args.quiet)
     print(f"checkpoint: {path}")
     return 0
@@ -92,6 +98,40 @@ def _eval(args: argparse.Namespace) -> int:
     if args.out:
         for path in write_results(result, args.out):
             print(f"wrote {path}")
+    return 0
+
+
+def _teach(args: argparse.Namespace) -> int:
+    from p3.teach import SimRobot, SimulatedOperator, TeachConfig, evaluate_teaching, format_corrections, teach, training_status
+
+    inference = _inference(args)
+    if not args.evaluate:
+        model, cfg = _train_configs(args, args.demos * args.steps_per_demo)
+        robot = SimRobot(args.task, render=args.render)
+        if args.operator == "browser":
+            from p3.teach.web import BrowserOperator
+
+            operator = BrowserOperator(robot.workspace, host=args.host, port=args.port, status=lambda: training_status(args.out))
+            print(f"p3 teach: open {operator.url} in a browser to correct the proposals", flush=True)
+        else:
+            operator = SimulatedOperator(
+                lambda: robot.scene, args.tolerance_mm, args.tolerance_deg, args.noise_mm, args.noise_deg, seed=args.seed
+            )
+        config = TeachConfig(demos=args.demos, steps_per_demo=args.steps_per_demo, wait=not args.no_wait)
+        try:
+            last = teach(args.task, robot, operator, args.out, model, cfg, config, inference, device=args.device, precision=args.precision, progress=not args.quiet)
+        finally:
+            if args.operator == "browser":
+                operator.close()
+        print(f"checkpoint: {last}")
+    if args.test:
+        result = evaluate_teaching(args.out, episodes=args.test, inference=inference, progress=not args.quiet)
+        s = result["summary"]
+        print(format_corrections(result["corrections"]))
+        print(
+            f"test: {100 * s['success_rate']:.0f}% success over {args.test} set-ups (execution {s['execution_mm']:.2f} mm / {s['execution_deg']:.2f} deg); "
+            f"{args.out}/eval.json"
+        )
     return 0
 
 
@@ -159,6 +199,31 @@ def _tables(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_model_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", choices=PRESETS, default="cpu", help="resolution and width (README: Presets)")
+    p.add_argument("--attention", choices=("ic", "fc"), default="ic", help="input crop or feature crop")
+    p.add_argument("--transport", choices=("cr", "qr"), default="cr", help="crop rotated or query rotated")
+    p.add_argument("--method", choices=("discrete", "exact"), default="discrete", help="training method")
+    p.add_argument("--batch-size", type=int, default=4)
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--no-augment", action="store_true", help="no SE(2) data augmentation")
+    p.add_argument("--symmetric-labels", action="store_true", help="places equivalent under the object's symmetry are correct, not negatives")
+    p.add_argument("--position-sigma", type=float, default=0.0, help="soft position labels of this many pixels, for positions between pixel centres (0: one-hot, as in the paper)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
+    p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto", help="bf16 autocast where supported natively (auto), or force one")
+
+
+def _add_inference_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--inference", choices=("discrete", "iterative"), default="iterative")
+    p.add_argument("--iterations", type=int, default=3)
+    p.add_argument("--pick-n", type=int, default=None, help="rotations per round for picking (18 discrete, 6 iterative)")
+    p.add_argument("--place-n", type=int, default=None, help="rotations per round for placing (36 discrete, 12 iterative)")
+    p.add_argument("--pick-scale", type=float, default=4.0, help="step scaling of iterative picking")
+    p.add_argument("--place-scale", type=float, default=4.0, help="step scaling of iterative placing")
+    p.add_argument("--no-subpixel", action="store_true", help="plain argmax positions (pixel centres), as in the paper")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="p3",
@@ -216,39 +281,43 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train the attention and transport modules on demonstrations")
     tr.add_argument("--data", required=True, help="demonstration directory (p3 demos)")
     tr.add_argument("--out", required=True, help="checkpoint directory (resumes from its newest checkpoint)")
-    tr.add_argument("--preset", choices=PRESETS, default="cpu", help="resolution and width (README: Presets)")
-    tr.add_argument("--attention", choices=("ic", "fc"), default="ic", help="input crop or feature crop")
-    tr.add_argument("--transport", choices=("cr", "qr"), default="cr", help="crop rotated or query rotated")
-    tr.add_argument("--method", choices=("discrete", "exact"), default="discrete", help="training method")
+    _add_model_options(tr)
     tr.add_argument("--steps", type=int, default=1000)
-    tr.add_argument("--batch-size", type=int, default=4)
-    tr.add_argument("--lr", type=float, default=1e-4)
     tr.add_argument("--snapshots", type=_snapshots, default=(), help="steps to keep checkpoints at, e.g. 1000,5000")
     tr.add_argument("--episodes", type=int, default=None, help="use only the first N demonstrations")
-    tr.add_argument("--no-augment", action="store_true", help="no SE(2) data augmentation")
-    tr.add_argument("--symmetric-labels", action="store_true", help="places equivalent under the object's symmetry are correct, not negatives")
-    tr.add_argument("--position-sigma", type=float, default=0.0, help="soft position labels of this many pixels, for positions between pixel centres (0: one-hot, as in the paper)")
-    tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
-    tr.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto", help="bf16 autocast where supported natively (auto), or force one")
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=_train)
 
     ev = sub.add_parser("eval", help="evaluate a checkpoint on test demonstrations in the simulator")
     ev.add_argument("--model", required=True, help="checkpoint file (p3 train)")
     ev.add_argument("--data", required=True, help="test demonstration directory (its seeds and task)")
-    ev.add_argument("--inference", choices=("discrete", "iterative"), default="iterative")
-    ev.add_argument("--iterations", type=int, default=3)
-    ev.add_argument("--pick-n", type=int, default=None, help="rotations per round for picking (18 discrete, 6 iterative)")
-    ev.add_argument("--place-n", type=int, default=None, help="rotations per round for placing (36 discrete, 12 iterative)")
-    ev.add_argument("--pick-scale", type=float, default=4.0, help="step scaling of iterative picking")
-    ev.add_argument("--place-scale", type=float, default=4.0, help="step scaling of iterative placing")
-    ev.add_argument("--no-subpixel", action="store_true", help="plain argmax positions (pixel centres), as in the paper")
+    _add_inference_options(ev)
     ev.add_argument("--episodes", type=int, default=None)
     ev.add_argument("--out", default=None, help="write OUT.json and OUT.csv")
     ev.add_argument("--device", default=None)
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=_eval)
+
+    te = sub.add_parser("teach", help="interactive teaching: the model proposes, an operator corrects, the model retrains")
+    te.add_argument("--task", required=True, help="task name, e.g. block-insertion-cube")
+    te.add_argument("--out", required=True, help="teaching directory (resumes a stopped session)")
+    te.add_argument("--operator", choices=("oracle", "browser"), default="oracle", help="simulated operator, or a person in a browser")
+    te.add_argument("--demos", type=int, default=10, help="set-ups to teach")
+    te.add_argument("--steps-per-demo", type=int, default=500, help="training steps after each demonstration")
+    te.add_argument("--no-wait", action="store_true", help="propose at once from the newest weights instead of waiting for the training of earlier samples")
+    te.add_argument("--render", choices=("cameras", "ortho"), default="cameras", help="observation rendering of the simulator")
+    te.add_argument("--tolerance-mm", type=float, default=1.0, help="simulated operator: accept proposals this close to a valid pose")
+    te.add_argument("--tolerance-deg", type=float, default=1.0)
+    te.add_argument("--noise-mm", type=float, default=0.0, help="simulated operator: Gaussian servoing noise per axis")
+    te.add_argument("--noise-deg", type=float, default=0.0)
+    te.add_argument("--host", default="127.0.0.1", help="browser operator: address to serve the page on")
+    te.add_argument("--port", type=int, default=8765, help="browser operator: port (0: any free one)")
+    te.add_argument("--test", type=int, default=20, help="test set-ups to evaluate on at the end (0: none)")
+    te.add_argument("--evaluate", action="store_true", help="only evaluate the session's newest model")
+    _add_model_options(te)
+    _add_inference_options(te)
+    te.add_argument("--quiet", action="store_true")
+    te.set_defaults(func=_teach)
 
     qs = sub.add_parser("quickstart", help="demos, training of the baseline and the paper's method, evaluation, comparison")
     qs.add_argument("--out", default="p3-quickstart")
@@ -277,6 +346,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Bad input gets one clear line, not a traceback.
         print(f"p3 {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"\np3 {args.command}: interrupted (demos, train, sweep and teach resume where they stopped when run again)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

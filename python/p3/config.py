@@ -213,5 +213,10 @@ class InferenceConfig:
             subpixel,
         )
 
+    @staticmethod
+    def from_dict(d: dict) -> InferenceConfig:
+        """The inverse of `to_dict`."""
+        return InferenceConfig(RotationSearch(**d["pick"]), RotationSearch(**d["place"]), d.get("subpixel", True))
+
     def to_dict(self) -> dict:
         return asdict(self)

@@ -14,6 +14,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +38,7 @@ __all__ = [
     "augment",
     "autocast",
     "bf16_supported",
+    "latest_checkpoint",
     "resolve_precision",
     "train",
     "transport_loss",
@@ -399,9 +401,10 @@ def _device(name: str | None) -> torch.device:
 RESUME_FILE = "resume.pt"
 
 
-def _latest_checkpoint(out: Path) -> Path | None:
+def latest_checkpoint(out: str | os.PathLike) -> Path | None:
     """The newest state in `out`: the last snapshot `step-NNNNNN.pt`, or the periodic `resume.pt`
-    where that is further along."""
+    where that is further along; None when there is none."""
+    out = Path(out)
     found = sorted(out.glob("step-*.pt"))
     latest = found[-1] if found else None
     resume = out / RESUME_FILE
@@ -505,19 +508,22 @@ def train(
     precision: str = "auto",
     progress: bool = True,
     resume_every: int | None = 250,
+    on_step: Callable[[int, int, float, float], None] | None = None,
 ) -> Path:
     """Trains attention and transport on `data` for `train_cfg.steps` steps, writing `step-NNNNNN.pt`
     checkpoints at the snapshot steps and the last step into `out`, and every `resume_every` steps the
     state to continue from (`resume.pt`, replaced each time; None: only the snapshots). Resumes from the
     newest state in `out` (whose settings must match): resumed and uninterrupted runs give the same
     weights. `precision` is "auto" (bf16 autocast where the device supports it natively), "fp32" or
-    "bf16". Returns the last checkpoint's path."""
+    "bf16". `on_step(step, steps, attention_loss, transport_loss)` is called after every step (the
+    background training of `p3 teach` reports its progress through it). Returns the last checkpoint's
+    path."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     dev = _device(device)
     precision = resolve_precision(precision, dev)
-    latest = _latest_checkpoint(out)
+    latest = latest_checkpoint(out)
     if latest is not None:
         state = TrainingState.resume(latest, model_cfg, train_cfg, dev)
         if state.step >= train_cfg.steps:
@@ -540,6 +546,8 @@ def train(
         la, lt = train_step(state, steps, train_cfg, dev, precision)
         if progress:
             _progress(state.step, train_cfg.steps, la, lt, t0, start)
+        if on_step is not None:
+            on_step(state.step, train_cfg.steps, la, lt)
         if state.step in snapshots:
             latest = state.save(out / f"step-{state.step:06d}.pt", model_cfg, train_cfg)
         elif resume_every and state.step % resume_every == 0:

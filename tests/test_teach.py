@@ -1,0 +1,237 @@
+"""Interactive teaching with the simulated operator: corrections land on valid poses, the loop stores
+samples that `p3 train` and `p3 eval` read, trains in the background, resumes an interrupted session,
+and refuses a directory started with other settings. The web app's answers to bad requests too."""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+
+import numpy as np
+import pytest
+
+import p3
+from p3 import metrics
+from p3.cli import main
+from p3.config import InferenceConfig, ModelConfig, TrainConfig
+from p3.data import Demonstrations
+from p3.model import load_checkpoint
+from p3.teach import (
+    Heightmap,
+    Proposal,
+    Robot,
+    SimRobot,
+    SimulatedOperator,
+    TeachConfig,
+    TeachError,
+    corrections_summary,
+    read_log,
+    teach,
+)
+from p3.training import StepData
+
+TASK = "block-insertion-cube"
+MODEL = ModelConfig.preset("tiny", transport="qr")
+TRAIN = TrainConfig(batch_size=1)
+FAST = InferenceConfig.discrete(4, 8)
+
+
+def run(out, demos=2, steps=3, operator=None, robot=None, **kw):
+    robot = robot or SimRobot(TASK, render="ortho")
+    operator = operator or SimulatedOperator(lambda: robot.scene)
+    return teach(TASK, robot, operator, out, MODEL, TRAIN, TeachConfig(demos=demos, steps_per_demo=steps), FAST, progress=False, **kw)
+
+
+def test_the_simulator_is_a_robot_and_observes_through_the_camera_projection():
+    robot = SimRobot(TASK, render="cameras")
+    assert isinstance(robot, Robot)
+    robot.set_up(3)
+    view = robot.observe()
+    obs = robot.env.observe()  # the simulator's own fused observation
+    np.testing.assert_array_equal(view.height, obs.height)
+    np.testing.assert_array_equal(view.color, obs.color)
+    with pytest.raises(p3.P3Error, match="set_up"):
+        SimRobot(TASK).observe()
+
+
+@pytest.mark.parametrize("seed", [1, 7, 12])
+def test_the_simulated_operator_corrects_to_poses_the_metrics_count_as_exact(seed):
+    robot = SimRobot(TASK, render="ortho")
+    robot.set_up(seed)
+    scene = robot.scene
+    view = Heightmap(np.zeros((2, 2), np.float32), np.zeros((2, 2, 3), np.uint8))
+    op = SimulatedOperator(lambda: robot.scene)
+    obj = scene.objects[0][1]
+    proposal = p3.SE2(obj.x + 0.004, obj.y - 0.003, obj.theta + 0.4)
+    fix = op.correct(Proposal("pick", proposal, view, 0, 0))
+    t, r, hit = metrics.attention_error(scene, [fix.pose.as_array()])
+    assert not fix.accepted and hit[0] and t[0] < 1e-6 and r[0] < 1e-6
+    # The correction's size is the proposal's attention error.
+    t0, r0, _ = metrics.attention_error(scene, [proposal.as_array()])
+    assert math.isclose(1000 * math.hypot(fix.pose.x - proposal.x, fix.pose.y - proposal.y), t0[0], abs_tol=1e-6)
+    # A proposal within the tolerance is accepted as it is.
+    near = p3.SE2(fix.pose.x + 0.0005, fix.pose.y, fix.pose.theta + math.radians(0.5))
+    assert op.correct(Proposal("pick", near, view, 0, 0)).accepted
+    # The place, for the corrected pick: a valid place of that pick.
+    place = op.correct(Proposal("place", p3.SE2(0.5, 0.0, 0.0), view, 0, 0, pick=fix.pose)).pose
+    t, r, hit = metrics.transport_error(scene, 0, fix.pose, [place.as_array()])
+    assert hit[0] and t[0] < 1e-6 and r[0] < 1e-6
+    # Noise moves the correction off the valid pose, repeatably for a seed.
+    noisy = [SimulatedOperator(lambda: robot.scene, noise_mm=2.0, noise_deg=2.0, seed=5).correct(Proposal("pick", proposal, view, 0, 0)).pose for _ in range(2)]
+    assert noisy[0] == noisy[1] and noisy[0] != fix.pose
+    with pytest.raises(p3.P3Error, match="noise_mm"):
+        SimulatedOperator(lambda: robot.scene, noise_mm=float("nan"))
+    with pytest.raises(p3.P3Error, match="kind"):
+        op.correct(Proposal("push", proposal, view, 0, 0))
+
+
+def test_the_loop_stores_corrected_samples_that_training_reads_and_trains_on_them(tmp_path):
+    last = run(tmp_path, demos=2, steps=3)
+    model, ckpt = load_checkpoint(last)
+    assert ckpt["step"] == 6  # 3 steps after each of the 2 demonstrations
+    log = read_log(tmp_path)
+    assert [d["demo"] for d in log] == [0, 1] and all(d["stored"] >= 1 for d in log)
+    assert log[0]["steps"][0]["weights_step"] == 0 and log[1]["steps"][0]["weights_step"] == 3  # the newest weights
+    demos = Demonstrations(tmp_path / "samples")
+    assert len(demos) == 2 and demos.task == TASK
+    for ep, entry in zip(demos, log):
+        stored = [s for s in entry["steps"] if s["stored"]]
+        np.testing.assert_allclose(ep.pick, [s["pick"]["corrected"] for s in stored])
+        np.testing.assert_allclose(ep.place, [s["place"]["corrected"] for s in stored])
+        assert ep.seed == entry["seed"] and ep.height.shape[0] == ep.steps + 1 and list(ep.symmetry) == [4] * ep.steps
+    assert len(StepData(demos, MODEL)) == sum(d["stored"] for d in log)
+    summary = corrections_summary(log)
+    assert summary["pick"]["proposals"] == sum(len(d["steps"]) for d in log)
+    status = json.loads((tmp_path / "training.json").read_text())
+    assert status["step"] == 6 and status["running"] is False and status["samples"] == 2
+
+
+class Interrupting(SimulatedOperator):
+    """Stops the session (like Ctrl-C) at the first proposal of demonstration `at`."""
+
+    def __init__(self, scene, at):
+        super().__init__(scene)
+        self.at = at
+
+    def correct(self, proposal):
+        if proposal.demo == self.at:
+            raise KeyboardInterrupt
+        return super().correct(proposal)
+
+
+def test_an_interrupted_session_resumes_after_its_last_finished_demonstration(tmp_path):
+    robot = SimRobot(TASK, render="ortho")
+    with pytest.raises(KeyboardInterrupt):
+        run(tmp_path, demos=3, steps=2, robot=robot, operator=Interrupting(lambda: robot.scene, at=1))
+    first = read_log(tmp_path)
+    assert len(first) == 1 and len(Demonstrations(tmp_path / "samples")) == 1
+    last = run(tmp_path, demos=3, steps=2)
+    log = read_log(tmp_path)
+    assert [d["demo"] for d in log] == [0, 1, 2] and log[0] == first[0]
+    assert load_checkpoint(last)[1]["step"] == 6
+    # A session that is done does nothing more.
+    assert run(tmp_path, demos=3, steps=2) == last and read_log(tmp_path) == log
+
+
+def test_a_directory_started_with_other_settings_is_refused(tmp_path):
+    run(tmp_path, demos=1, steps=1)
+    with pytest.raises(TeachError, match="steps_per_demo"):
+        run(tmp_path, demos=1, steps=2)
+    robot = SimRobot(TASK, render="ortho")
+    with pytest.raises(TeachError, match="model"):
+        teach(TASK, robot, SimulatedOperator(lambda: robot.scene), tmp_path, ModelConfig.preset("tiny"), TRAIN, TeachConfig(demos=1, steps_per_demo=1), FAST, progress=False)
+    with pytest.raises(p3.P3Error, match="demos"):
+        TeachConfig(demos=0)
+
+
+def test_p3_teach_runs_the_loop_and_evaluates(tmp_path, capsys):
+    out = tmp_path / "teach"
+    argv = ["teach", "--task", TASK, "--out", str(out), "--demos", "1", "--steps-per-demo", "2", "--preset", "tiny", "--transport", "qr",
+            "--render", "ortho", "--inference", "discrete", "--pick-n", "4", "--place-n", "8", "--test", "2", "--quiet"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "checkpoint:" in printed and "success over 2 set-ups" in printed and "| all |" in printed
+    result = json.loads((out / "eval.json").read_text())
+    assert result["checkpoint"]["step"] == 2 and result["corrections"]["demonstrations"] == 1
+    assert main(["teach", "--task", "no-such-task", "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    assert "no-such-task" in capsys.readouterr().err
+
+
+class Client:
+    """Real HTTP requests to the operator's server (the standard library's urllib)."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url.rstrip("/")
+
+    def request(self, method: str, path: str, body: bytes | None = None, json_body=None):
+        import urllib.error
+        import urllib.request
+
+        if json_body is not None:
+            body = json.dumps(json_body).encode()
+        req = urllib.request.Request(self.url + path, data=body, method=method, headers={"Content-Type": "application/json"})
+        try:
+            with urllib.request.urlopen(req, timeout=10) as r:
+                return r.status, r.read()
+        except urllib.error.HTTPError as e:
+            return e.code, e.read()
+
+    def get(self, path: str):
+        return self.request("GET", path)
+
+    def post(self, path: str, content: bytes | None = None, json=None):
+        return self.request("POST", path, content, json)
+
+
+def test_the_web_app_answers_bad_requests_with_4xx_and_keeps_waiting(tmp_path):
+    pytest.importorskip("fastapi")
+    from p3.teach.web import BrowserOperator
+
+    robot = SimRobot(TASK, render="ortho")
+    robot.set_up(1)
+    view = robot.observe()
+    operator = BrowserOperator(robot.workspace, port=0, status=lambda: {"dataset": 3})
+    answers = []
+    proposal = p3.SE2(0.5, 0.1, 0.3)
+    waiting = threading.Thread(target=lambda: answers.append(operator.correct(Proposal("pick", proposal, view, 0, 0))))
+    waiting.start()
+    try:
+        client = Client(operator.url)
+        for _ in range(100):
+            state = json.loads(client.get("/api/state")[1])
+            if state["request"] is not None:
+                break
+            threading.Event().wait(0.05)
+        assert state["kind"] == "pick" and state["proposal"] == {"x": 0.5, "y": 0.1, "theta": 0.3} and state["status"] == {"dataset": 3}
+        request = state["request"]
+        code, page = client.get("/")
+        assert code == 200 and page.startswith(b"<!doctype html>")
+        code, png = client.get(f"/api/image/{request}/color.png")
+        assert code == 200 and png[:4] == b"\x89PNG"
+        bad = [
+            (client.get(f"/api/image/{request}/depth.png"), 404),
+            (client.get(f"/api/image/{request + 5}/color.png"), 404),
+            (client.post("/api/correction", content=b"{not json"), 422),
+            (client.post("/api/correction", json={"request": request, "x": 0.5}), 422),
+            (client.post("/api/correction", json={"request": request, "x": "a", "y": 0.0, "theta": 0.0}), 422),
+            (client.post("/api/correction", content=b'{"request": 1, "x": NaN, "y": 0, "theta": 0}'), 422),
+            (client.post("/api/correction", json={"request": request, "x": 0.5, "y": 0.0, "theta": 0.0, "extra": 1}), 422),
+            (client.post("/api/correction", json={"request": request, "x": 5.0, "y": 0.0, "theta": 0.0}), 400),
+            (client.post("/api/correction", json={"request": request, "x": 0.5, "y": 0.0, "theta": 1e9}), 400),
+            (client.post("/api/correction", json={"request": request + 1, "x": 0.5, "y": 0.0, "theta": 0.0}), 409),
+        ]
+        for (got, body), code in bad:
+            assert got == code, body
+            assert json.loads(body)["detail"]  # a message, not an empty error
+        assert waiting.is_alive() and not answers  # nothing bad reached the loop
+        code, body = client.post("/api/correction", json={"request": request, "x": 0.51, "y": 0.1, "theta": 0.3})
+        assert code == 200 and json.loads(body)["accepted"] is False
+        waiting.join(timeout=10)
+        assert answers and answers[0].pose == p3.SE2(0.51, 0.1, 0.3)
+        # The answered proposal cannot be answered again.
+        code, _ = client.post("/api/correction", json={"request": request, "x": 0.5, "y": 0.1, "theta": 0.3})
+        assert code == 409 and json.loads(client.get("/api/state")[1])["request"] is None
+    finally:
+        operator.close()
+        waiting.join(timeout=10)

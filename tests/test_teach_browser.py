@@ -1,0 +1,126 @@
+"""The browser operator end to end in a real headless Chromium (Debian's chromium and chromedriver,
+driven by selenium): the page loads and shows the proposal, a drag and a rotation correct it, accept,
+and the stored sample holds the pose the page showed. `.ci/run` installs Chromium and sets
+P3_REQUIRE_BROWSER=1, so that there a missing browser fails instead of skipping."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import threading
+
+import numpy as np
+import pytest
+
+if not os.environ.get("P3_REQUIRE_BROWSER"):
+    pytest.importorskip("fastapi")
+    pytest.importorskip("selenium")
+from selenium import webdriver  # noqa: E402
+
+from selenium.webdriver.chrome.service import Service  # noqa: E402
+from selenium.webdriver.common.action_chains import ActionChains  # noqa: E402
+from selenium.webdriver.common.actions.wheel_input import ScrollOrigin  # noqa: E402
+from selenium.webdriver.common.by import By  # noqa: E402
+from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
+
+from p3.config import InferenceConfig, ModelConfig, TrainConfig  # noqa: E402
+from p3.data import Demonstrations  # noqa: E402
+from p3.teach import SimRobot, TeachConfig, read_log, teach, training_status  # noqa: E402
+from p3.teach.web import BrowserOperator  # noqa: E402
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMEDRIVER = shutil.which("chromedriver")
+SCALE = 3  # screen pixels per observation pixel, as the page draws them
+
+
+@pytest.fixture()
+def browser():
+    if not (CHROMIUM and CHROMEDRIVER):
+        if os.environ.get("P3_REQUIRE_BROWSER"):
+            pytest.fail("P3_REQUIRE_BROWSER is set but chromium or chromedriver is missing")
+        pytest.skip("needs Debian's chromium and chromium-driver")
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1100,1200"):
+        options.add_argument(flag)
+    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+    yield driver
+    driver.quit()
+
+
+def shown_pose(driver) -> tuple[str, dict]:
+    el = driver.find_element(By.ID, "pose")
+    return el.get_attribute("data-kind"), {k: float(el.get_attribute(f"data-{k}")) for k in ("x", "y", "theta")}
+
+
+def wait_for(driver, kind: str, after: str = "") -> str:
+    """Waits until the page shows a proposal of `kind` with a request id other than `after`."""
+
+    def ready(d):
+        el = d.find_element(By.ID, "pose")
+        request = el.get_attribute("data-request")
+        return request if el.get_attribute("data-kind") == kind and request not in ("", after) else False
+
+    return WebDriverWait(driver, 120, poll_frequency=0.1).until(ready)
+
+
+def test_a_person_corrects_pick_and_place_in_the_browser_and_the_sample_holds_what_the_page_showed(browser, tmp_path):
+    robot = SimRobot("block-insertion-cube", render="ortho")
+    operator = BrowserOperator(robot.workspace, port=0, status=lambda: training_status(tmp_path), timeout=300)
+    model = ModelConfig.preset("tiny", transport="qr")
+    errors = []
+
+    def run():
+        try:
+            teach("block-insertion-cube", robot, operator, tmp_path, model, TrainConfig(batch_size=1), TeachConfig(demos=1, steps_per_demo=2), InferenceConfig.discrete(4, 8), max_steps=1, progress=False)
+        except Exception as e:  # reported by the test below
+            errors.append(e)
+
+    loop = threading.Thread(target=run)
+    loop.start()
+    try:
+        browser.get(operator.url)
+        assert browser.title == "p3 teach"
+        ps = robot.workspace.pixel_size
+
+        # The pick: the page shows the proposal; a drag moves it, five presses of E turn it by 5 degrees.
+        request = wait_for(browser, "pick")
+        _, proposed = shown_pose(browser)
+        canvas = browser.find_element(By.ID, "color")
+        assert canvas.get_property("width") == SCALE * robot.workspace.shape[1]
+        ActionChains(browser).move_to_element(canvas).click_and_hold().move_by_offset(30, 18).release().perform()
+        for _ in range(5):
+            ActionChains(browser).send_keys("e").perform()
+        _, pick = shown_pose(browser)
+        np.testing.assert_allclose([pick["x"] - proposed["x"], pick["y"] - proposed["y"]], [30 / SCALE * ps, 18 / SCALE * ps], atol=1e-9)
+        assert math.isclose(pick["theta"] - proposed["theta"], math.radians(5), abs_tol=1e-9)
+        text = browser.find_element(By.ID, "pose").text
+        assert text.startswith("pick:") and f"{pick['x'] * 1000:.1f} mm" in text
+        browser.find_element(By.ID, "accept").click()
+
+        # The place, proposed for the corrected pick: a drag and one wheel notch (+1 degree), accepted with Enter.
+        wait_for(browser, "place", after=request)
+        _, proposed = shown_pose(browser)
+        canvas = browser.find_element(By.ID, "height")
+        ActionChains(browser).move_to_element(canvas).click_and_hold().move_by_offset(-12, 9).release().perform()
+        ActionChains(browser).scroll_from_origin(ScrollOrigin.from_element(canvas), 0, 100).perform()
+        _, place = shown_pose(browser)
+        np.testing.assert_allclose([place["x"] - proposed["x"], place["y"] - proposed["y"]], [-12 / SCALE * ps, 9 / SCALE * ps], atol=1e-9)
+        assert math.isclose(place["theta"] - proposed["theta"], math.radians(1), abs_tol=1e-9)
+        ActionChains(browser).send_keys("\n").perform()
+
+        loop.join(timeout=300)
+        assert not loop.is_alive() and not errors, errors
+    finally:
+        operator.close()
+        loop.join(timeout=30)
+
+    log = read_log(tmp_path)
+    assert len(log) == 1 and log[0]["steps"][0]["pick"]["accepted"] is False
+    demos = Demonstrations(tmp_path / "samples")
+    (episode,) = list(demos)
+    # What the page showed is what is stored (theta wrapped to (-pi, pi]).
+    for stored, shown in ((episode.pick[0], pick), (episode.place[0], place)):
+        np.testing.assert_allclose(stored[:2], [shown["x"], shown["y"]], atol=1e-12)
+        assert abs(math.remainder(stored[2] - shown["theta"], 2 * math.pi)) < 1e-12
