@@ -27,6 +27,7 @@ from p3.teach import (
     TeachError,
     corrections_summary,
     read_log,
+    read_session,
     teach,
 )
 from p3.training import StepData
@@ -103,6 +104,8 @@ def test_the_loop_stores_corrected_samples_that_training_reads_and_trains_on_the
     assert len(StepData(demos, MODEL)) == sum(d["stored"] for d in log)
     summary = corrections_summary(log)
     assert summary["pick"]["proposals"] == sum(len(d["steps"]) for d in log)
+    session = read_session(tmp_path)
+    assert session["finished"] is True and session["wall_s"] > 0
     status = json.loads((tmp_path / "training.json").read_text())
     assert status["step"] == 6 and status["running"] is False and status["samples"] == 2
 

@@ -10,6 +10,7 @@ A teaching directory holds:
     samples/        the corrected demonstrations, in the format of `p3 demos` (`p3 train`/`p3 eval` read it)
     model/          the background training's checkpoints (`step-NNNNNN.pt` after each demonstration)
     log.json        every proposal and correction, per demonstration and step
+    session.json    the wall time spent teaching and training so far, and whether the session is finished
     training.json   the background training's progress (what the browser page shows)
     test-N/, eval.json, eval.csv   the evaluation (`evaluate_teaching`)
 
@@ -52,6 +53,7 @@ __all__ = [
     "evaluate_teaching",
     "format_corrections",
     "read_log",
+    "read_session",
     "teach",
     "training_status",
 ]
@@ -59,6 +61,7 @@ __all__ = [
 SETTINGS_FILE = "teach.json"
 LOG_FILE = "log.json"
 STATUS_FILE = "training.json"
+SESSION_FILE = "session.json"
 
 
 class TeachError(P3Error):
@@ -102,6 +105,15 @@ def read_log(out: str | os.PathLike) -> list[dict]:
     if not isinstance(log, list):
         raise TeachError(f"{path}: not a teaching log")
     return log
+
+
+def read_session(out: str | os.PathLike) -> dict:
+    """`wall_s`: seconds spent teaching and training (over every resumed part), `finished`."""
+    path = Path(out) / SESSION_FILE
+    value = _read_json(path, "session record") if path.exists() else {"wall_s": 0.0, "finished": False}
+    if not isinstance(value, dict):
+        raise TeachError(f"{path}: not a session record")
+    return value
 
 
 def training_status(out: str | os.PathLike) -> dict:
@@ -326,6 +338,14 @@ def teach(
         if stored:
             trainer.request(config.steps_per_demo * k)
 
+    session_path = out / SESSION_FILE
+    before = _read_json(session_path, "session record") if session_path.exists() else {}
+    wall0 = float(before.get("wall_s", 0.0)) if isinstance(before, dict) else 0.0
+    started = time.perf_counter()
+
+    def record(finished: bool) -> None:
+        _write_json(session_path, {"wall_s": wall0 + time.perf_counter() - started, "finished": finished})
+
     try:
         train_after(len(log))  # a resumed session: finish the training its last demonstration asked for
         for k in range(len(log), config.demos):
@@ -395,10 +415,12 @@ def teach(
                 stored += 1
             log.append({"demo": k, "seed": seed, "stored": len(picks), "seconds": time.perf_counter() - t0, "steps": steps})
             _write_json(out / LOG_FILE, log)
+            record(False)
             train_after(k + 1)
         trainer.wait(progress)
         if progress:
             sys.stderr.write("\n")
+        record(True)
     finally:
         trainer.stop()
     last = latest_checkpoint(out / "model")

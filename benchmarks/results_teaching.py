@@ -1,0 +1,92 @@
+"""The paper's Table III in simulation: interactive teaching of cube insertion with the simulated
+operator (Gaussian servoing noise, stated below), 10 demonstrations x 500 training steps at the `cpu`
+preset, then 20 camera-rendered test set-ups, for the baseline (ic-cr, discrete training and
+inference, plain argmax) and ic-cr, fc-cr, ic-qr, fc-qr (exact training, iterative inference s = 4,
+sub-pixel refinement); the wall time of each, beside the paper's real-robot success rates.
+
+Resumable: each model's teaching session resumes (`p3 teach` directories under --out), and a finished
+evaluation is not redone. Run it again with the same arguments to continue.
+
+    python benchmarks/results_teaching.py --out runs/teaching                  # all five models
+    python benchmarks/results_teaching.py --out runs/teaching --models ic-qr   # one of them
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from p3.config import InferenceConfig, ModelConfig, TrainConfig
+from p3.files import atomic_write
+from p3.teach import SimRobot, SimulatedOperator, TeachConfig, evaluate_teaching, read_session, teach
+
+# name -> (attention, transport, training method, soft position labels (pixels), inference)
+MODELS = {
+    "baseline": ("ic", "cr", "discrete", 0.0, InferenceConfig.discrete(subpixel=False)),
+    "ic-cr": ("ic", "cr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
+    "fc-cr": ("fc", "cr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
+    "ic-qr": ("ic", "qr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
+    "fc-qr": ("fc", "qr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
+}
+PAPER = {"baseline": 60, "ic-cr": 70, "fc-cr": 40, "ic-qr": 80, "fc-qr": 95}  # Table III, real UR10e, 20 trials
+
+
+def table(rows: list[dict]) -> str:
+    lines = [
+        "| model | success (simulation) | paper (real robot) | execution mm | execution deg | picks corrected | places corrected | teaching wall time |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rows, key=lambda r: list(MODELS).index(r["model"])):
+        c = r["corrections"]
+        lines.append(
+            f"| {r['model']} | {100 * r['success_rate']:.0f}% | {PAPER[r['model']]}% | {r['execution_mm']:.2f} | {r['execution_deg']:.2f} | "
+            f"{c['pick']['corrected']}/{c['pick']['proposals']} ({c['pick']['mean_mm']:.1f} mm, {c['pick']['mean_deg']:.1f} deg) | "
+            f"{c['place']['corrected']}/{c['place']['proposals']} ({c['place']['mean_mm']:.1f} mm, {c['place']['mean_deg']:.1f} deg) | {r['teach_minutes']:.0f} min |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--models", default=",".join(MODELS))
+    parser.add_argument("--task", default="block-insertion-cube")
+    parser.add_argument("--demos", type=int, default=10)
+    parser.add_argument("--steps-per-demo", type=int, default=500)
+    parser.add_argument("--test", type=int, default=20)
+    parser.add_argument("--noise-mm", type=float, default=0.5, help="the simulated operator's servoing noise per axis")
+    parser.add_argument("--noise-deg", type=float, default=0.5)
+    parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--render", default="cameras")
+    parser.add_argument("--lr", type=float, default=1e-4)
+    parser.add_argument("--batch-size", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="runs/teaching")
+    args = parser.parse_args()
+    root = Path(args.out)
+    root.mkdir(parents=True, exist_ok=True)
+    rows_path = root / "rows.json"
+    rows: list[dict] = json.loads(rows_path.read_text()) if rows_path.exists() else []
+    for name in args.models.split(","):
+        if any(r["model"] == name for r in rows):
+            continue
+        attention, transport, method, sigma, inference = MODELS[name]
+        out = root / name
+        model = ModelConfig.preset(args.preset, attention=attention, transport=transport)
+        train = TrainConfig(method=method, batch_size=args.batch_size, lr=args.lr, seed=args.seed, position_sigma=sigma)
+        robot = SimRobot(args.task, render=args.render)
+        operator = SimulatedOperator(lambda: robot.scene, noise_mm=args.noise_mm, noise_deg=args.noise_deg, seed=args.seed)
+        teach(args.task, robot, operator, out, model, train, TeachConfig(args.demos, args.steps_per_demo), inference)
+        teach_s = read_session(out)["wall_s"]  # teaching and training, summed over resumed parts
+        result = evaluate_teaching(out, episodes=args.test, inference=inference)
+        s = result["summary"]
+        rows.append({"model": name, **{k: s[k] for k in ("success_rate", "execution_mm", "execution_deg")}, "corrections": result["corrections"], "teach_minutes": teach_s / 60,
+                     "noise_mm": args.noise_mm, "noise_deg": args.noise_deg, "steps": args.demos * args.steps_per_demo, "preset": args.preset})
+        atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
+        atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
+        print(f"{name}: {100 * s['success_rate']:.0f}% success ({teach_s / 60:.0f} min of teaching)", flush=True)
+    print(table(rows))
+
+
+if __name__ == "__main__":
+    main()
