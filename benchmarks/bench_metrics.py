@@ -52,8 +52,8 @@ def main() -> None:
             lambda: numpy_transport(valid, places, order),
         ),
     ]:
-        t_p3 = best_time(ours_fn, repeats=5)
-        t_np = best_time(theirs_fn, repeats=2, min_time=0.0)
+        t_p3 = best_time(ours_fn, repeats=20)
+        t_np = best_time(theirs_fn, repeats=3, min_time=0.0)
         report(name, t_p3, t_np, f"{N / t_p3 / 1e6:.1f} M")
 
 

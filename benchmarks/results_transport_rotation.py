@@ -5,6 +5,7 @@ finished training or evaluation is not redone.
 
     python benchmarks/results_transport_rotation.py --runs qr-10,cr-10,qr-100 --out runs/rotation
     python benchmarks/results_transport_rotation.py --runs qr-10-plain --out runs/rotation   # skips off
+    python benchmarks/results_transport_rotation.py --runs qr-10-sym,qr-10-exact,qr-10-exact-sym --out runs/rotation
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ RUNS = {
     "qr-10-plain": ("block-insertion-cube", 10, dict(SIX_MM, transport="qr", skips=False), {}),
     "l-qr-10": ("block-insertion-l", 10, dict(SIX_MM, transport="qr"), {}),
     "cpu-qr-10": ("block-insertion-cube", 10, dict(downsample=1, crop_size=65, width=0.25, transport="qr"), dict(batch_size=1)),
+    # The ablation of symmetry-aware labels: the cube's turns by 90 degrees are correct answers.
+    "qr-10-sym": ("block-insertion-cube", 10, dict(SIX_MM, transport="qr"), dict(symmetric_labels=True)),
+    "qr-10-exact": ("block-insertion-cube", 10, dict(SIX_MM, transport="qr"), dict(method="exact")),
+    "qr-10-exact-sym": ("block-insertion-cube", 10, dict(SIX_MM, transport="qr"), dict(method="exact", symmetric_labels=True)),
 }
 INFERENCE = {"discrete": InferenceConfig.discrete(), "iterative s=4": InferenceConfig.iterative(4, 4)}
 

@@ -29,3 +29,16 @@ def test_demos_train_eval(tmp_path):
     assert r.returncode == 2 and "invalid steps" in r.stderr
     r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--pick-scale", "1.0")
     assert r.returncode == 2 and "invalid scale" in r.stderr
+
+
+def test_quickstart_runs_the_whole_pipeline(tmp_path):
+    # The real job at a tiny scale: both models, their evaluation, the table and the heatmaps.
+    out = tmp_path / "qs"
+    r = p3("quickstart", "--out", str(out), "--demos", "2", "--steps", "2", "--test", "2", "--preset", "tiny")
+    assert r.returncode == 0, r.stderr
+    table = (out / "comparison.md").read_text()
+    assert "baseline (ic-cr" in table and "paper's method (ic-qr" in table
+    for name in ("eval-discrete.json", "eval-exact.json", "heatmaps.png", "model-exact/step-000002.pt"):
+        assert (out / name).is_file(), name
+    assert (out / "heatmaps.png").read_bytes()[:4] == b"\x89PNG"
+    assert json.loads((out / "eval-exact.json").read_text())["inference"]["pick"]["method"] == "iterative"

@@ -138,7 +138,7 @@ def _teach(args: argparse.Namespace) -> int:
 def _quickstart(args: argparse.Namespace) -> int:
     from p3.quickstart import run
 
-    run(out=args.out, demos=args.demos, steps=args.steps)
+    run(out=args.out, demos=args.demos, steps=args.steps, preset=args.preset, lr=args.lr, test=args.test)
     return 0
 
 
@@ -322,7 +322,10 @@ def build_parser() -> argparse.ArgumentParser:
     qs = sub.add_parser("quickstart", help="demos, training of the baseline and the paper's method, evaluation, comparison")
     qs.add_argument("--out", default="p3-quickstart")
     qs.add_argument("--demos", type=int, default=10)
-    qs.add_argument("--steps", type=int, default=500)
+    qs.add_argument("--steps", type=int, default=400, help="training steps per model")
+    qs.add_argument("--test", type=int, default=10, help="test episodes")
+    qs.add_argument("--preset", choices=PRESETS, default="cpu")
+    qs.add_argument("--lr", type=float, default=1e-3)
     qs.set_defaults(func=_quickstart)
     return parser
 

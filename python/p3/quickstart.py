@@ -1,9 +1,9 @@
-"""`p3 quickstart`: the whole pipeline in a few minutes on a CPU. Demonstrations of cube insertion, a
-short training of the baseline (discrete training and inference, ic-cr) and of the paper's method
-(exact training, iterative inference with step scaling 4), the evaluation of both, the comparison
-table and a picture of the pick and place heatmaps. It runs on the `fast` preset (12.5 mm pixels) to
-fit its budget, which is too coarse and too short for a policy that succeeds; RESULTS.md has what the
-`cpu` preset reaches."""
+"""`p3 quickstart`: the whole pipeline in about ten minutes on a 2-core CPU. Demonstrations of cube
+insertion, a short training at the `cpu` preset (3.125 mm pixels, the paper's resolution) of the
+baseline (ic-cr, discrete training and inference, plain argmax) and of the paper's method (ic-qr, exact
+training, iterative inference with step scaling 4, sub-pixel refinement), the evaluation of both in the
+simulator, the comparison table and a picture of the pick and place heatmaps. RESULTS.md has what it
+reaches and what longer training reaches."""
 
 from __future__ import annotations
 
@@ -89,22 +89,24 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
     return out
 
 
-def run(out: str = "p3-quickstart", demos: int = 10, steps: int = 500, preset: str = "fast", lr: float = 1e-3) -> dict:
+def run(out: str = "p3-quickstart", demos: int = 10, steps: int = 400, preset: str = "cpu", lr: float = 1e-3, test: int = 10) -> dict:
     root = Path(out)
     t0 = time.perf_counter()
     _log(f"p3 quickstart: {TASK}, {demos} demonstrations, {steps} training steps per model, preset {preset!r}, writing to {root}/")
     train_dir = generate(TASK, demos, "train", root / "demos-train", render="cameras", progress=False)
-    test_dir = generate(TASK, demos, "test", root / "demos-test", render="cameras", progress=False)
+    test_dir = generate(TASK, test, "test", root / "demos-test", render="cameras", progress=False)
     _log(f"  demonstrations written ({time.perf_counter() - t0:.0f} s)")
-    # A short run needs a larger step than the paper's 1e-4 to get anywhere in a few hundred steps.
+    # name -> (transport, training method, soft position labels (pixels), inference). A short run needs
+    # a larger step than the paper's 1e-4 to get anywhere in a few hundred steps (RESULTS.md).
     runs = {
-        "baseline (discrete training, discrete inference, ic-cr)": ("discrete", InferenceConfig.discrete()),
-        "paper (exact training, iterative inference s=4, ic-cr)": ("exact", InferenceConfig.iterative(4, 4)),
+        "baseline (ic-cr, discrete training and inference)": ("cr", "discrete", 0.0, InferenceConfig.discrete(subpixel=False)),
+        "paper's method (ic-qr, exact training, iterative inference s=4)": ("qr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
     }
     results = {}
-    for name, (method, inference) in runs.items():
-        model_cfg = ModelConfig.preset(preset, attention="ic", transport="cr")
-        ckpt = train(train_dir, root / f"model-{method}", model_cfg, TrainConfig(method=method, steps=steps, lr=lr), progress=sys.stderr.isatty())
+    for name, (transport, method, sigma, inference) in runs.items():
+        model_cfg = ModelConfig.preset(preset, attention="ic", transport=transport)
+        train_cfg = TrainConfig(method=method, steps=steps, batch_size=1, lr=lr, position_sigma=sigma)
+        ckpt = train(train_dir, root / f"model-{method}", model_cfg, train_cfg, progress=sys.stderr.isatty())
         model, _ = load_checkpoint(ckpt)
         _log(f"  trained {name} ({time.perf_counter() - t0:.0f} s)")
         result = evaluate(model, test_dir, inference, progress=False)
@@ -117,7 +119,6 @@ def run(out: str = "p3-quickstart", demos: int = 10, steps: int = 500, preset: s
     _log("")
     _log(table)
     _log("")
-    _log(f"translations in mm, rotations in degrees; {demos} test episodes. Heatmaps: {root / 'heatmaps.png'}")
+    _log(f"translations in mm, rotations in degrees; {test} test episodes. Heatmaps: {root / 'heatmaps.png'}")
     _log(f"done in {time.perf_counter() - t0:.0f} s")
     return results
-

@@ -66,6 +66,8 @@ struct Group {
     /// Every segment's angle is the same modulo the rule's symmetry (the symmetric turns of one
     /// target): one rotation error serves the whole group.
     uniform: bool,
+    /// Every segment is a single point (valid places): the distance needs no projection.
+    points: bool,
 }
 
 /// Candidate pose sets of one metric evaluation: straight segments in spatial groups, other sets (arcs)
@@ -124,11 +126,13 @@ impl Candidates {
                 let uniform = segments
                     .iter()
                     .all(|s| rule.error(s.theta, first) <= UNIFORM_ANGLE);
+                let points = segments.iter().all(|s| s.inv_len2 == 0.0);
                 Group {
                     centre,
                     radius,
                     segments,
                     uniform,
+                    points,
                 }
             })
             .collect();
@@ -197,41 +201,58 @@ pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64) -> PoseError {
     let rotation = |t: f64| rule.error(theta, t);
     let hit_d2 = HIT_RADIUS * HIT_RADIUS;
     // A group whose circle lies farther than both the hit radius and some group's farthest point
-    // holds neither a hit nor the nearest candidate. Scenes have a handful of groups: their centre
-    // distances and nearest segments stay in small arrays (past them, groups are treated as not
-    // uniform and their distances recomputed).
-    let centre_distance = |g: &Group| {
+    // holds neither a hit nor the nearest candidate. The farthest point of the group with the nearest
+    // centre stands for "some group's" (one square root, not one per group); the comparisons are on
+    // squared distances. Scenes have a handful of groups: their squared centre distances and nearest
+    // segments stay in small arrays (past them, groups are treated as not uniform and their distances
+    // recomputed).
+    let centre_d2 = |g: &Group| {
         let (dx, dy) = (x - g.centre[0], y - g.centre[1]);
-        (dx * dx + dy * dy).sqrt() // not hypot: it is several times slower
+        dx * dx + dy * dy
     };
-    let mut distances = [0.0f64; GROUPS_CACHED];
+    let mut distances2 = [0.0f64; GROUPS_CACHED];
     let mut group_min = [f64::INFINITY; GROUPS_CACHED];
-    let mut min_far = f64::INFINITY;
+    let (mut nearest_centre2, mut nearest_radius) = (f64::INFINITY, 0.0);
     for (i, g) in c.groups.iter().enumerate() {
-        let d = centre_distance(g);
+        let d2 = centre_d2(g);
         if i < GROUPS_CACHED {
-            distances[i] = d;
+            distances2[i] = d2;
         }
-        min_far = min_far.min(d + g.radius);
+        let closer = d2 < nearest_centre2;
+        nearest_radius = if closer { g.radius } else { nearest_radius };
+        nearest_centre2 = if closer { d2 } else { nearest_centre2 };
     }
-    let near = |i: usize, g: &Group| {
-        (if i < GROUPS_CACHED {
-            distances[i]
+    let min_far = nearest_centre2.sqrt() + nearest_radius; // not hypot: it is several times slower
+    // Whether every point of group `g` lies farther than `t` (>= 0) from the prediction.
+    let beyond = |i: usize, g: &Group, t: f64| {
+        let d2 = if i < GROUPS_CACHED {
+            distances2[i]
         } else {
-            centre_distance(g)
-        }) - g.radius
+            centre_d2(g)
+        };
+        let reach = t + g.radius;
+        d2 > reach * reach
     };
     let uniform = |i: usize, g: &Group| g.uniform && i < GROUPS_CACHED;
     let skip = min_far.max(HIT_RADIUS) + TIE;
     let mut min_d2 = f64::INFINITY;
     for (i, g) in c.groups.iter().enumerate() {
-        if near(i, g) > skip {
+        if beyond(i, g, skip) {
             continue;
         }
         let mut m = f64::INFINITY;
-        for s in &g.segments {
-            let d2 = s.distance2(x, y);
-            m = if d2 < m { d2 } else { m };
+        if g.points {
+            // The same values as `distance2` (its projection is 0 for a point), at a third of the work.
+            for s in &g.segments {
+                let (px, py) = (x - s.a[0], y - s.a[1]);
+                let d2 = px * px + py * py;
+                m = if d2 < m { d2 } else { m };
+            }
+        } else {
+            for s in &g.segments {
+                let d2 = s.distance2(x, y);
+                m = if d2 < m { d2 } else { m };
+            }
         }
         if i < GROUPS_CACHED {
             group_min[i] = m;
@@ -256,7 +277,7 @@ pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64) -> PoseError {
     };
     if min_d2 < hit_d2 || other_hit {
         for (i, g) in c.groups.iter().enumerate() {
-            if near(i, g) > HIT_RADIUS + TIE {
+            if beyond(i, g, HIT_RADIUS + TIE) {
                 continue;
             }
             if uniform(i, g) {
@@ -284,7 +305,7 @@ pub fn best_error(c: &Candidates, x: f64, y: f64, theta: f64) -> PoseError {
     let reach2 = reach * reach;
     let mut rot = f64::INFINITY;
     for (i, g) in c.groups.iter().enumerate() {
-        if near(i, g) > reach {
+        if beyond(i, g, reach) {
             continue;
         }
         if uniform(i, g) {

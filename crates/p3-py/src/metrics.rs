@@ -1,10 +1,10 @@
 //! Bindings of `p3_core::metrics`: batched errors in mm and degrees.
 
-use numpy::{PyArrayDyn, PyReadonlyArrayDyn};
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn};
 use p3_core::metrics::{self, Columns, Units};
 use pyo3::prelude::*;
 
-use crate::arrays::{rows, to_numpy};
+use crate::arrays::rows;
 use crate::errors::IntoPy;
 use crate::oracle::PyScene;
 use crate::se2::PySE2;
@@ -15,28 +15,33 @@ type Errors<'py> = (
     Bound<'py, PyArrayDyn<bool>>,
 );
 
-/// Runs a core metric that writes millimetres and degrees straight into three fresh columns of `n`
-/// entries, which become the numpy arrays (moved, not copied), with the GIL released meanwhile.
+/// Runs a core metric that writes millimetres and degrees straight into three fresh numpy columns of
+/// `n` entries, with the GIL released meanwhile.
 fn columns<'py>(
     py: Python<'py>,
     n: usize,
     run: impl Send + FnOnce(Columns<'_>) -> p3_core::Result<()>,
 ) -> PyResult<Errors<'py>> {
-    // Zeroed allocations of this size are fresh pages from the OS: nothing is written twice.
-    let (mut t, mut r, mut h) = (vec![0.0; n], vec![0.0; n], vec![false; n]);
-    py.detach(|| {
-        run(Columns {
-            translation: &mut t,
-            rotation: &mut r,
-            flag: &mut h,
+    // numpy's own arrays, written in place: numpy asks the kernel for huge pages for arrays this
+    // large, where a fresh Rust vector takes a page fault every 4 KiB while the metric writes it.
+    let (t, r, h) = (
+        PyArray1::<f64>::zeros(py, n, false),
+        PyArray1::<f64>::zeros(py, n, false),
+        PyArray1::<bool>::zeros(py, n, false),
+    );
+    {
+        let (mut tw, mut rw, mut hw) = (t.readwrite(), r.readwrite(), h.readwrite());
+        let (ts, rs, hs) = (tw.as_slice_mut()?, rw.as_slice_mut()?, hw.as_slice_mut()?);
+        py.detach(|| {
+            run(Columns {
+                translation: ts,
+                rotation: rs,
+                flag: hs,
+            })
         })
-    })
-    .py_err()?;
-    Ok((
-        to_numpy(py, t, &[n])?,
-        to_numpy(py, r, &[n])?,
-        to_numpy(py, h, &[n])?,
-    ))
+        .py_err()?;
+    }
+    Ok((t.to_dyn().clone(), r.to_dyn().clone(), h.to_dyn().clone()))
 }
 
 /// `(translation_mm, rotation_deg, hit)` of `(N, 3)` predicted picks.
