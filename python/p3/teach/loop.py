@@ -175,6 +175,8 @@ class BackgroundTrainer:
         path = latest_checkpoint(self.out / "model")
         if path is None:
             return 0
+        if path.name.startswith("step-"):
+            return int(path.stem.split("-")[1])
         try:
             return int(torch.load(path, map_location="cpu", weights_only=True)["step"])
         except Exception:  # replaced while reading: count what the status file says
