@@ -18,6 +18,7 @@ from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.data import Demonstrations
 from p3.model import load_checkpoint
 from p3.teach import (
+    Correction,
     Heightmap,
     Proposal,
     Robot,
@@ -135,6 +136,32 @@ def test_an_interrupted_session_resumes_after_its_last_finished_demonstration(tm
     assert load_checkpoint(last)[1]["step"] == 6
     # A session that is done does nothing more.
     assert run(tmp_path, demos=3, steps=2) == last and read_log(tmp_path) == log
+
+
+class MissesFirst(SimulatedOperator):
+    """Puts the first pick on empty table, then corrects as the simulated operator does."""
+
+    def __init__(self, scene):
+        super().__init__(scene)
+        self.calls = 0
+
+    def correct(self, proposal):
+        self.calls += 1
+        if self.calls == 1:
+            return Correction(p3.SE2(0.26, 0.49, 0.0), accepted=False)
+        return super().correct(proposal)
+
+
+def test_a_grasp_that_holds_nothing_is_logged_not_stored_and_proposed_again(tmp_path):
+    robot = SimRobot(TASK, render="ortho")
+    run(tmp_path, demos=1, steps=1, robot=robot, operator=MissesFirst(lambda: robot.scene))
+    (demo,) = read_log(tmp_path)
+    first, second = demo["steps"][:2]
+    assert first["held"] is None and not first["stored"] and first["failure"] == "nothing held"
+    assert second["held"] == 0 and second["stored"]
+    (episode,) = list(Demonstrations(tmp_path / "samples"))
+    assert episode.steps == demo["stored"] == sum(s["stored"] for s in demo["steps"])
+    np.testing.assert_allclose(episode.pick[0], second["pick"]["corrected"])
 
 
 def test_a_directory_started_with_other_settings_is_refused(tmp_path):

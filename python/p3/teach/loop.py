@@ -441,8 +441,10 @@ def _report(k: int, n: int, entry: dict) -> None:
         e = entry[name]
         return f"{name} accepted" if e["accepted"] else f"{name} corrected by {e['mm']:.1f} mm / {e['deg']:.1f} deg"
 
-    held = "" if entry["held"] is not None else ", the grasp held nothing"
-    success = {True: ", success", False: f", {entry['failure'] or 'no success'}", None: ""}[entry["success"]]
+    if entry["held"] is None:
+        held, success = ", the grasp held nothing (not stored)", ""
+    else:
+        held, success = "", {True: ", success", False: f", {entry['failure'] or 'no success'}", None: ""}[entry["success"]]
     sys.stderr.write(f"demonstration {k + 1}/{n} (weights of step {entry['weights_step']}): {part('pick')}, {part('place')}{held}{success}\n")
 
 

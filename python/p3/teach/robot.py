@@ -187,8 +187,12 @@ class SimRobot:
         self._place = self._pose
 
     def release(self) -> Outcome:
-        if self._pick is None or self._place is None:
-            raise P3Error("SimRobot: grasp and place first")
+        if self._pick is None:
+            raise P3Error("SimRobot: grasp first")
+        if self._held is None or self._place is None:
+            # The jaws closed on nothing: opening them changes nothing in the scene.
+            self._pose = self._pick = self._place = None
+            return Outcome(done=False, success=False, failure="nothing held")
         result = self.env.step(self._pick, self._place)
         self.last_step = result
         self._pose = self._pick = self._place = self._held = None
