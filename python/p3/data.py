@@ -29,7 +29,7 @@ from ._validate import int_at_least
 from .files import atomic_write
 from .sim import make_env, split_seed
 
-__all__ = ["DataError", "Demonstrations", "Episode", "StepDataset", "generate", "observation_tensor", "write_episode"]
+__all__ = ["DataError", "Demonstrations", "Episode", "StepDataset", "demonstration_metadata", "generate", "observation_tensor", "write_episode"]
 
 FORMAT = "p3-demonstrations"
 FORMAT_VERSION = 1
@@ -60,8 +60,9 @@ class Episode:
         return len(self.pick)
 
 
-def _metadata(task: str, render: str, env) -> dict:
-    ws = env.workspace
+def demonstration_metadata(task: str, render: str, workspace, **extra: str) -> dict:
+    """The `metadata.json` of a demonstration directory (`extra`: further keys, e.g. its source)."""
+    ws = workspace
     g = Gripper()
     return {
         "format": FORMAT,
@@ -71,6 +72,7 @@ def _metadata(task: str, render: str, env) -> dict:
         "workspace": {"bounds": ws.bounds, "pixel_size": ws.pixel_size},
         "gripper": {k: getattr(g, k) for k in ("max_opening", "pad_width", "jaw_thickness", "pad_height", "approach_clearance")},
         "p3_version": __version__,
+        **extra,
     }
 
 
@@ -186,7 +188,7 @@ def generate(
     root.mkdir(parents=True, exist_ok=True)
     meta_path = root / "metadata.json"
     # Through JSON and back, so that it compares equal to what a reader sees (tuples become lists).
-    meta = json.loads(json.dumps(_metadata(task, render, env)))
+    meta = json.loads(json.dumps(demonstration_metadata(task, render, env.workspace)))
     if meta_path.exists():
         old = _read_metadata(root)
         for key in ("task", "render", "workspace", "gripper"):

@@ -42,6 +42,17 @@ fn in_arc(phi: f64, s: f64, e: f64) -> bool {
     e - s >= TAU || (phi - s).rem_euclid(TAU) <= e - s
 }
 
+/// The angle of the arcs nearest to `phi`: `phi` itself where an arc holds it, else the nearest end.
+fn nearest_arc_angle(phi: f64, arcs: &[(f64, f64)]) -> f64 {
+    if arcs.iter().any(|&(s, e)| in_arc(phi, s, e)) {
+        return phi;
+    }
+    arcs.iter()
+        .flat_map(|&(s, e)| [s, e])
+        .min_by(|x, y| angle_distance(phi, *x, 1).total_cmp(&angle_distance(phi, *y, 1)))
+        .unwrap_or(phi)
+}
+
 impl PoseSet {
     /// Total length of the positions (0 for a point or a radius-0 arc).
     pub fn length(&self) -> f64 {
@@ -108,19 +119,7 @@ impl PoseSet {
                         .fold(PI, f64::min);
                     return (norm(d), rot);
                 }
-                let phi = d[1].atan2(d[0]);
-                let on_arc = arcs.iter().any(|&(s, e)| in_arc(phi, s, e));
-                let nearest_phi = if on_arc {
-                    phi
-                } else {
-                    // The nearest end point of any arc.
-                    arcs.iter()
-                        .flat_map(|&(s, e)| [s, e])
-                        .min_by(|x, y| {
-                            angle_distance(phi, *x, 1).total_cmp(&angle_distance(phi, *y, 1))
-                        })
-                        .unwrap_or(phi)
-                };
+                let nearest_phi = nearest_arc_angle(d[1].atan2(d[0]), arcs);
                 let q = [radius * nearest_phi.cos(), radius * nearest_phi.sin()];
                 (
                     norm(sub(d, q)),
@@ -189,17 +188,7 @@ impl PoseSet {
                     );
                 }
                 let d = sub(p, *centre);
-                let phi = d[1].atan2(d[0]);
-                let phi = if arcs.iter().any(|&(s, e)| in_arc(phi, s, e)) {
-                    phi
-                } else {
-                    arcs.iter()
-                        .flat_map(|&(s, e)| [s, e])
-                        .min_by(|x, y| {
-                            angle_distance(phi, *x, 1).total_cmp(&angle_distance(phi, *y, 1))
-                        })
-                        .unwrap_or(phi)
-                };
+                let phi = nearest_arc_angle(d[1].atan2(d[0]), arcs);
                 Pose2::new(
                     centre[0] + radius * phi.cos(),
                     centre[1] + radius * phi.sin(),

@@ -31,11 +31,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .. import __version__
-from .._core import SE2, Gripper, P3Error
+from .._core import SE2, P3Error
 from .._validate import int_at_least
 from ..config import InferenceConfig, ModelConfig, TrainConfig
-from ..data import FORMAT, FORMAT_VERSION, Demonstrations, generate, write_episode
+from ..data import Demonstrations, demonstration_metadata, generate, write_episode
 from ..evaluation import evaluate, write_results
 from ..files import atomic_write
 from ..inference import predict_pick, predict_place
@@ -263,21 +262,6 @@ def _pose_list(pose: SE2) -> list[float]:
     return [float(v) for v in pose.as_array()]
 
 
-def _samples_metadata(task: str, robot: Robot) -> dict:
-    ws = robot.workspace
-    g = Gripper()
-    return {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "task": task,
-        "render": getattr(robot, "render", "cameras"),
-        "workspace": {"bounds": ws.bounds, "pixel_size": ws.pixel_size},
-        "gripper": {k: getattr(g, k) for k in ("max_opening", "pad_width", "jaw_thickness", "pad_height", "approach_clearance")},
-        "p3_version": __version__,
-        "source": "p3 teach",
-    }
-
-
 def _check_settings(out: Path, settings: dict) -> None:
     path = out / SETTINGS_FILE
     if not path.exists():
@@ -329,7 +313,7 @@ def teach(
     samples = out / "samples"
     samples.mkdir(exist_ok=True)
     if not (samples / "metadata.json").exists():
-        _write_json(samples / "metadata.json", _samples_metadata(task, robot))
+        _write_json(samples / "metadata.json", demonstration_metadata(task, getattr(robot, "render", "cameras"), robot.workspace, source="p3 teach"))
     log = read_log(out)
     cpu = device or ("cuda" if torch.cuda.is_available() else "cpu")
     trainer = BackgroundTrainer(out, model_cfg, train_cfg, device, precision)
