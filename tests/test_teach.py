@@ -111,6 +111,17 @@ def test_the_loop_stores_corrected_samples_that_training_reads_and_trains_on_the
     assert status["step"] == 6 and status["running"] is False and status["samples"] == 2
 
 
+def test_without_waiting_proposals_come_at_once_and_the_training_still_reaches_every_step(tmp_path):
+    robot = SimRobot(TASK, render="ortho")
+    op = SimulatedOperator(lambda: robot.scene)
+    last = teach(TASK, robot, op, tmp_path, MODEL, TRAIN, TeachConfig(demos=3, steps_per_demo=2, wait=False), FAST, progress=False)
+    assert load_checkpoint(last)[1]["step"] == 6
+    log = read_log(tmp_path)
+    weights = [d["steps"][0]["weights_step"] for d in log]
+    assert weights == sorted(weights) and weights[-1] <= 4  # the newest weights on disk, never ahead of the data
+    assert json.loads((tmp_path / "training.json").read_text())["samples"] == 3
+
+
 class Interrupting(SimulatedOperator):
     """Stops the session (like Ctrl-C) at the first proposal of demonstration `at`."""
 
