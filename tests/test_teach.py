@@ -168,7 +168,7 @@ def test_a_grasp_that_holds_nothing_is_logged_not_stored_and_proposed_again(tmp_
     run(tmp_path, demos=1, steps=1, robot=robot, operator=MissesFirst(lambda: robot.scene))
     (demo,) = read_log(tmp_path)
     first, second = demo["steps"][:2]
-    assert first["held"] is None and not first["stored"] and first["failure"] == "nothing held"
+    assert first["held"] is None and not first["stored"] and first["failure"] == "nothing held" and first["place"] is None
     assert second["held"] == 0 and second["stored"]
     (episode,) = list(Demonstrations(tmp_path / "samples"))
     assert episode.steps == demo["stored"] == sum(s["stored"] for s in demo["steps"])

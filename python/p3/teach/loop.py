@@ -315,9 +315,9 @@ def teach(
     if not (samples / "metadata.json").exists():
         _write_json(samples / "metadata.json", demonstration_metadata(task, getattr(robot, "render", "cameras"), robot.workspace, source="p3 teach"))
     log = read_log(out)
-    cpu = device or ("cuda" if torch.cuda.is_available() else "cpu")
+    infer_device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     trainer = BackgroundTrainer(out, model_cfg, train_cfg, device, precision)
-    weights = _Weights(out / "model", model_cfg, train_cfg, cpu)
+    weights = _Weights(out / "model", model_cfg, train_cfg, infer_device)
     stored = sum(1 for d in log if d["stored"])
 
     def train_after(k: int) -> None:
@@ -346,42 +346,19 @@ def teach(
             for attempt in range(max_steps):
                 trainer.poll()
                 view = robot.observe()
-                model = weights.newest()
-                x = prepare_observations(view.height, view.color, model_cfg.downsample).to(cpu)
-                proposed_pick, _ = predict_pick(model, x, inference.pick, inference.subpixel)
-                robot.move_to_pre_pose(proposed_pick)
-                pick_fix = operator.correct(Proposal("pick", proposed_pick, view, k, len(picks)))
-                pick = robot.servo(pick_fix.pose)
-                held = robot.grasp()
-                proposed_place, _ = predict_place(model, x, pick, inference.place, inference.subpixel)
-                robot.move_to_pre_pose(proposed_place)
-                place_fix = operator.correct(Proposal("place", proposed_place, view, k, len(picks), pick=pick))
-                place = robot.servo(place_fix.pose)
-                if held is not None:
-                    robot.place()
-                outcome = robot.release()
-                order = set_up.symmetry(held) if held is not None else 1
-                entry = {
-                    "attempt": attempt,
-                    "weights_step": weights.step,
-                    "pick": _correction_entry(proposed_pick, pick, pick_fix.accepted, 2),
-                    "place": _correction_entry(proposed_place, place, place_fix.accepted, order),
-                    "held": held,
-                    "stored": held is not None,
-                    "success": outcome.success,
-                    "failure": outcome.failure,
-                }
+                entry = _teach_step(robot, operator, weights, view, inference, model_cfg.downsample, infer_device, k, len(picks), set_up)
+                entry["attempt"] = attempt
                 steps.append(entry)
-                if held is not None:
+                if entry["stored"]:
                     heights.append(view.height)
                     colors.append(view.color)
-                    picks.append(pick.as_array())
-                    places.append(place.as_array())
-                    objects.append(held)
-                    symmetry.append(order)
+                    picks.append(entry["pick"]["corrected"])
+                    places.append(entry["place"]["corrected"])
+                    objects.append(entry["held"])
+                    symmetry.append(set_up.symmetry(entry["held"]))
                 if progress:
                     _report(k, config.demos, entry)
-                if outcome.done:
+                if entry["done"]:
                     break
             if picks:
                 final = robot.observe()
@@ -415,6 +392,29 @@ def teach(
     return last
 
 
+def _teach_step(robot: Robot, operator: Operator, weights: _Weights, view, inference: InferenceConfig, downsample: int, device: str, demo: int, step: int, set_up) -> dict:
+    """One pick-and-place of the protocol on the newest weights; its log entry. When the grasp holds
+    nothing, no place is proposed and the step is not stored."""
+    model = weights.newest()
+    x = prepare_observations(view.height, view.color, downsample).to(device)
+    proposed_pick, _ = predict_pick(model, x, inference.pick, inference.subpixel)
+    robot.move_to_pre_pose(proposed_pick)
+    pick_fix = operator.correct(Proposal("pick", proposed_pick, view, demo, step))
+    pick = robot.servo(pick_fix.pose)
+    held = robot.grasp()
+    entry = {"weights_step": weights.step, "pick": _correction_entry(proposed_pick, pick, pick_fix.accepted, 2), "place": None, "held": held, "stored": held is not None}
+    if held is not None:
+        proposed_place, _ = predict_place(model, x, pick, inference.place, inference.subpixel)
+        robot.move_to_pre_pose(proposed_place)
+        place_fix = operator.correct(Proposal("place", proposed_place, view, demo, step, pick=pick))
+        place = robot.servo(place_fix.pose)
+        robot.place()
+        entry["place"] = _correction_entry(proposed_place, place, place_fix.accepted, set_up.symmetry(held))
+    outcome = robot.release()
+    entry.update(success=outcome.success, failure=outcome.failure, done=outcome.done)
+    return entry
+
+
 def _correction_entry(proposed: SE2, corrected: SE2, accepted: bool, order: int) -> dict:
     mm, deg = correction_size(proposed, corrected, order)
     return {"proposed": _pose_list(proposed), "corrected": _pose_list(corrected), "accepted": accepted, "mm": mm, "deg": deg}
@@ -426,10 +426,10 @@ def _report(k: int, n: int, entry: dict) -> None:
         return f"{name} accepted" if e["accepted"] else f"{name} corrected by {e['mm']:.1f} mm / {e['deg']:.1f} deg"
 
     if entry["held"] is None:
-        held, success = ", the grasp held nothing (not stored)", ""
+        rest = ", the grasp held nothing (not stored)"
     else:
-        held, success = "", {True: ", success", False: f", {entry['failure'] or 'no success'}", None: ""}[entry["success"]]
-    sys.stderr.write(f"demonstration {k + 1}/{n} (weights of step {entry['weights_step']}): {part('pick')}, {part('place')}{held}{success}\n")
+        rest = f", {part('place')}" + {True: ", success", False: f", {entry['failure'] or 'no success'}", None: ""}[entry["success"]]
+    sys.stderr.write(f"demonstration {k + 1}/{n} (weights of step {entry['weights_step']}): {part('pick')}{rest}\n")
 
 
 def corrections_summary(log: list[dict]) -> dict:
@@ -448,9 +448,9 @@ def corrections_summary(log: list[dict]) -> dict:
     for d in log:
         row = {"demo": d["demo"], "seed": d["seed"], "stored": d["stored"], "seconds": d["seconds"]}
         for kind in ("pick", "place"):
-            row[kind] = stats([s[kind] for s in d["steps"]])
+            row[kind] = stats([s[kind] for s in d["steps"] if s[kind] is not None])
         per_demo.append(row)
-    total = {kind: stats([s[kind] for d in log for s in d["steps"]]) for kind in ("pick", "place")}
+    total = {kind: stats([s[kind] for d in log for s in d["steps"] if s[kind] is not None]) for kind in ("pick", "place")}
     return {"demonstrations": len(log), "per_demo": per_demo, **total}
 
 
