@@ -378,12 +378,15 @@ pub fn fuse(
     let total = *offsets.last().expect("offsets start with 0");
 
     let acc = accumulate_parallel(total, ws.num_cells(), |range, acc| {
+        // Copies, not references: the accumulator's writes could alias anything behind a reference,
+        // so the compiler would reload the transform and the bounds for every point.
+        let ws = *ws;
         // A range may span cameras and start or end inside an image row; walk it row by row so the
         // per-row terms of the pinhole model are computed once.
         let mut start = range.start;
         while start < range.end {
             let cam = offsets.partition_point(|&o| o <= start) - 1;
-            let (rays, t) = &transforms[cam];
+            let (rays, t) = transforms[cam];
             let w = cameras[cam].image_size().1;
             let (depth, color) = (depths[cam], colors[cam]);
             let local = start - offsets[cam];
