@@ -94,6 +94,8 @@ def main() -> None:
     parser.add_argument("--lr", type=float, default=1e-4)
     parser.add_argument("--batch-size", type=int, default=1)
     parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average, for every model (0: none)")
+    parser.add_argument("--turn-objects", action="store_true", help="turn picked objects in place as augmentation, for every model")
     parser.add_argument("--out", default="runs/policies")
     args = parser.parse_args()
     root = Path(args.out)
@@ -115,7 +117,8 @@ def main() -> None:
                     if (task, name, seed, step) in done:
                         continue
                     tc = TrainConfig(
-                        method=method, steps=step, batch_size=args.batch_size, lr=args.lr, seed=seed, snapshots=tuple(snapshots), position_sigma=sigma
+                        method=method, steps=step, batch_size=args.batch_size, lr=args.lr, seed=seed, snapshots=tuple(snapshots), position_sigma=sigma,
+                        ema=args.ema, turn_objects=args.turn_objects,
                     )
                     ckpt = train(train_dir, run_dir, cfg, tc, progress=False)
                     model, _ = load_checkpoint(ckpt)

@@ -14,10 +14,13 @@ def test_demos_train_eval(tmp_path):
     for split, out, n in (("train", train_dir, "2"), ("test", test_dir, "1")):
         r = p3("demos", "--task", "block-insertion-cube", "--n", n, "--split", split, "--out", str(out), "--render", "ortho", "--quiet")
         assert r.returncode == 0, r.stderr
-    r = p3("train", "--data", str(train_dir), "--out", str(ckpt_dir), "--preset", "tiny", "--method", "exact", "--steps", "2", "--batch-size", "2", "--quiet")
+    r = p3("train", "--data", str(train_dir), "--out", str(ckpt_dir), "--preset", "tiny", "--method", "exact", "--steps", "2", "--batch-size", "2",
+           "--ema", "0.9", "--turn-objects", "--quiet")
     assert r.returncode == 0, r.stderr
     ckpt = ckpt_dir / "step-000002.pt"
     assert ckpt.is_file() and "checkpoint:" in r.stdout
+    trained = json.loads((ckpt_dir / "config.json").read_text())["train"]
+    assert trained["ema"] == 0.9 and trained["turn_objects"] is True
     r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--inference", "iterative", "--out", str(tmp_path / "eval"), "--quiet")
     assert r.returncode == 0, r.stderr
     assert "| model | attention mm" in r.stdout
@@ -27,6 +30,8 @@ def test_demos_train_eval(tmp_path):
     # Bad configuration values come back as one clear line naming the field.
     r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "m2"), "--preset", "tiny", "--steps", "0")
     assert r.returncode == 2 and "invalid steps" in r.stderr
+    r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "m3"), "--preset", "tiny", "--ema", "1.5")
+    assert r.returncode == 2 and "invalid ema" in r.stderr
     r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--pick-scale", "1.0")
     assert r.returncode == 2 and "invalid scale" in r.stderr
 

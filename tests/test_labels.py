@@ -1,5 +1,6 @@
-"""Training labels: SE(2) augmentation moves the object and its label together, and the places
-equivalent under an object's symmetry are the core's valid places."""
+"""Training labels: SE(2) augmentation moves the object and its label together, turning an object in
+place turns its pick label and keeps its place label, and the places equivalent under an object's
+symmetry are the core's valid places."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import p3
 from p3.config import ModelConfig, TrainConfig
 from p3.model import Transporter
 from p3.networks import rotated_crops
-from p3.training import Batch, StepData, augment, equivalent_places, transport_loss
+from p3.training import Batch, StepData, augment, equivalent_places, transport_loss, turn_objects
 
 CFG = ModelConfig(downsample=2, crop_size=33)  # 6.25 mm: an L block is 11 px across
 
@@ -53,6 +54,46 @@ def test_augmentation_moves_the_object_with_its_label(l_demos):
     # The place label moved the same way: the slot around it turned with the scene.
     ref_place = straightened(original.obs, original.place_px, original.place_theta)
     assert float(mismatch(straightened(moved.obs, moved.place_px, moved.place_theta), ref_place).max()) < 0.004
+
+
+def test_turning_an_object_in_place_turns_its_pick_label_and_keeps_its_place(l_demos):
+    data = StepData(l_demos, CFG)
+    g = torch.Generator().manual_seed(0)
+    index = torch.arange(len(data)).repeat(4)
+    original = data.batch(index)
+    turned = turn_objects(original, g)
+    alpha = turned.pick_theta - original.pick_theta
+    assert int((alpha.abs() > 0.3).sum()) >= 4
+    torch.testing.assert_close(turned.place_theta, original.place_theta)
+    assert torch.equal(turned.pick_px, original.pick_px) and torch.equal(turned.place_px, original.place_px)
+    # Seen from the gripper the object is the same; turned the wrong way it is not.
+    reference = straightened(original.obs, original.pick_px, original.pick_theta)
+    same = mismatch(straightened(turned.obs, turned.pick_px, turned.pick_theta), reference)
+    wrong = mismatch(straightened(turned.obs, turned.pick_px, original.pick_theta - alpha), reference)
+    moved = alpha.abs() > 0.3
+    assert float(same.max()) < 0.004, same
+    assert bool((wrong[moved] > 2 * same[moved] + 0.002).all()), (same, wrong)
+    # The slot did not move, and nothing outside the object's disc changed.
+    ref_place = straightened(original.obs, original.place_px, original.place_theta)
+    assert float(mismatch(straightened(turned.obs, turned.place_px, turned.place_theta), ref_place).max()) == 0.0
+    rows, cols = torch.meshgrid(torch.arange(CFG.image_shape[0]) + 0.5, torch.arange(CFG.image_shape[1]) + 0.5, indexing="ij")
+    pick = original.continuous("pick")
+    outside = (rows - pick[:, 0, None, None]) ** 2 + (cols - pick[:, 1, None, None]) ** 2 > original.object_radius[:, None, None] ** 2
+    assert torch.equal(turned.obs.permute(1, 0, 2, 3)[:, outside], original.obs.permute(1, 0, 2, 3)[:, outside])
+
+
+def test_the_object_disc_holds_the_whole_picked_object(l_demos):
+    """Every raised pixel near the pick lies inside the disc that `turn_objects` turns."""
+    data = StepData(l_demos, CFG)
+    b = data.batch(torch.arange(len(data)))
+    rows, cols = torch.meshgrid(torch.arange(CFG.image_shape[0]) + 0.5, torch.arange(CFG.image_shape[1]) + 0.5, indexing="ij")
+    pick = b.continuous("pick")
+    for k in range(len(data)):
+        d = torch.sqrt((rows - pick[k, 0]) ** 2 + (cols - pick[k, 1]) ** 2)
+        raised = b.obs[k, 3] > 0.005
+        near = raised & (d < 2 * b.object_radius[k])
+        assert int(near.sum()) > 20  # the L itself
+        assert float(d[near].max()) < b.object_radius[k], (float(d[near].max()), float(b.object_radius[k]))
 
 
 def test_equivalent_places_are_the_cores_valid_places(tmp_path):

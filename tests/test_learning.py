@@ -10,11 +10,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from p3 import synthetic
 from p3.config import ModelConfig
 from p3.model import Transporter
+from p3.training import turn_objects
 from p3.synthetic import CROP, PLACE, batch, l_mask, place_rotation_error_deg
 
 
@@ -24,9 +26,11 @@ def train_transport(skips: bool) -> tuple[float, float]:
     return train_deg, test_deg
 
 
-def test_the_scene_labels_are_consistent_with_the_transport_geometry():
+@pytest.mark.parametrize("turned", [False, True])
+def test_the_scene_labels_are_consistent_with_the_transport_geometry(turned):
     """With the raw block mask as query and the raw slot hole as key, the correlation already peaks at
-    the labelled rotation: the labels follow the transport's rotation convention."""
+    the labelled rotation: the labels follow the transport's rotation convention, also after the block
+    was turned in place (`turn_objects`) with its label."""
 
     class Channel(torch.nn.Module):
         def __init__(self, channel: int) -> None:
@@ -43,6 +47,10 @@ def test_the_scene_labels_are_consistent_with_the_transport_geometry():
     for k, (_, slot_yaw) in enumerate(yaws):
         data.obs[k, 2] = l_mask(float(slot_yaw), PLACE, grow=0.3).float() * 10
     data.obs[:, 0] = data.obs[:, 3] * 250  # the block's height, 10 where it stands
+    if turned:
+        data.object_radius = torch.full((len(yaws),), 8.0)  # the L reaches about 6 px from its corner
+        data = turn_objects(data, torch.Generator().manual_seed(0))
+        assert float((data.pick_theta.abs() > 0.3).float().mean()) > 0.5
     model = Transporter.new(ModelConfig(transport="qr", downsample=4, crop_size=CROP, width=0.125, key_channels=1))
     model.transport.key, model.transport.query = Channel(2), Channel(0)
     model.transport.norm = torch.nn.Identity()

@@ -220,6 +220,47 @@ def test_training_resumes_and_checkpoints_are_checked(one_demo, tmp_path):
         load_checkpoint(bad)
 
 
+def _weights(model: Transporter) -> list[torch.Tensor]:
+    return [p.detach().clone() for m in (model.attention, model.transport) for p in m.parameters()]
+
+
+def test_the_weight_average_is_the_warmed_up_exponential_average_of_the_iterates(one_demo):
+    """After each step t the average moves towards the new weights by 1 - min(ema, (1+t)/(10+t))."""
+    from p3.training import StepData, TrainingState, train_step
+
+    cfg = TrainConfig(steps=4, batch_size=1, lr=1e-2, ema=0.3)
+    torch.manual_seed(0)
+    state = TrainingState.new(Transporter.new(CFG), cfg)
+    expected = _weights(state.model)
+    data = StepData(p3.data.Demonstrations(one_demo), CFG)
+    for t in range(1, 5):
+        train_step(state, data, cfg, torch.device("cpu"))
+        decay = min(0.3, (1 + t) / (10 + t))
+        expected = [decay * e + (1 - decay) * w for e, w in zip(expected, _weights(state.model))]
+    assert decay == 0.3  # the warm-up ended within these steps
+    for got, want in zip(_weights(state.averaged), expected):
+        torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)
+    assert any(not torch.equal(a, w) for a, w in zip(_weights(state.averaged), _weights(state.model)))
+
+
+def test_a_weight_average_is_what_the_checkpoint_loads_and_resumes_exactly(one_demo, tmp_path):
+    cfg = TrainConfig(steps=4, batch_size=1, lr=1e-2, ema=0.9)
+    whole = train(one_demo, tmp_path / "whole", CFG, cfg, progress=False, resume_every=None)
+    train(one_demo, tmp_path / "split", CFG, TrainConfig(steps=2, batch_size=1, lr=1e-2, ema=0.9), progress=False)
+    split = train(one_demo, tmp_path / "split", CFG, cfg, progress=False)
+    averaged, ckpt = load_checkpoint(whole)
+    last, _ = load_checkpoint(whole, averaged=False)
+    for a, b in zip(_weights(averaged), _weights(load_checkpoint(split)[0])):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert any(not torch.equal(a, b) for a, b in zip(_weights(averaged), _weights(last)))
+    for module in ("attention", "transport"):  # the last iterate is what the checkpoint's own keys hold
+        for name, p in getattr(last, module).named_parameters():
+            torch.testing.assert_close(p.detach(), ckpt[module][name], rtol=0, atol=0)
+    with pytest.raises(CheckpointError, match="other settings"):  # the decay is part of the settings
+        train(one_demo, tmp_path / "whole", CFG, TrainConfig(steps=5, batch_size=1, lr=1e-2, ema=0.5), progress=False)
+    with pytest.raises(p3.InvalidParameterError, match="ema"):
+        TrainConfig(ema=1.0)
+
 @pytest.mark.parametrize("preset", ["paper", "cpu", "fast", "tiny"])
 def test_network_pixels_are_the_core_workspace_pixels(preset):
     """The torch-side conversions (batched, differentiable) agree with the core's Workspace, which

@@ -62,8 +62,10 @@ def _train_configs(args: argparse.Namespace, steps: int):
         batch_size=args.batch_size,
         lr=args.lr,
         augment=not args.no_augment,
+        turn_objects=args.turn_objects,
         symmetric_labels=args.symmetric_labels,
         position_sigma=args.position_sigma,
+        ema=args.ema,
         snapshots=getattr(args, "snapshots", ()),
         seed=args.seed,
     )
@@ -207,8 +209,10 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch-size", type=int, default=4)
     p.add_argument("--lr", type=float, default=1e-4)
     p.add_argument("--no-augment", action="store_true", help="no SE(2) data augmentation")
+    p.add_argument("--turn-objects", action="store_true", help="also turn the picked object in place by random angles (new object-to-slot arrangements)")
     p.add_argument("--symmetric-labels", action="store_true", help="places equivalent under the object's symmetry are correct, not negatives")
     p.add_argument("--position-sigma", type=float, default=0.0, help="soft position labels of this many pixels, for positions between pixel centres (0: one-hot, as in the paper)")
+    p.add_argument("--ema", type=float, default=0.0, help="decay of a moving average of the weights, which the trained model uses (e.g. 0.999; 0: none)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto", help="bf16 autocast where supported natively (auto), or force one")

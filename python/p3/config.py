@@ -126,7 +126,14 @@ class TrainConfig:
     independently; the others keep their initial weights).
     `position_sigma`: position labels are a Gaussian of this many pixels around the label's exact
     position, so that positions can be read between pixel centres (0: one-hot at the label's pixel, as
-    in Transporter Networks)."""
+    in Transporter Networks).
+    `ema`: decay of an exponential moving average of the weights, kept beside them and used by the
+    trained model (0: none, the last iterate is the model). Batch-1 training at a large learning rate
+    ends wherever its last noisy steps took it; the average is the centre of where it has been. The
+    decay is warmed up as min(ema, (1 + t) / (10 + t)) at step t, so that early snapshots do not lean
+    on the initial weights.
+    `turn_objects`: turn each sample's picked object in place by a random angle, its pick label with it
+    (`p3.training.turn_objects`; not in the paper): new object-to-slot arrangements for the transport."""
 
     method: str = "discrete"
     steps: int = 1000
@@ -137,8 +144,10 @@ class TrainConfig:
     pick_negatives: int = 17
     place_negatives: int = 35
     augment: bool = True
+    turn_objects: bool = False
     symmetric_labels: bool = False
     position_sigma: float = 0.0
+    ema: float = 0.0
     snapshots: tuple[int, ...] = ()
     seed: int = 0
     modules: tuple[str, ...] = MODULES
@@ -155,7 +164,9 @@ class TrainConfig:
             _int_at_least(name, getattr(self, name), 1)
         if isinstance(self.position_sigma, bool) or not (isinstance(self.position_sigma, (int, float)) and math.isfinite(self.position_sigma) and self.position_sigma >= 0):
             _fail("position_sigma", "a standard deviation >= 0 pixels", self.position_sigma)
-        for flag in ("augment", "symmetric_labels"):
+        if isinstance(self.ema, bool) or not (isinstance(self.ema, (int, float)) and 0 <= self.ema < 1):
+            _fail("ema", "a decay in [0, 1) (0: no weight average)", self.ema)
+        for flag in ("augment", "turn_objects", "symmetric_labels"):
             if not isinstance(getattr(self, flag), bool):
                 _fail(flag, "True or False", getattr(self, flag))
         for s in self.snapshots:

@@ -72,8 +72,10 @@ class Transporter:
         return self
 
 
-def load_checkpoint(path: str | os.PathLike, device: str = "cpu") -> tuple[Transporter, dict]:
-    """The model of a checkpoint file and the whole checkpoint dict (step, configs, optimiser states)."""
+def load_checkpoint(path: str | os.PathLike, device: str = "cpu", averaged: bool = True) -> tuple[Transporter, dict]:
+    """The model of a checkpoint file and the whole checkpoint dict (step, configs, optimiser states).
+    A model trained with a weight average (`TrainConfig.ema`) is loaded with the averaged weights, what
+    it is meant to be used with, unless `averaged` is False (the last iterate, what training resumes)."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: no such checkpoint file")
@@ -85,6 +87,7 @@ def load_checkpoint(path: str | os.PathLike, device: str = "cpu") -> tuple[Trans
         raise CheckpointError(f"{path}: not a p3 checkpoint")
     # Checkpoints from before skip connections existed were trained without them.
     model = Transporter.new(ModelConfig(**{"skips": False, **ckpt["model"]}))
-    model.attention.load_state_dict(ckpt["attention"])
-    model.transport.load_state_dict(ckpt["transport"])
+    suffix = "_ema" if averaged and "attention_ema" in ckpt else ""
+    model.attention.load_state_dict(ckpt["attention" + suffix])
+    model.transport.load_state_dict(ckpt["transport" + suffix])
     return model.to(device), ckpt

@@ -9,6 +9,7 @@ and on any other device torch has.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -23,7 +24,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from ._core import InvalidParameterError
+from ._core import InvalidParameterError, shape_info
 from .config import ModelConfig, TrainConfig
 from .data import Demonstrations
 from .files import atomic_write
@@ -42,6 +43,7 @@ __all__ = [
     "resolve_precision",
     "train",
     "transport_loss",
+    "turn_objects",
 ]
 
 TAU = 2 * math.pi
@@ -57,7 +59,8 @@ class Batch:
     and the places equivalent to the demonstrated one under the object's rotational symmetry:
     `equivalent_px` (B, J, 2) gripper pixels of the object turned about its centre by
     `equivalent_rotations` (B, J) radians, where `equivalent_valid` (B, J) (objects of lower order, or
-    outside the image, have invalid rows)."""
+    outside the image, have invalid rows). `object_radius` (B,): the radius in pixels, about the pick, of a
+    disc that holds the whole picked object (for `turn_objects`)."""
 
     obs: torch.Tensor
     pick_px: torch.Tensor
@@ -69,6 +72,7 @@ class Batch:
     equivalent_valid: torch.Tensor | None = None
     pick_rc: torch.Tensor | None = None
     place_rc: torch.Tensor | None = None
+    object_radius: torch.Tensor | None = None
 
     def to(self, device: torch.device) -> Batch:
         return Batch(*(None if t is None else t.to(device) for t in self.tensors()))
@@ -85,6 +89,7 @@ class Batch:
             self.equivalent_valid,
             self.pick_rc,
             self.place_rc,
+            self.object_radius,
         )
 
     def select(self, index: torch.Tensor) -> Batch:
@@ -129,7 +134,7 @@ class StepData:
 
     def __init__(self, demos: Demonstrations, cfg: ModelConfig, episodes: int | None = None) -> None:
         chosen = list(range(len(demos)))[: episodes if episodes is not None else len(demos)]
-        heights, colors, picks, places, centres, orders = [], [], [], [], [], []
+        heights, colors, picks, places, centres, orders, circumradii = [], [], [], [], [], [], []
         for i in chosen:
             ep = demos[i]
             heights.append(ep.height[: ep.steps])
@@ -138,6 +143,7 @@ class StepData:
             places.append(ep.place)
             # The object's pose when the episode began: until it is picked, only pushes move it.
             centres.append(np.array([ep.scene["objects"][int(o)][1][:2] for o in ep.object_index]))
+            circumradii.append(np.array([shape_info(ep.scene["objects"][int(o)][0]).circumradius for o in ep.object_index]))
             orders.append(ep.symmetry)
         self.obs = prepare_observations(np.concatenate(heights), np.concatenate(colors), cfg.downsample)
         self.pick = torch.as_tensor(np.concatenate(picks), dtype=torch.float64)
@@ -146,6 +152,9 @@ class StepData:
         self.equivalent_xy = torch.as_tensor(pos)  # (N, J, 2) world
         self.equivalent_rotations = torch.as_tensor(rot, dtype=torch.float32)
         self.equivalent_valid = torch.as_tensor(valid)
+        # The picked object lies within its circumradius of its centre, so within this of the pick.
+        reach = np.linalg.norm(np.concatenate(centres) - self.pick.numpy()[:, :2], axis=1) + np.concatenate(circumradii)
+        self.object_radius = torch.as_tensor(reach / cfg.pixel_size + 1.5, dtype=torch.float32)  # + a margin of 1.5 px
         self.cfg = cfg
         self.episodes = len(chosen)
 
@@ -174,6 +183,7 @@ class StepData:
             equivalent_valid=self.equivalent_valid[index] & inside.view(b, j),
             pick_rc=continuous(self.pick[index]),
             place_rc=continuous(self.place[index]),
+            object_radius=self.object_radius[index],
         )
 
 
@@ -231,6 +241,7 @@ def augment(batch: Batch, generator: torch.Generator, tries: int = 10) -> Batch:
         batch.place_theta + phi,
         pick_rc=pick_rc,
         place_rc=place_rc,
+        object_radius=batch.object_radius,
     )
     if batch.equivalent_px is not None and batch.equivalent_px.shape[1] > 0:
         j = batch.equivalent_px.shape[1]
@@ -242,6 +253,41 @@ def augment(batch: Batch, generator: torch.Generator, tries: int = 10) -> Batch:
         moved_batch.equivalent_rotations = batch.equivalent_rotations
         moved_batch.equivalent_valid = batch.equivalent_valid & inside
     return moved_batch
+
+
+def turn_objects(batch: Batch, generator: torch.Generator) -> Batch:
+    """Each sample's picked object turned in place by a random angle (uniform): the disc of
+    `batch.object_radius` pixels about the pick pixel is rotated about the pick (nearest sampling) and
+    the pick's label turns with it. The place label stays: the same gripper pose puts the turned object
+    into the same slot, so the transport's label (place minus pick rotation) changes by minus the angle.
+    SE(2) augmentation moves a scene rigidly and so keeps each demonstration's object-to-slot
+    arrangement, which ten demonstrations let the transport memorise; this changes the arrangement.
+    Samples whose disc would leave the image or come within its own radius of the place stay as they
+    are. Runs on the CPU (the generator's device)."""
+    if batch.object_radius is None:
+        raise InvalidParameterError("turn_objects needs the batch's object_radius (StepData.batch gives it)")
+    b, _, h, w = batch.obs.shape
+    alpha = torch.rand(b, generator=generator) * TAU - math.pi
+    pick, place, radius = batch.continuous("pick"), batch.continuous("place"), batch.object_radius
+    inside = (pick[:, 0] - radius >= 0) & (pick[:, 0] + radius <= h) & (pick[:, 1] - radius >= 0) & (pick[:, 1] + radius <= w)
+    apart = torch.linalg.norm(place - pick, dim=1) > 2 * radius
+    alpha = torch.where(inside & apart, alpha, torch.zeros_like(alpha))
+    # Output pixel centre q inside the disc samples the input at R(-alpha)(q - pick) + pick, in (x = col,
+    # y = row) coordinates as `augment` rotates; outside it samples itself.
+    rows = torch.arange(h, dtype=torch.float32) + 0.5
+    cols = torch.arange(w, dtype=torch.float32) + 0.5
+    qy, qx = torch.meshgrid(rows, cols, indexing="ij")
+    dx = qx[None] - pick[:, 1, None, None]
+    dy = qy[None] - pick[:, 0, None, None]
+    c, s = torch.cos(alpha)[:, None, None], torch.sin(alpha)[:, None, None]
+    disc = dx**2 + dy**2 <= radius[:, None, None] ** 2
+    sx = torch.where(disc, c * dx + s * dy, dx) + pick[:, 1, None, None]
+    sy = torch.where(disc, -s * dx + c * dy, dy) + pick[:, 0, None, None]
+    grid = torch.stack([(sx - 0.5) * 2 / (w - 1) - 1, (sy - 0.5) * 2 / (h - 1) - 1], dim=-1)
+    turned = Batch(*batch.tensors())
+    turned.obs = F.grid_sample(batch.obs, grid, mode="nearest", padding_mode="border", align_corners=True)
+    turned.pick_theta = batch.pick_theta + alpha
+    return turned
 
 
 def _pixel_targets(px: torch.Tensor, w: int) -> torch.Tensor:
@@ -435,6 +481,7 @@ class TrainingState:
     opt_transport: torch.optim.Optimizer
     generator: torch.Generator
     step: int = 0
+    averaged: Transporter | None = None  # the weights' moving average (TrainConfig.ema > 0)
 
     @staticmethod
     def new(model: Transporter, train_cfg: TrainConfig) -> TrainingState:
@@ -443,12 +490,25 @@ class TrainingState:
             torch.optim.Adam(model.attention.parameters(), lr=train_cfg.lr),
             torch.optim.Adam(model.transport.parameters(), lr=train_cfg.lr),
             torch.Generator().manual_seed(train_cfg.seed),
+            averaged=copy.deepcopy(model) if train_cfg.ema > 0 else None,
         )
+
+    @torch.no_grad()
+    def update_average(self, ema: float) -> None:
+        """Moves the average towards the weights after step `self.step`, with the warmed-up decay."""
+        if self.averaged is None:
+            return
+        decay = min(ema, (1 + self.step) / (10 + self.step))
+        for mine, theirs in ((self.averaged.attention, self.model.attention), (self.averaged.transport, self.model.transport)):
+            for avg, now in zip(mine.parameters(), theirs.parameters()):
+                avg.lerp_(now, 1 - decay)
+            for avg, now in zip(mine.buffers(), theirs.buffers()):
+                avg.copy_(now)
 
     @staticmethod
     def resume(path: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, device: torch.device) -> TrainingState:
         """The state of a checkpoint, which must have been written with the same settings."""
-        model, ckpt = load_checkpoint(path, device=str(device))
+        model, ckpt = load_checkpoint(path, device=str(device), averaged=False)
         if ckpt["model"] != model_cfg.to_dict() or _comparable(ckpt["train"]) != _comparable(train_cfg.to_dict()):
             raise CheckpointError(f"{path}: trained with other settings; use another output directory")
         state = TrainingState.new(model, train_cfg)
@@ -456,6 +516,11 @@ class TrainingState:
         state.opt_transport.load_state_dict(ckpt["opt_transport"])
         state.generator.set_state(ckpt["generator"])
         state.step = ckpt["step"]
+        if state.averaged is not None:
+            if "attention_ema" not in ckpt:
+                raise CheckpointError(f"{path}: has no weight average to resume")
+            state.averaged.attention.load_state_dict(ckpt["attention_ema"])
+            state.averaged.transport.load_state_dict(ckpt["transport_ema"])
         return state
 
     def save(self, path: Path, model_cfg: ModelConfig, train_cfg: TrainConfig) -> Path:
@@ -470,6 +535,9 @@ class TrainingState:
             "opt_transport": self.opt_transport.state_dict(),
             "generator": self.generator.get_state(),
         }
+        if self.averaged is not None:
+            state["attention_ema"] = self.averaged.attention.state_dict()
+            state["transport_ema"] = self.averaged.transport.state_dict()
         return atomic_write(path, lambda tmp: torch.save(state, tmp))
 
 
@@ -478,6 +546,8 @@ def train_step(state: TrainingState, data: StepData, cfg: TrainConfig, device: t
     a module not trained)."""
     index = torch.randint(len(data), (cfg.batch_size,), generator=state.generator)
     batch = data.batch(index)
+    if cfg.turn_objects:
+        batch = turn_objects(batch, state.generator)
     if cfg.augment:
         batch = augment(batch, state.generator)
     batch = batch.to(device)
@@ -495,6 +565,7 @@ def train_step(state: TrainingState, data: StepData, cfg: TrainConfig, device: t
         opt.step()
         losses.append(float(loss.detach()))
     state.step += 1
+    state.update_average(cfg.ema)
     return losses[0], losses[1]
 
 
@@ -535,6 +606,8 @@ def train(
         # NHWC is what makes bf16 fast on AMX; in fp32 it gains little, and torch 2.15's oneDNN crashes
         # in the backward pass of some small fp32 NHWC convolutions.
         state.model.to_channels_last()
+        if state.averaged is not None:
+            state.averaged.to_channels_last()
     steps = StepData(demos, model_cfg, episodes)
     run = {"model": model_cfg.to_dict(), "train": train_cfg.to_dict(), "data": str(demos.root), "episodes": steps.episodes, "device": str(dev), "precision": precision}
     atomic_write(out / "config.json", lambda p: p.write_text(json.dumps(run, indent=2)))
