@@ -120,7 +120,9 @@ def main() -> None:
                         method=method, steps=step, batch_size=args.batch_size, lr=args.lr, seed=seed, snapshots=tuple(snapshots), position_sigma=sigma,
                         ema=args.ema, turn_objects=args.turn_objects,
                     )
-                    ckpt = train(train_dir, run_dir, cfg, tc, progress=False)
+                    # A snapshot already on disk is evaluated as it is (training may have gone past it).
+                    snapshot = run_dir / f"step-{step:06d}.pt"
+                    ckpt = snapshot if snapshot.is_file() else train(train_dir, run_dir, cfg, tc, progress=False)
                     model, _ = load_checkpoint(ckpt)
                     result = evaluate(model, test_dir, inference, progress=False)
                     write_results(result, run_dir / f"eval-{step:06d}")
