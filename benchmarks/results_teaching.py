@@ -9,6 +9,7 @@ evaluation is not redone. Run it again with the same arguments to continue.
 
     python benchmarks/results_teaching.py --out runs/teaching                  # all five models
     python benchmarks/results_teaching.py --out runs/teaching --models ic-qr   # one of them
+    python benchmarks/results_teaching.py --lr 1e-3 --ema 0.999 --out runs/teaching-ema  # RESULTS.md's recipe
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ def main() -> None:
     parser.add_argument("--render", default="cameras")
     parser.add_argument("--lr", type=float, default=1e-4)
     parser.add_argument("--batch-size", type=int, default=1)
+    parser.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average (RESULTS.md: 0.999 with lr 1e-3)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="runs/teaching")
     args = parser.parse_args()
@@ -73,7 +75,7 @@ def main() -> None:
         attention, transport, method, sigma, inference = MODELS[name]
         out = root / name
         model = ModelConfig.preset(args.preset, attention=attention, transport=transport)
-        train = TrainConfig(method=method, batch_size=args.batch_size, lr=args.lr, seed=args.seed, position_sigma=sigma)
+        train = TrainConfig(method=method, batch_size=args.batch_size, lr=args.lr, seed=args.seed, position_sigma=sigma, ema=args.ema)
         robot = SimRobot(args.task, render=args.render)
         operator = SimulatedOperator(lambda: robot.scene, noise_mm=args.noise_mm, noise_deg=args.noise_deg, seed=args.seed)
         teach(args.task, robot, operator, out, model, train, TeachConfig(args.demos, args.steps_per_demo), inference)
@@ -81,7 +83,8 @@ def main() -> None:
         result = evaluate_teaching(out, episodes=args.test, inference=inference)
         s = result["summary"]
         rows.append({"model": name, **{k: s[k] for k in ("success_rate", "execution_mm", "execution_deg")}, "corrections": result["corrections"], "teach_minutes": teach_s / 60,
-                     "noise_mm": args.noise_mm, "noise_deg": args.noise_deg, "steps": args.demos * args.steps_per_demo, "preset": args.preset})
+                     "noise_mm": args.noise_mm, "noise_deg": args.noise_deg, "steps": args.demos * args.steps_per_demo, "preset": args.preset,
+                     "lr": args.lr, "ema": args.ema})
         atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
         atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
         print(f"{name}: {100 * s['success_rate']:.0f}% success ({teach_s / 60:.0f} min of teaching)", flush=True)
