@@ -22,7 +22,7 @@ import numpy as np
 
 from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.data import generate
-from p3.evaluation import evaluate, write_results
+from p3.evaluation import evaluate, format_table, write_results
 from p3.files import atomic_write
 from p3.model import load_checkpoint
 from p3.training import train
@@ -49,16 +49,8 @@ def plot(rows: list[dict], out: Path) -> None:
 
 
 def table(rows: list[dict]) -> str:
-    lines = [
-        "| step | weights | attention mm | attention deg | transport mm | transport deg | execution mm | execution deg | success |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in sorted(rows, key=lambda r: (r["step"], r["weights"] != "last")):
-        lines.append(
-            f"| {r['step']} | {r['weights']} | {r['attention_mm']:.2f} | {r['attention_deg']:.2f} | {r['transport_mm']:.2f} | {r['transport_deg']:.2f} | "
-            f"{r['execution_mm']:.2f} | {r['execution_deg']:.2f} | {100 * r['success_rate']:.0f}% |"
-        )
-    return "\n".join(lines)
+    ordered = sorted(rows, key=lambda r: (r["step"], r["weights"] != "last"))
+    return format_table({f"{r['step']} steps, {r['weights']} weights": {"summary": r} for r in ordered})
 
 
 def main() -> None:
