@@ -14,6 +14,7 @@ snapshot's evaluation is not redone. Run it again with the same arguments to con
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -45,8 +46,8 @@ def curves_png(rows: list[dict], out: Path) -> None:
     tasks = sorted({r["task"] for r in rows})
     fig, axes = plt.subplots(len(tasks), 3, figsize=(12, 3.2 * len(tasks)), squeeze=False, constrained_layout=True)
     for t, task in enumerate(tasks):
-        for name in MODELS:
-            mine = [r for r in rows if r["task"] == task and r["model"] == name]
+        for name, turned in ((n, t) for n in MODELS for t in (False, True)):
+            mine = [r for r in rows if r["task"] == task and r["model"] == name and r.get("turned_view", False) == turned]
             steps = sorted({r["step"] for r in mine})
             if not steps:
                 continue
@@ -54,7 +55,7 @@ def curves_png(rows: list[dict], out: Path) -> None:
                 values = [[r[key] for r in mine if r["step"] == s] for s in steps]
                 mean = np.array([np.mean(v) for v in values])
                 lo, hi = np.array([np.min(v) for v in values]), np.array([np.max(v) for v in values])
-                ax.plot(steps, mean, marker="o", label=name)
+                ax.plot(steps, mean, marker="o", label=name + (" + turned view" if turned else ""))
                 ax.fill_between(steps, lo, hi, alpha=0.2)
                 ax.set_title(f"{task}: {label}")
                 ax.set_xlabel("training steps")
@@ -68,16 +69,16 @@ def table(rows: list[dict]) -> str:
         "| task | model | step | seeds | attention mm | attention deg | transport mm | transport deg | execution mm | execution deg | success |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    groups = sorted({(r["task"], r["model"], r["step"]) for r in rows}, key=lambda g: (g[0], list(MODELS).index(g[1]), g[2]))
-    for task, name, step in groups:
-        mine = [r for r in rows if (r["task"], r["model"], r["step"]) == (task, name, step)]
+    groups = sorted({(r["task"], r["model"], r.get("turned_view", False), r["step"]) for r in rows}, key=lambda g: (g[0], list(MODELS).index(g[1]), g[2], g[3]))
+    for task, name, turned, step in groups:
+        mine = [r for r in rows if (r["task"], r["model"], r.get("turned_view", False), r["step"]) == (task, name, turned, step)]
 
         def cell(key: str, scale: float = 1.0, fmt: str = ".2f") -> str:
             v = np.array([r[key] for r in mine]) * scale
             return f"{v.mean():{fmt}}" + (f" ± {v.std():{fmt}}" if len(v) > 1 else "")
 
         lines.append(
-            f"| {task} | {name} | {step} | {len(mine)} | {cell('attention_mm')} | {cell('attention_deg')} | {cell('transport_mm')} | "
+            f"| {task} | {name}{' + turned view' if turned else ''} | {step} | {len(mine)} | {cell('attention_mm')} | {cell('attention_deg')} | {cell('transport_mm')} | "
             f"{cell('transport_deg')} | {cell('execution_mm')} | {cell('execution_deg')} | {cell('success_rate', 100, '.0f')}% |"
         )
     return "\n".join(lines)
@@ -96,6 +97,7 @@ def main() -> None:
     parser.add_argument("--preset", default="cpu")
     parser.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average, for every model (0: none)")
     parser.add_argument("--turn-objects", action="store_true", help="turn picked objects in place as augmentation, for every model")
+    parser.add_argument("--turned-view", action="store_true", help="evaluate every snapshot a second time with the turned view added")
     parser.add_argument("--out", default="runs/policies")
     args = parser.parse_args()
     root = Path(args.out)
@@ -103,7 +105,7 @@ def main() -> None:
     snapshots = [int(s) for s in args.snapshots.split(",")]
     rows_path = root / "rows.json"
     rows: list[dict] = json.loads(rows_path.read_text()) if rows_path.exists() else []
-    done = {(r["task"], r["model"], r["seed"], r["step"]) for r in rows}
+    done = {(r["task"], r["model"], r["seed"], r["step"], r.get("turned_view", False)) for r in rows}
     t0 = time.perf_counter()
     for task in args.tasks.split(","):
         train_dir = generate(task, args.demos, "train", root / f"{task}-train-{args.demos}", progress=False)
@@ -113,8 +115,8 @@ def main() -> None:
             cfg = ModelConfig.preset(args.preset, attention=attention, transport=transport)
             for seed in (int(s) for s in args.seeds.split(",")):
                 run_dir = root / f"{task}-{name}-seed{seed}"
-                for step in snapshots:
-                    if (task, name, seed, step) in done:
+                for step, turned in ((s, t) for s in snapshots for t in ((False, True) if args.turned_view else (False,))):
+                    if (task, name, seed, step, turned) in done:
                         continue
                     tc = TrainConfig(
                         method=method, steps=step, batch_size=args.batch_size, lr=args.lr, seed=seed, snapshots=tuple(snapshots), position_sigma=sigma,
@@ -124,14 +126,14 @@ def main() -> None:
                     snapshot = run_dir / f"step-{step:06d}.pt"
                     ckpt = snapshot if snapshot.is_file() else train(train_dir, run_dir, cfg, tc, progress=False)
                     model, _ = load_checkpoint(ckpt)
-                    result = evaluate(model, test_dir, inference, progress=False)
-                    write_results(result, run_dir / f"eval-{step:06d}")
-                    rows.append({"task": task, "model": name, "seed": seed, "step": step, **{k: result["summary"][k] for k in KEYS}})
+                    result = evaluate(model, test_dir, dataclasses.replace(inference, turned_view=turned), progress=False)
+                    write_results(result, run_dir / f"eval-{step:06d}{'-turned' if turned else ''}")
+                    rows.append({"task": task, "model": name, "seed": seed, "step": step, "turned_view": turned, **{k: result["summary"][k] for k in KEYS}})
                     atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
                     atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
                     curves_png(rows, root / "curves.png")
                     s = result["summary"]
-                    print(f"{task} {name} seed {seed} step {step}: execution {s['execution_mm']:.2f} mm / {s['execution_deg']:.2f} deg, "
+                    print(f"{task} {name}{' (turned view)' if turned else ''} seed {seed} step {step}: execution {s['execution_mm']:.2f} mm / {s['execution_deg']:.2f} deg, "
                           f"success {100 * s['success_rate']:.0f}% ({time.perf_counter() - t0:.0f} s)", flush=True)
     print(table(rows))
 

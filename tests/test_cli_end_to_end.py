@@ -21,11 +21,12 @@ def test_demos_train_eval(tmp_path):
     assert ckpt.is_file() and "checkpoint:" in r.stdout
     trained = json.loads((ckpt_dir / "config.json").read_text())["train"]
     assert trained["ema"] == 0.9 and trained["turn_objects"] is True
-    r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--inference", "iterative", "--out", str(tmp_path / "eval"), "--quiet")
+    r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--inference", "iterative", "--turned-view", "--out", str(tmp_path / "eval"), "--quiet")
     assert r.returncode == 0, r.stderr
     assert "| model | attention mm" in r.stdout
     result = json.loads((tmp_path / "eval.json").read_text())
     assert result["task"] == "block-insertion-cube" and result["steps"]
+    assert result["inference"]["turned_view"] is True
     assert (tmp_path / "eval.csv").read_text().startswith("seed,step,attention_mm")
     # Bad configuration values come back as one clear line naming the field.
     r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "m2"), "--preset", "tiny", "--steps", "0")

@@ -275,3 +275,36 @@ def test_network_pixels_are_the_core_workspace_pixels(preset):
     np.testing.assert_array_equal(p3.networks.pixels_of(poses, ws.bounds, ws.pixel_size, cfg.image_shape).numpy(), ws.world_to_pixel(xy))
     rc = ws.world_to_pixel(xy)
     np.testing.assert_allclose(p3.networks.world_of(torch.from_numpy(rc), ws.bounds, ws.pixel_size).numpy(), ws.pixel_to_world(rc), atol=1e-12)
+
+
+@pytest.mark.parametrize("transport", ["cr", "qr"])
+def test_the_turned_view_is_equivariant_under_a_turn_of_the_scene(transport):
+    """With the turned view, predicting on the scene turned by pi gives the prediction on the scene,
+    turned by pi about the workspace centre (for any weights): the view and its turning back agree."""
+    torch.manual_seed(0)
+    cfg = ModelConfig.preset("tiny", transport=transport)
+    model = Transporter.new(cfg).eval()
+    obs = torch.rand(1, 4, *cfg.image_shape)
+    turned_obs = torch.flip(obs, dims=(-2, -1))
+    (x0, x1), (y0, y1), _ = cfg.workspace.bounds
+
+    def turn(pose):
+        return p3.SE2(x0 + x1 - pose.x, y0 + y1 - pose.y, pose.theta + math.pi)
+
+    inference = InferenceConfig.iterative(4, 4, turned_view=True)
+    pick, _ = predict_pick(model, obs, inference.pick, turned_view=True)
+    turned_pick, _ = predict_pick(model, turned_obs, inference.pick, turned_view=True)
+    expected = turn(pick)
+    assert (turned_pick.x, turned_pick.y) == pytest.approx((expected.x, expected.y), abs=1e-9)
+    assert p3.se2.angle_distance(turned_pick.theta, expected.theta, order=2) == pytest.approx(0.0, abs=1e-6)
+    ws = cfg.workspace
+    centre = ws.pixel_to_world([[7, 12]])[0]  # the gripper at a pixel centre, so that it turns onto one
+    grip = p3.SE2(centre[0], centre[1], 0.4)
+    place, _ = predict_place(model, obs, grip, inference.place, turned_view=True)
+    turned_place, _ = predict_place(model, turned_obs, turn(grip), inference.place, turned_view=True)
+    expected = turn(place)
+    assert (turned_place.x, turned_place.y) == pytest.approx((expected.x, expected.y), abs=1e-9)
+    assert p3.se2.angle_distance(turned_place.theta, expected.theta) == pytest.approx(0.0, abs=1e-5)
+    # Without the turned view the two predictions are those of two different images.
+    plain, _ = predict_place(model, obs, grip, inference.place)
+    assert (plain.x, plain.y, plain.theta) != pytest.approx((place.x, place.y, place.theta))

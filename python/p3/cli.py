@@ -86,8 +86,8 @@ def _inference(args: argparse.Namespace):
 
     subpixel = not args.no_subpixel
     if args.inference == "discrete":
-        return InferenceConfig.discrete(args.pick_n or 18, args.place_n or 36, subpixel)
-    return InferenceConfig.iterative(args.pick_scale, args.place_scale, args.iterations, args.pick_n or 6, args.place_n or 12, subpixel)
+        return InferenceConfig.discrete(args.pick_n or 18, args.place_n or 36, subpixel, args.turned_view)
+    return InferenceConfig.iterative(args.pick_scale, args.place_scale, args.iterations, args.pick_n or 6, args.place_n or 12, subpixel, args.turned_view)
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -226,6 +226,7 @@ def _add_inference_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pick-scale", type=float, default=4.0, help="step scaling of iterative picking")
     p.add_argument("--place-scale", type=float, default=4.0, help="step scaling of iterative placing")
     p.add_argument("--no-subpixel", action="store_true", help="plain argmax positions (pixel centres), as in the paper")
+    p.add_argument("--turned-view", action="store_true", help="add the logits of the scene turned by 180 degrees (twice the cost; not in the paper)")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -198,36 +198,47 @@ class RotationSearch:
 
 @dataclass(frozen=True)
 class InferenceConfig:
-    """Rotation searches of picking (over pi) and placing (over 2*pi), and whether positions are refined
-    between pixel centres (`subpixel`; False gives the paper's plain argmax)."""
+    """Rotation searches of picking (over pi) and placing (over 2*pi), whether positions are refined
+    between pixel centres (`subpixel`; False gives the paper's plain argmax), and whether the logits
+    of the scene turned by pi are added to the scene's own (`turned_view`, not in the paper: an exact
+    second look at twice the cost, since a 180-degree turn of the image needs no resampling)."""
 
     pick: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 18))
     place: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 36))
     subpixel: bool = True
+    turned_view: bool = False
 
     def __post_init__(self) -> None:
-        if not isinstance(self.subpixel, bool):
-            _fail("subpixel", "True or False", self.subpixel)
+        for flag in ("subpixel", "turned_view"):
+            if not isinstance(getattr(self, flag), bool):
+                _fail(flag, "True or False", getattr(self, flag))
 
     @staticmethod
-    def discrete(pick_bins: int = 18, place_bins: int = 36, subpixel: bool = True) -> InferenceConfig:
-        return InferenceConfig(RotationSearch("discrete", pick_bins), RotationSearch("discrete", place_bins), subpixel)
+    def discrete(pick_bins: int = 18, place_bins: int = 36, subpixel: bool = True, turned_view: bool = False) -> InferenceConfig:
+        return InferenceConfig(RotationSearch("discrete", pick_bins), RotationSearch("discrete", place_bins), subpixel, turned_view)
 
     @staticmethod
     def iterative(
-        pick_scale: float = 4, place_scale: float = 4, iterations: int = 3, pick_n: int = 6, place_n: int = 12, subpixel: bool = True
+        pick_scale: float = 4,
+        place_scale: float = 4,
+        iterations: int = 3,
+        pick_n: int = 6,
+        place_n: int = 12,
+        subpixel: bool = True,
+        turned_view: bool = False,
     ) -> InferenceConfig:
         """The paper's settings: picking 3 x 6 with s in {6, 4, 2}; placing 3 x 12 with s in {12, 8, 4}."""
         return InferenceConfig(
             RotationSearch("iterative", pick_n, iterations, pick_scale),
             RotationSearch("iterative", place_n, iterations, place_scale),
             subpixel,
+            turned_view,
         )
 
     @staticmethod
     def from_dict(d: dict) -> InferenceConfig:
         """The inverse of `to_dict`."""
-        return InferenceConfig(RotationSearch(**d["pick"]), RotationSearch(**d["place"]), d.get("subpixel", True))
+        return InferenceConfig(RotationSearch(**d["pick"]), RotationSearch(**d["place"]), d.get("subpixel", True), d.get("turned_view", False))
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -42,12 +42,12 @@ def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, infer
             if not scene.grasp_segments():
                 break  # what is left cannot be grasped (e.g. pushed against a wall): nothing to measure
             x = prepare_observations(obs.height, obs.color, model.cfg.downsample).to(device)
-            pick, _ = predict_pick(model, x, inference.pick, inference.subpixel)
+            pick, _ = predict_pick(model, x, inference.pick, inference.subpixel, inference.turned_view)
             att = metrics.attention_error(scene, [pick.as_array()])
             i, true_pick = Oracle(scene, seed=ep.seed * 1000 + t).sample_pick()
-            place_true, _ = predict_place(model, x, true_pick, inference.place, inference.subpixel)
+            place_true, _ = predict_place(model, x, true_pick, inference.place, inference.subpixel, inference.turned_view)
             tr = metrics.transport_error(scene, i, true_pick, [place_true.as_array()])
-            place, _ = predict_place(model, x, pick, inference.place, inference.subpixel)
+            place, _ = predict_place(model, x, pick, inference.place, inference.subpixel, inference.turned_view)
             result = env.step(pick, place)
             ex = result.execution_error or (float("nan"), float("nan"))
             rows.append(
@@ -104,10 +104,10 @@ def evaluate_module(
             true_place = oracle.sample_place(i, true_pick)
             x = prepare_observations(obs.height, obs.color, model.cfg.downsample).to(device)
             if module == "attention":
-                pick, _ = predict_pick(model, x, inference.pick, inference.subpixel)
+                pick, _ = predict_pick(model, x, inference.pick, inference.subpixel, inference.turned_view)
                 err = metrics.attention_error(scene, [pick.as_array()])
             else:
-                place, _ = predict_place(model, x, true_pick, inference.place, inference.subpixel)
+                place, _ = predict_place(model, x, true_pick, inference.place, inference.subpixel, inference.turned_view)
                 err = metrics.transport_error(scene, i, true_pick, [place.as_array()])
             rows.append({"seed": ep.seed, "step": t, f"{module}_mm": float(err[0][0]), f"{module}_deg": float(err[1][0]), "hit": bool(err[2][0])})
             result = env.step(true_pick, true_place)

@@ -63,12 +63,30 @@ def _position(model: Transporter, logits: torch.Tensor, row: int, col: int, subp
     return _world(model, row + 0.5 + d_row, col + 0.5 + d_col)
 
 
+def _turned(obs: torch.Tensor) -> torch.Tensor:
+    """The scene turned by pi about the workspace centre: both image axes reversed, exactly (pixel
+    (r, c) goes to (H - 1 - r, W - 1 - c)). A map of the turned scene is turned back the same way."""
+    return torch.flip(obs, dims=(-2, -1))
+
+
+def _turned_pixels(px: torch.Tensor, shape: tuple[int, int]) -> torch.Tensor:
+    h, w = shape
+    return torch.stack([h - 1 - px[:, 0], w - 1 - px[:, 1]], dim=1)
+
+
 @torch.no_grad()
-def predict_pick(model: Transporter, obs: torch.Tensor, search: RotationSearch, subpixel: bool = True) -> tuple[SE2, torch.Tensor]:
+def predict_pick(
+    model: Transporter, obs: torch.Tensor, search: RotationSearch, subpixel: bool = True, turned_view: bool = False
+) -> tuple[SE2, torch.Tensor]:
     """The pick of one observation (1, 4, H, W): its gripper pose and the position logits (H, W).
-    `subpixel=False` keeps the plain argmax (the pixel centre)."""
+    `subpixel=False` keeps the plain argmax (the pixel centre). `turned_view`: the logits are the sum of
+    those of the scene and of the scene turned by pi (turned back), positions and rotations alike; a
+    grasp is the same turned by pi, so the rotation candidates need no change."""
     logits, maps = model.attention.features(obs)
     logits = logits.float()
+    if turned_view:
+        turned_logits, turned_maps = model.attention.features(_turned(obs))
+        logits = logits + _turned(turned_logits.float())
     h, w = logits.shape[-2:]
     flat = int(torch.argmax(logits.reshape(-1)))
     row, col = flat // w, flat % w
@@ -77,24 +95,35 @@ def predict_pick(model: Transporter, obs: torch.Tensor, search: RotationSearch, 
     for i in range(_rounds(search)):
         angles = torch.tensor([candidate_angles(search, math.pi, i, best)], dtype=torch.float32, device=obs.device)
         scores = model.attention.rotation_logits(maps, px, angles)[0]
+        if turned_view:
+            scores = scores + model.attention.rotation_logits(turned_maps, _turned_pixels(px, (h, w)), angles)[0]
         best = float(angles[0, int(torch.argmax(scores))])
     x, y = _position(model, logits[0], row, col, subpixel)
     return SE2(x, y, math.remainder(best, math.pi)), logits[0]
 
 
 @torch.no_grad()
-def predict_place(model: Transporter, obs: torch.Tensor, pick: SE2, search: RotationSearch, subpixel: bool = True) -> tuple[SE2, torch.Tensor]:
+def predict_place(
+    model: Transporter, obs: torch.Tensor, pick: SE2, search: RotationSearch, subpixel: bool = True, turned_view: bool = False
+) -> tuple[SE2, torch.Tensor]:
     """The place of one observation (1, 4, H, W) for the gripper at `pick`: its pose and the last
     round's logits (R, H, W). Every round re-estimates position and rotation together; the position is
-    refined on the logits of the best rotation."""
+    refined on the logits of the best rotation. `turned_view`: the logits are the sum of those of the
+    scene and of the scene turned by pi with the pick turned alike (turned back); the rotation from
+    pick to place is the same in both."""
     ws = model.workspace
     pose = torch.from_numpy(pick.as_array()[None, :])
     pick_px = pixels_of(pose, ws.bounds, ws.pixel_size, model.cfg.image_shape).to(obs.device)
     keys, base = model.transport.encode(obs, pick_px)
+    if turned_view:
+        turned_px = _turned_pixels(pick_px, model.cfg.image_shape)
+        turned_keys, turned_base = model.transport.encode(_turned(obs), turned_px)
     best, row, col, logits = 0.0, 0, 0, None
     for i in range(_rounds(search)):
         rotations = torch.tensor([candidate_angles(search, 2 * math.pi, i, best)], dtype=torch.float32, device=obs.device)
         logits = correlate(keys, model.transport.queries(base, pick_px, rotations))[0]  # (R, H, W)
+        if turned_view:
+            logits = logits + _turned(correlate(turned_keys, model.transport.queries(turned_base, turned_px, rotations))[0])
         r, h, w = logits.shape
         flat = int(torch.argmax(logits.reshape(-1)))
         k = flat // (h * w)
@@ -106,6 +135,6 @@ def predict_place(model: Transporter, obs: torch.Tensor, pick: SE2, search: Rota
 
 def predict(model: Transporter, obs: torch.Tensor, cfg: InferenceConfig) -> tuple[SE2, SE2]:
     """Pick and place of one observation (1, 4, H, W)."""
-    pick, _ = predict_pick(model, obs, cfg.pick, cfg.subpixel)
-    place, _ = predict_place(model, obs, pick, cfg.place, cfg.subpixel)
+    pick, _ = predict_pick(model, obs, cfg.pick, cfg.subpixel, cfg.turned_view)
+    place, _ = predict_place(model, obs, pick, cfg.place, cfg.subpixel, cfg.turned_view)
     return pick, place
