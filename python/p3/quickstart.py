@@ -2,11 +2,13 @@
 insertion, a short training at the `cpu` preset (3.125 mm pixels, the paper's resolution) of the
 baseline (ic-cr, discrete training and inference, plain argmax) and of the paper's method (ic-qr, exact
 training, iterative inference with step scaling 4, sub-pixel refinement), the evaluation of both in the
-simulator, the comparison table and a picture of the pick and place heatmaps. RESULTS.md has what it
+simulator (the paper's method also with p3's turned view), the comparison table and a picture of the
+pick and place heatmaps. RESULTS.md has what it
 reaches and what longer training reaches."""
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -114,6 +116,11 @@ def run(out: str = "p3-quickstart", demos: int = 10, steps: int = 400, preset: s
         results[name] = result
         if method == "exact":
             heatmap_png(model, Demonstrations(test_dir), inference, root / "heatmaps.png")
+            # The same weights with p3's turned view: twice the inference, no more training.
+            turned = dataclasses.replace(inference, turned_view=True)
+            result = evaluate(model, test_dir, turned, progress=False)
+            write_results(result, root / f"eval-{method}-turned")
+            results["the same + p3's turned view (scene turned by 180 degrees, logits added)"] = result
     table = format_table(results)
     atomic_write(root / "comparison.md", lambda p: p.write_text(table + "\n"))
     _log("")
