@@ -186,6 +186,20 @@ def test_a_directory_started_with_other_settings_is_refused(tmp_path):
         TeachConfig(demos=0)
 
 
+def test_a_session_begun_before_a_training_setting_existed_resumes(tmp_path):
+    """A settings file without a training setting added later (here the weight average) reads as
+    that setting's default; a session that asks for another value is still refused."""
+    run(tmp_path, demos=1, steps=1)
+    path = tmp_path / "teach.json"
+    settings = json.loads(path.read_text())
+    del settings["train"]["ema"]
+    path.write_text(json.dumps(settings))
+    run(tmp_path, demos=2, steps=1)
+    robot = SimRobot(TASK, render="ortho")
+    with pytest.raises(TeachError, match="train"):
+        teach(TASK, robot, SimulatedOperator(lambda: robot.scene), tmp_path, MODEL, TrainConfig(batch_size=1, ema=0.5), TeachConfig(demos=2, steps_per_demo=1), FAST, progress=False)
+
+
 def test_p3_teach_runs_the_loop_and_evaluates(tmp_path, capsys):
     out = tmp_path / "teach"
     argv = ["teach", "--task", TASK, "--out", str(out), "--demos", "1", "--steps-per-demo", "2", "--preset", "tiny", "--transport", "qr",

@@ -270,6 +270,10 @@ def _check_settings(out: Path, settings: dict) -> None:
     old = _read_json(path, "teaching settings")
     if not isinstance(old, dict):
         raise TeachError(f"{path}: not teaching settings")
+    if isinstance(old.get("train"), dict):
+        # Settings added to TrainConfig since the session began take their defaults.
+        defaults = json.loads(json.dumps(TrainConfig().to_dict()))
+        old["train"] = {**{k: v for k, v in defaults.items() if k in settings["train"]}, **old["train"]}
     for key in ("task", "model", "train", "steps_per_demo"):
         if old.get(key) != settings[key]:
             raise TeachError(f"{path}: this session was started with {key} {old.get(key)!r}, not {settings[key]!r}: use another directory")
