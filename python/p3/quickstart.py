@@ -3,8 +3,7 @@ insertion, a short training at the `cpu` preset (3.125 mm pixels, the paper's re
 baseline (ic-cr, discrete training and inference, plain argmax) and of the paper's method (ic-qr, exact
 training, iterative inference with step scaling 4, sub-pixel refinement), the evaluation of both in the
 simulator (the paper's method also with p3's turned view), the comparison table and a picture of the
-pick and place heatmaps. RESULTS.md has what it
-reaches and what longer training reaches."""
+pick and place heatmaps. RESULTS.md has what it reaches and what longer training reaches."""
 
 from __future__ import annotations
 

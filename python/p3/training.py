@@ -187,6 +187,21 @@ class StepData:
         )
 
 
+def _pixel_centres(h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """(x = col, y = row) of every pixel centre of an h x w image, each (H, W)."""
+    rows = torch.arange(h, dtype=torch.float32) + 0.5
+    cols = torch.arange(w, dtype=torch.float32) + 0.5
+    qy, qx = torch.meshgrid(rows, cols, indexing="ij")
+    return qx, qy
+
+
+def _sample_nearest(obs: torch.Tensor, sx: torch.Tensor, sy: torch.Tensor, padding: str) -> torch.Tensor:
+    """The observation (B, C, H, W) sampled, nearest pixel, at (x = col, y = row) points (B, H, W)."""
+    h, w = obs.shape[-2:]
+    grid = torch.stack([(sx - 0.5) * 2 / (w - 1) - 1, (sy - 0.5) * 2 / (h - 1) - 1], dim=-1)
+    return F.grid_sample(obs, grid, mode="nearest", padding_mode=padding, align_corners=True)
+
+
 def augment(batch: Batch, generator: torch.Generator, tries: int = 10) -> Batch:
     """A random planar rigid motion per sample (rotation about the image centre, uniform; translation
     with a standard deviation of a sixth of the smaller side), applied to the observation (nearest
@@ -223,16 +238,11 @@ def augment(batch: Batch, generator: torch.Generator, tries: int = 10) -> Batch:
         if not todo.any():
             break
     # Output pixel centre q samples the input at R(-phi)(q - centre - shift) + centre.
-    rows = torch.arange(h, dtype=torch.float32) + 0.5
-    cols = torch.arange(w, dtype=torch.float32) + 0.5
-    qy, qx = torch.meshgrid(rows, cols, indexing="ij")
+    qx, qy = _pixel_centres(h, w)
     dx = qx[None] - centre[0] - shift[:, 0, None, None]
     dy = qy[None] - centre[1] - shift[:, 1, None, None]
     c, s = torch.cos(phi)[:, None, None], torch.sin(phi)[:, None, None]
-    sx = c * dx + s * dy + centre[0]
-    sy = -s * dx + c * dy + centre[1]
-    grid = torch.stack([(sx - 0.5) * 2 / (w - 1) - 1, (sy - 0.5) * 2 / (h - 1) - 1], dim=-1)
-    obs = F.grid_sample(batch.obs, grid, mode="nearest", padding_mode="zeros", align_corners=True)
+    obs = _sample_nearest(batch.obs, c * dx + s * dy + centre[0], -s * dx + c * dy + centre[1], "zeros")
     moved_batch = Batch(
         obs,
         torch.floor(pick_rc).long(),
@@ -274,18 +284,15 @@ def turn_objects(batch: Batch, generator: torch.Generator) -> Batch:
     alpha = torch.where(inside & apart, alpha, torch.zeros_like(alpha))
     # Output pixel centre q inside the disc samples the input at R(-alpha)(q - pick) + pick, in (x = col,
     # y = row) coordinates as `augment` rotates; outside it samples itself.
-    rows = torch.arange(h, dtype=torch.float32) + 0.5
-    cols = torch.arange(w, dtype=torch.float32) + 0.5
-    qy, qx = torch.meshgrid(rows, cols, indexing="ij")
+    qx, qy = _pixel_centres(h, w)
     dx = qx[None] - pick[:, 1, None, None]
     dy = qy[None] - pick[:, 0, None, None]
     c, s = torch.cos(alpha)[:, None, None], torch.sin(alpha)[:, None, None]
     disc = dx**2 + dy**2 <= radius[:, None, None] ** 2
     sx = torch.where(disc, c * dx + s * dy, dx) + pick[:, 1, None, None]
     sy = torch.where(disc, -s * dx + c * dy, dy) + pick[:, 0, None, None]
-    grid = torch.stack([(sx - 0.5) * 2 / (w - 1) - 1, (sy - 0.5) * 2 / (h - 1) - 1], dim=-1)
     turned = Batch(*batch.tensors())
-    turned.obs = F.grid_sample(batch.obs, grid, mode="nearest", padding_mode="border", align_corners=True)
+    turned.obs = _sample_nearest(batch.obs, sx, sy, "border")
     turned.pick_theta = batch.pick_theta + alpha
     return turned
 
