@@ -3,6 +3,7 @@ train_step`) in fp32 and in bf16 autocast with channels_last, side by side in on
 at a preset; with the time 5000 steps would take.
 
     python benchmarks/bench_training.py --preset cpu --batch-size 1 --repeats 10
+    python benchmarks/bench_training.py --regularisers   # ic-qr exact: the cost of --ema and --turn-objects
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ def seconds_per_step(data: StepData, cfg: ModelConfig, train_cfg: TrainConfig, p
     if precision == "bf16":
         model.to_channels_last()
     state = TrainingState.new(model, train_cfg)
+    if precision == "bf16" and state.averaged is not None:
+        state.averaged.to_channels_last()
     cpu = torch.device("cpu")
     train_step(state, data, train_cfg, cpu, precision)  # warm-up: allocations, kernel selection
     t0 = time.perf_counter()
@@ -39,11 +42,23 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=10)
     parser.add_argument("--methods", default="discrete,exact")
+    parser.add_argument("--regularisers", action="store_true", help="only ic-qr exact, without and with the weight average and object turning")
     args = parser.parse_args()
     precisions = ["fp32"] + (["bf16"] if bf16_supported(torch.device("cpu")) else [])
     with tempfile.TemporaryDirectory() as tmp:
         demos = Demonstrations(generate("block-insertion-cube", 2, "train", tmp, render="ortho", progress=False))
         print(f"preset {args.preset}, batch {args.batch_size}, {torch.get_num_threads()} threads; seconds per training step (both modules)")
+        if args.regularisers:
+            cfg = ModelConfig.preset(args.preset, attention="ic", transport="qr")
+            data = StepData(demos, cfg)
+            print("| ic-qr exact, " + precisions[-1] + " | s per step | against none |")
+            print("|---|---|---|")
+            base = None
+            for name, extra in (("none", {}), ("ema 0.999", {"ema": 0.999}), ("turn objects", {"turn_objects": True}), ("both", {"ema": 0.999, "turn_objects": True})):
+                t = seconds_per_step(data, cfg, TrainConfig(method="exact", batch_size=args.batch_size, **extra), precisions[-1], args.repeats)
+                base = base or t
+                print(f"| {name} | {t:.3f} s | {t / base:.2f}x |", flush=True)
+            return
         print("| variant | method | " + " | ".join(precisions) + " | speed-up | 5000 steps (fastest) |")
         print("|---|---|" + "---|" * len(precisions) + "---|---|")
         for attention, transport in (("ic", "cr"), ("ic", "qr"), ("fc", "cr"), ("fc", "qr")):
