@@ -140,7 +140,7 @@ def _teach(args: argparse.Namespace) -> int:
 def _quickstart(args: argparse.Namespace) -> int:
     from p3.quickstart import run
 
-    run(out=args.out, demos=args.demos, steps=args.steps, preset=args.preset, lr=args.lr, test=args.test)
+    run(out=args.out, demos=args.demos, steps=args.steps, baseline_steps=args.baseline_steps, preset=args.preset, lr=args.lr, test=args.test, ema=args.ema)
     return 0
 
 
@@ -327,10 +327,12 @@ def build_parser() -> argparse.ArgumentParser:
     qs = sub.add_parser("quickstart", help="demos, training of the baseline and the paper's method, evaluation, comparison")
     qs.add_argument("--out", default="p3-quickstart")
     qs.add_argument("--demos", type=int, default=10)
-    qs.add_argument("--steps", type=int, default=400, help="training steps per model")
-    qs.add_argument("--test", type=int, default=10, help="test episodes")
+    qs.add_argument("--steps", type=int, default=1000, help="training steps of the paper's method")
+    qs.add_argument("--baseline-steps", type=int, default=300, help="training steps of the baseline")
+    qs.add_argument("--test", type=int, default=20, help="test episodes")
     qs.add_argument("--preset", choices=PRESETS, default="cpu")
     qs.add_argument("--lr", type=float, default=1e-3)
+    qs.add_argument("--ema", type=float, default=0.999, help="decay of the weights' moving average (0: none)")
     qs.set_defaults(func=_quickstart)
     return parser
 

@@ -1,7 +1,8 @@
 """`p3 quickstart`: the whole pipeline in about ten minutes on a 2-core CPU. Demonstrations of cube
 insertion, a short training at the `cpu` preset (3.125 mm pixels, the paper's resolution) of the
-baseline (ic-cr, discrete training and inference, plain argmax) and of the paper's method (ic-qr, exact
-training, iterative inference with step scaling 4, sub-pixel refinement), the evaluation of both in the
+baseline (ic-cr, discrete training and inference, plain argmax; 300 steps) and of the paper's method
+(ic-qr, exact training, iterative inference with step scaling 4, sub-pixel refinement; 1000 steps),
+both with a moving average of their weights, the evaluation of both in the
 simulator (the paper's method also with p3's turned view), the comparison table and a picture of the
 pick and place heatmaps. RESULTS.md has what it reaches and what longer training reaches."""
 
@@ -90,23 +91,40 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
     return out
 
 
-def run(out: str = "p3-quickstart", demos: int = 10, steps: int = 400, preset: str = "cpu", lr: float = 1e-3, test: int = 10) -> dict:
+def run(
+    out: str = "p3-quickstart",
+    demos: int = 10,
+    steps: int = 1000,
+    baseline_steps: int = 300,
+    preset: str = "cpu",
+    lr: float = 1e-3,
+    test: int = 20,
+    ema: float = 0.999,
+) -> dict:
+    """`steps` trains the paper's method, `baseline_steps` the baseline: the baseline is at its plateau
+    after a few hundred steps (RESULTS.md: 20-25% from 1000 to 5000 steps), the paper's method needs
+    about 1000 to pass 50%, and both do not fit ten minutes at 1000 steps each."""
     root = Path(out)
     t0 = time.perf_counter()
-    _log(f"p3 quickstart: {TASK}, {demos} demonstrations, {steps} training steps per model, preset {preset!r}, writing to {root}/")
+    _log(
+        f"p3 quickstart: {TASK}, {demos} demonstrations, {baseline_steps} training steps for the baseline and {steps} for the "
+        f"paper's method, preset {preset!r}, writing to {root}/"
+    )
     train_dir = generate(TASK, demos, "train", root / "demos-train", render="cameras", progress=False)
     test_dir = generate(TASK, test, "test", root / "demos-test", render="cameras", progress=False)
     _log(f"  demonstrations written ({time.perf_counter() - t0:.0f} s)")
     # name -> (transport, training method, soft position labels (pixels), inference). A short run needs
     # a larger step than the paper's 1e-4 to get anywhere in a few hundred steps (RESULTS.md).
+    # Both keep a moving average of their weights and are evaluated with it (RESULTS.md: the last iterate
+    # of batch-1 Adam swings by tens of points between nearby steps).
     runs = {
-        "baseline (ic-cr, discrete training and inference)": ("cr", "discrete", 0.0, InferenceConfig.discrete(subpixel=False)),
-        "paper's method (ic-qr, exact training, iterative inference s=4)": ("qr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
+        f"baseline (ic-cr, discrete training and inference), {baseline_steps} steps": ("cr", "discrete", 0.0, baseline_steps, InferenceConfig.discrete(subpixel=False)),
+        f"paper's method (ic-qr, exact training, iterative inference s=4), {steps} steps": ("qr", "exact", 0.5, steps, InferenceConfig.iterative(4, 4)),
     }
     results = {}
-    for name, (transport, method, sigma, inference) in runs.items():
+    for name, (transport, method, sigma, n, inference) in runs.items():
         model_cfg = ModelConfig.preset(preset, attention="ic", transport=transport)
-        train_cfg = TrainConfig(method=method, steps=steps, batch_size=1, lr=lr, position_sigma=sigma)
+        train_cfg = TrainConfig(method=method, steps=n, batch_size=1, lr=lr, position_sigma=sigma, ema=ema)
         ckpt = train(train_dir, root / f"model-{method}", model_cfg, train_cfg, progress=sys.stderr.isatty())
         model, _ = load_checkpoint(ckpt)
         _log(f"  trained {name} ({time.perf_counter() - t0:.0f} s)")
