@@ -5,7 +5,8 @@
 over seeds) and learning curves (execution error and success against steps).
 
 Resumable at every level: training continues from its last state (`resume.pt` every 250 steps), and a
-snapshot's evaluation is not redone. Run it again with the same arguments to continue.
+snapshot's evaluation is not redone. Run it again with the same arguments to continue. `--workers 2`
+trains two runs side by side (one thread each); a run's rows land in `rows.json` when it has finished.
 
     python benchmarks/results_policies.py --out runs/policies                      # everything
     python benchmarks/results_policies.py --tasks block-insertion-cube --models baseline,ic-qr --seeds 0
@@ -16,10 +17,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import multiprocessing
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.data import generate
@@ -84,6 +89,39 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def run_unit(task: str, name: str, seed: int, args: dict, root: str, done: list, threads: int) -> list[dict]:
+    """Trains one (task, model, seed) to its snapshots and evaluates each one not in `done`; returns the
+    new rows. Runs in a worker process when `--workers` > 1 (with `threads` torch threads)."""
+    torch.set_num_threads(threads)
+    root = Path(root)
+    done = {tuple(d) for d in done}
+    snapshots = [int(s) for s in args["snapshots"].split(",")]
+    train_dir, test_dir = root / f"{task}-train-{args['demos']}", root / f"{task}-test-{args['test']}"
+    attention, transport, method, sigma, inference = MODELS[name]
+    cfg = ModelConfig.preset(args["preset"], attention=attention, transport=transport)
+    run_dir = root / f"{task}-{name}-seed{seed}"
+    rows = []
+    t0 = time.perf_counter()
+    for step, turned in ((s, t) for s in snapshots for t in ((False, True) if args["turned_view"] else (False,))):
+        if (task, name, seed, step, turned) in done:
+            continue
+        tc = TrainConfig(
+            method=method, steps=step, batch_size=args["batch_size"], lr=args["lr"], seed=seed, snapshots=tuple(snapshots), position_sigma=sigma,
+            ema=args["ema"], turn_objects=args["turn_objects"],
+        )
+        # A snapshot already on disk is evaluated as it is (training may have gone past it).
+        snapshot = run_dir / f"step-{step:06d}.pt"
+        ckpt = snapshot if snapshot.is_file() else train(train_dir, run_dir, cfg, tc, progress=False)
+        model, _ = load_checkpoint(ckpt)
+        result = evaluate(model, test_dir, dataclasses.replace(inference, turned_view=turned), progress=False)
+        write_results(result, run_dir / f"eval-{step:06d}{'-turned' if turned else ''}")
+        rows.append({"task": task, "model": name, "seed": seed, "step": step, "turned_view": turned, **{k: result["summary"][k] for k in KEYS}})
+        s = result["summary"]
+        print(f"{task} {name}{' (turned view)' if turned else ''} seed {seed} step {step}: execution {s['execution_mm']:.2f} mm / {s['execution_deg']:.2f} deg, "
+              f"success {100 * s['success_rate']:.0f}% ({time.perf_counter() - t0:.0f} s)", flush=True)
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--tasks", default="block-insertion-cube,block-insertion-l")
@@ -98,43 +136,41 @@ def main() -> None:
     parser.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average, for every model (0: none)")
     parser.add_argument("--turn-objects", action="store_true", help="turn picked objects in place as augmentation, for every model")
     parser.add_argument("--turned-view", action="store_true", help="evaluate every snapshot a second time with the turned view added")
+    parser.add_argument(
+        "--workers", type=int, default=1,
+        help="(task, model, seed) runs trained side by side in processes, the cores split between them; on 2 cores, 2 runs of one "
+        "thread each train 1.3x faster in all than one of two threads (BENCHMARKS.md)",
+    )
     parser.add_argument("--out", default="runs/policies")
     args = parser.parse_args()
+    if args.workers < 1:
+        parser.error(f"--workers must be at least 1, got {args.workers}")
     root = Path(args.out)
     root.mkdir(parents=True, exist_ok=True)
-    snapshots = [int(s) for s in args.snapshots.split(",")]
     rows_path = root / "rows.json"
     rows: list[dict] = json.loads(rows_path.read_text()) if rows_path.exists() else []
-    done = {(r["task"], r["model"], r["seed"], r["step"], r.get("turned_view", False)) for r in rows}
-    t0 = time.perf_counter()
+    done = [(r["task"], r["model"], r["seed"], r["step"], r.get("turned_view", False)) for r in rows]
+    units = []
     for task in args.tasks.split(","):
-        train_dir = generate(task, args.demos, "train", root / f"{task}-train-{args.demos}", progress=False)
-        test_dir = generate(task, args.test, "test", root / f"{task}-test-{args.test}", progress=False)
-        for name in args.models.split(","):
-            attention, transport, method, sigma, inference = MODELS[name]
-            cfg = ModelConfig.preset(args.preset, attention=attention, transport=transport)
-            for seed in (int(s) for s in args.seeds.split(",")):
-                run_dir = root / f"{task}-{name}-seed{seed}"
-                for step, turned in ((s, t) for s in snapshots for t in ((False, True) if args.turned_view else (False,))):
-                    if (task, name, seed, step, turned) in done:
-                        continue
-                    tc = TrainConfig(
-                        method=method, steps=step, batch_size=args.batch_size, lr=args.lr, seed=seed, snapshots=tuple(snapshots), position_sigma=sigma,
-                        ema=args.ema, turn_objects=args.turn_objects,
-                    )
-                    # A snapshot already on disk is evaluated as it is (training may have gone past it).
-                    snapshot = run_dir / f"step-{step:06d}.pt"
-                    ckpt = snapshot if snapshot.is_file() else train(train_dir, run_dir, cfg, tc, progress=False)
-                    model, _ = load_checkpoint(ckpt)
-                    result = evaluate(model, test_dir, dataclasses.replace(inference, turned_view=turned), progress=False)
-                    write_results(result, run_dir / f"eval-{step:06d}{'-turned' if turned else ''}")
-                    rows.append({"task": task, "model": name, "seed": seed, "step": step, "turned_view": turned, **{k: result["summary"][k] for k in KEYS}})
-                    atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
-                    atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
-                    curves_png(rows, root / "curves.png")
-                    s = result["summary"]
-                    print(f"{task} {name}{' (turned view)' if turned else ''} seed {seed} step {step}: execution {s['execution_mm']:.2f} mm / {s['execution_deg']:.2f} deg, "
-                          f"success {100 * s['success_rate']:.0f}% ({time.perf_counter() - t0:.0f} s)", flush=True)
+        generate(task, args.demos, "train", root / f"{task}-train-{args.demos}", progress=False)
+        generate(task, args.test, "test", root / f"{task}-test-{args.test}", progress=False)
+        units += [(task, name, int(seed)) for name in args.models.split(",") for seed in args.seeds.split(",")]
+
+    def record(new: list[dict]) -> None:
+        rows.extend(new)
+        atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
+        atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
+        curves_png(rows, root / "curves.png")
+
+    if args.workers == 1:
+        for unit in units:
+            record(run_unit(*unit, vars(args), str(root), done, torch.get_num_threads()))
+    else:
+        threads = max(1, (os.cpu_count() or 1) // args.workers)
+        context = multiprocessing.get_context("spawn")  # fresh interpreters: the parent holds torch's threads
+        with ProcessPoolExecutor(args.workers, mp_context=context) as pool:
+            for future in as_completed([pool.submit(run_unit, *u, vars(args), str(root), done, threads) for u in units]):
+                record(future.result())  # a unit's rows land when it has finished
     print(table(rows))
 
 
