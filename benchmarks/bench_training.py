@@ -4,13 +4,17 @@ at a preset; with the time 5000 steps would take.
 
     python benchmarks/bench_training.py --preset cpu --batch-size 1 --repeats 10
     python benchmarks/bench_training.py --regularisers   # ic-qr exact: the cost of --ema and --turn-objects
+    python benchmarks/bench_training.py --side-by-side   # one run on every core against one run per core
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import os
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import torch
 
@@ -36,6 +40,31 @@ def seconds_per_step(data: StepData, cfg: ModelConfig, train_cfg: TrainConfig, p
     return (time.perf_counter() - t0) / repeats
 
 
+def _ic_qr_seconds_per_step(root: str, threads: int, repeats: int) -> float:
+    """ic-qr exact with the weight average, bf16 where supported, on `threads` torch threads (a worker)."""
+    torch.set_num_threads(threads)
+    cfg = ModelConfig.preset("cpu", attention="ic", transport="qr")
+    precision = "bf16" if bf16_supported(torch.device("cpu")) else "fp32"
+    return seconds_per_step(StepData(Demonstrations(root), cfg), cfg, TrainConfig(method="exact", batch_size=1, ema=0.999), precision, repeats)
+
+
+def side_by_side(root: str, repeats: int) -> None:
+    """Training steps per second of the whole machine: one run with every core against one run per core
+    at the same time (what `results_policies.py --workers` and `p3 sweep` do)."""
+    cores = os.cpu_count() or 1
+    context = multiprocessing.get_context("spawn")
+    print(f"ic-qr exact, ema 0.999, cpu preset, batch 1, {cores} cores")
+    print("| runs x threads | s per step of one run | steps per second, all runs | against one run |")
+    print("|---|---|---|---|")
+    base = None
+    for runs, threads in ((1, cores), (cores, 1)):
+        with ProcessPoolExecutor(runs, mp_context=context) as pool:
+            times = list(pool.map(_ic_qr_seconds_per_step, [root] * runs, [threads] * runs, [repeats] * runs))
+        rate = sum(1 / t for t in times)
+        base = base or rate
+        print(f"| {runs} x {threads} | {sum(times) / runs:.3f} s | {rate:.2f} | {rate / base:.2f}x |", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--preset", default="cpu")
@@ -43,10 +72,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=10)
     parser.add_argument("--methods", default="discrete,exact")
     parser.add_argument("--regularisers", action="store_true", help="only ic-qr exact, without and with the weight average and object turning")
+    parser.add_argument("--side-by-side", action="store_true", help="only ic-qr exact: one run on every core against one run per core")
     args = parser.parse_args()
     precisions = ["fp32"] + (["bf16"] if bf16_supported(torch.device("cpu")) else [])
     with tempfile.TemporaryDirectory() as tmp:
         demos = Demonstrations(generate("block-insertion-cube", 2, "train", tmp, render="ortho", progress=False))
+        if args.side_by_side:
+            side_by_side(str(demos.root), args.repeats)
+            return
         print(f"preset {args.preset}, batch {args.batch_size}, {torch.get_num_threads()} threads; seconds per training step (both modules)")
         if args.regularisers:
             cfg = ModelConfig.preset(args.preset, attention="ic", transport="qr")
