@@ -3,9 +3,12 @@ that live in the test suite (the same code the Rust results are checked against)
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -14,7 +17,7 @@ import numpy_metrics  # noqa: E402
 import numpy_reference  # noqa: E402
 import scenes  # noqa: E402
 
-__all__ = ["best_time", "numpy_metrics", "numpy_reference", "oracle_episode", "report", "scenes"]
+__all__ = ["best_time", "numpy_metrics", "numpy_reference", "oracle_episode", "report", "scenes", "side_by_side"]
 
 
 def best_time(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.2) -> float:
@@ -52,3 +55,24 @@ def oracle_episode(env, seed: int) -> None:
         i, pick = oracle.sample_pick()
         if env.step(pick, oracle.sample_place(i, pick)).done:
             break
+
+
+def _set_threads(threads: int) -> None:
+    import torch
+
+    torch.set_num_threads(threads)
+
+
+def side_by_side(fn: Callable[..., object], units: list[tuple], workers: int) -> Iterator[object]:
+    """`fn(*unit)` for every unit, yielded as each finishes: here when `workers` is 1, otherwise in
+    `workers` fresh processes ("spawn": the parent holds torch's threads) with the cores split between
+    them. On 2 cores, two batch-1 trainings of one thread each make 1.3x the steps of one training of
+    two threads (BENCHMARKS.md, `bench_training.py --side-by-side`)."""
+    if workers == 1:
+        yield from (fn(*unit) for unit in units)
+        return
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_set_threads, initargs=(threads,)) as pool:
+        for future in as_completed([pool.submit(fn, *unit) for unit in units]):
+            yield future.result()

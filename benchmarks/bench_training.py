@@ -10,13 +10,12 @@ at a preset; with the time 5000 steps would take.
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import os
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import torch
+from _common import side_by_side as run_side_by_side
 
 from p3.config import ModelConfig, TrainConfig
 from p3.data import Demonstrations, generate
@@ -40,9 +39,8 @@ def seconds_per_step(data: StepData, cfg: ModelConfig, train_cfg: TrainConfig, p
     return (time.perf_counter() - t0) / repeats
 
 
-def _ic_qr_seconds_per_step(root: str, threads: int, repeats: int) -> float:
-    """ic-qr exact with the weight average, bf16 where supported, on `threads` torch threads (a worker)."""
-    torch.set_num_threads(threads)
+def _ic_qr_seconds_per_step(root: str, repeats: int) -> float:
+    """ic-qr exact with the weight average, bf16 where supported."""
     cfg = ModelConfig.preset("cpu", attention="ic", transport="qr")
     precision = "bf16" if bf16_supported(torch.device("cpu")) else "fp32"
     return seconds_per_step(StepData(Demonstrations(root), cfg), cfg, TrainConfig(method="exact", batch_size=1, ema=0.999), precision, repeats)
@@ -52,14 +50,13 @@ def side_by_side(root: str, repeats: int) -> None:
     """Training steps per second of the whole machine: one run with every core against one run per core
     at the same time (what `results_policies.py --workers` and `p3 sweep` do)."""
     cores = os.cpu_count() or 1
-    context = multiprocessing.get_context("spawn")
     print(f"ic-qr exact, ema 0.999, cpu preset, batch 1, {cores} cores")
     print("| runs x threads | s per step of one run | steps per second, all runs | against one run |")
     print("|---|---|---|---|")
     base = None
     for runs, threads in ((1, cores), (cores, 1)):
-        with ProcessPoolExecutor(runs, mp_context=context) as pool:
-            times = list(pool.map(_ic_qr_seconds_per_step, [root] * runs, [threads] * runs, [repeats] * runs))
+        torch.set_num_threads(threads)  # the single run trains here, with every core
+        times = list(run_side_by_side(_ic_qr_seconds_per_step, [(root, repeats)] * runs, runs))
         rate = sum(1 / t for t in times)
         base = base or rate
         print(f"| {runs} x {threads} | {sum(times) / runs:.3f} s | {rate:.2f} | {rate / base:.2f}x |", flush=True)

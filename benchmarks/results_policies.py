@@ -17,14 +17,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import multiprocessing
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
-import torch
+from _common import side_by_side
 
 from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.data import generate
@@ -89,10 +86,9 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def run_unit(task: str, name: str, seed: int, args: dict, root: str, done: list, threads: int) -> list[dict]:
+def run_unit(task: str, name: str, seed: int, args: dict, root: str, done: list) -> list[dict]:
     """Trains one (task, model, seed) to its snapshots and evaluates each one not in `done`; returns the
-    new rows. Runs in a worker process when `--workers` > 1 (with `threads` torch threads)."""
-    torch.set_num_threads(threads)
+    new rows. Runs in a worker process when `--workers` > 1."""
     root = Path(root)
     done = {tuple(d) for d in done}
     snapshots = [int(s) for s in args["snapshots"].split(",")]
@@ -138,13 +134,16 @@ def main() -> None:
     parser.add_argument("--turned-view", action="store_true", help="evaluate every snapshot a second time with the turned view added")
     parser.add_argument(
         "--workers", type=int, default=1,
-        help="(task, model, seed) runs trained side by side in processes, the cores split between them; on 2 cores, 2 runs of one "
-        "thread each train 1.3x faster in all than one of two threads (BENCHMARKS.md)",
+        help="(task, model, seed) runs trained side by side in processes, the cores split between them (on 2 cores, 2 runs of one "
+        "thread each make 1.3x the steps of one run of two threads: BENCHMARKS.md)",
     )
     parser.add_argument("--out", default="runs/policies")
     args = parser.parse_args()
     if args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
+    unknown = sorted(set(args.models.split(",")) - set(MODELS))
+    if unknown:
+        parser.error(f"unknown models {unknown}; choose from {list(MODELS)}")
     root = Path(args.out)
     root.mkdir(parents=True, exist_ok=True)
     rows_path = root / "rows.json"
@@ -162,15 +161,8 @@ def main() -> None:
         atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
         curves_png(rows, root / "curves.png")
 
-    if args.workers == 1:
-        for unit in units:
-            record(run_unit(*unit, vars(args), str(root), done, torch.get_num_threads()))
-    else:
-        threads = max(1, (os.cpu_count() or 1) // args.workers)
-        context = multiprocessing.get_context("spawn")  # fresh interpreters: the parent holds torch's threads
-        with ProcessPoolExecutor(args.workers, mp_context=context) as pool:
-            for future in as_completed([pool.submit(run_unit, *u, vars(args), str(root), done, threads) for u in units]):
-                record(future.result())  # a unit's rows land when it has finished
+    for new in side_by_side(run_unit, [(*u, vars(args), str(root), done) for u in units], args.workers):
+        record(new)  # a unit's rows land when it has finished
     print(table(rows))
 
 

@@ -10,6 +10,10 @@ evaluation is not redone. Run it again with the same arguments to continue.
     python benchmarks/results_teaching.py --out runs/teaching                  # all five models
     python benchmarks/results_teaching.py --out runs/teaching --models ic-qr   # one of them
     python benchmarks/results_teaching.py --lr 1e-3 --ema 0.999 --out runs/teaching-ema  # RESULTS.md's recipe
+    python benchmarks/results_teaching.py --lr 1e-3 --ema 0.999 --workers 2 --out runs/teaching-ema  # two at a time
+
+With `--workers 2` two models are taught side by side (one core each); a model's row lands when it has
+finished, and its wall time is then that of one core.
 """
 
 from __future__ import annotations
@@ -17,6 +21,9 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+
+import torch
+from _common import side_by_side
 
 from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.files import atomic_write
@@ -43,9 +50,29 @@ def table(rows: list[dict]) -> str:
         lines.append(
             f"| {r['model']} | {100 * r['success_rate']:.0f}% | {PAPER[r['model']]}% | {r['execution_mm']:.2f} | {r['execution_deg']:.2f} | "
             f"{c['pick']['corrected']}/{c['pick']['proposals']} ({c['pick']['mean_mm']:.1f} mm, {c['pick']['mean_deg']:.1f} deg) | "
-            f"{c['place']['corrected']}/{c['place']['proposals']} ({c['place']['mean_mm']:.1f} mm, {c['place']['mean_deg']:.1f} deg) | {r['teach_minutes']:.0f} min |"
+            f"{c['place']['corrected']}/{c['place']['proposals']} ({c['place']['mean_mm']:.1f} mm, {c['place']['mean_deg']:.1f} deg) | {r['teach_minutes']:.0f} min ({r.get('threads', 2)} threads) |"
         )
     return "\n".join(lines)
+
+
+def teach_and_evaluate(name: str, args: dict, root: str) -> dict:
+    """One model's teaching session (resumed where it stopped) and its evaluation: its row of the table."""
+    attention, transport, method, sigma, inference = MODELS[name]
+    out = Path(root) / name
+    model = ModelConfig.preset(args["preset"], attention=attention, transport=transport)
+    train = TrainConfig(method=method, batch_size=args["batch_size"], lr=args["lr"], seed=args["seed"], position_sigma=sigma, ema=args["ema"])
+    robot = SimRobot(args["task"], render=args["render"])
+    operator = SimulatedOperator(lambda: robot.scene, noise_mm=args["noise_mm"], noise_deg=args["noise_deg"], seed=args["seed"])
+    teach(args["task"], robot, operator, out, model, train, TeachConfig(args["demos"], args["steps_per_demo"]), inference)
+    teach_s = read_session(out)["wall_s"]  # teaching and training, summed over resumed parts
+    result = evaluate_teaching(out, episodes=args["test"], inference=inference)
+    s = result["summary"]
+    print(f"{name}: {100 * s['success_rate']:.0f}% success ({teach_s / 60:.0f} min of teaching)", flush=True)
+    return {
+        "model": name, **{k: s[k] for k in ("success_rate", "execution_mm", "execution_deg")}, "corrections": result["corrections"], "teach_minutes": teach_s / 60,
+        "threads": torch.get_num_threads(), "noise_mm": args["noise_mm"], "noise_deg": args["noise_deg"], "steps": args["demos"] * args["steps_per_demo"],
+        "preset": args["preset"], "lr": args["lr"], "ema": args["ema"],
+    }
 
 
 def main() -> None:
@@ -63,31 +90,23 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=1)
     parser.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average (RESULTS.md: 0.999 with lr 1e-3)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=1, help="models taught side by side, the cores split between them")
     parser.add_argument("--out", default="runs/teaching")
     args = parser.parse_args()
+    if args.workers < 1:
+        parser.error(f"--workers must be at least 1, got {args.workers}")
+    unknown = sorted(set(args.models.split(",")) - set(MODELS))
+    if unknown:
+        parser.error(f"unknown models {unknown}; choose from {list(MODELS)}")
     root = Path(args.out)
     root.mkdir(parents=True, exist_ok=True)
     rows_path = root / "rows.json"
     rows: list[dict] = json.loads(rows_path.read_text()) if rows_path.exists() else []
-    for name in args.models.split(","):
-        if any(r["model"] == name for r in rows):
-            continue
-        attention, transport, method, sigma, inference = MODELS[name]
-        out = root / name
-        model = ModelConfig.preset(args.preset, attention=attention, transport=transport)
-        train = TrainConfig(method=method, batch_size=args.batch_size, lr=args.lr, seed=args.seed, position_sigma=sigma, ema=args.ema)
-        robot = SimRobot(args.task, render=args.render)
-        operator = SimulatedOperator(lambda: robot.scene, noise_mm=args.noise_mm, noise_deg=args.noise_deg, seed=args.seed)
-        teach(args.task, robot, operator, out, model, train, TeachConfig(args.demos, args.steps_per_demo), inference)
-        teach_s = read_session(out)["wall_s"]  # teaching and training, summed over resumed parts
-        result = evaluate_teaching(out, episodes=args.test, inference=inference)
-        s = result["summary"]
-        rows.append({"model": name, **{k: s[k] for k in ("success_rate", "execution_mm", "execution_deg")}, "corrections": result["corrections"], "teach_minutes": teach_s / 60,
-                     "noise_mm": args.noise_mm, "noise_deg": args.noise_deg, "steps": args.demos * args.steps_per_demo, "preset": args.preset,
-                     "lr": args.lr, "ema": args.ema})
+    todo = [name for name in args.models.split(",") if not any(r["model"] == name for r in rows)]
+    for row in side_by_side(teach_and_evaluate, [(name, vars(args), str(root)) for name in todo], args.workers):
+        rows.append(row)
         atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
         atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
-        print(f"{name}: {100 * s['success_rate']:.0f}% success ({teach_s / 60:.0f} min of teaching)", flush=True)
     print(table(rows))
 
 
