@@ -49,9 +49,11 @@ def _draw_gripper(ax, pose, ws, colour: str, label: str) -> None:
     ax.plot([col], [row], marker="o", color=colour, ms=3)
 
 
-def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceConfig, out: Path) -> Path:
-    """The first test episode's observation with the predicted and the demonstrated pick and place
-    drawn on it, the pick heatmap and the place heatmap (best rotation per pixel), with colour bars."""
+def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceConfig, out: Path, zoom_px: int = 24) -> Path:
+    """The first test episode: on top, its observation with the predicted and the demonstrated pick and
+    place drawn on it, the pick heatmap and the place heatmap (best rotation per pixel), with colour
+    bars; below, the same three zoomed to `zoom_px` pixels either side of the predicted pick and place,
+    where the millimetres that decide success can be seen."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -64,27 +66,54 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
     pick, pick_logits = predict_pick(model, x, inference.pick, inference.subpixel, inference.turned_view)
     place, place_logits = predict_place(model, x, pick, inference.place, inference.subpixel, inference.turned_view)
     full = Workspace()
+    rows, cols = full.shape
+    (x0, _), (y0, _), _ = full.bounds
 
     def probability(logits: torch.Tensor) -> np.ndarray:
         return torch.softmax(logits.reshape(-1).float(), 0).reshape(logits.shape).numpy()
 
-    fig, axes = plt.subplots(1, 3, figsize=(10, 7.5), constrained_layout=True)
-    axes[0].imshow(ep.color[0])
-    _draw_gripper(axes[0], SE2(*ep.pick[0]), full, "white", "demonstrated pick")
-    _draw_gripper(axes[0], SE2(*ep.place[0]), full, "cyan", "demonstrated place")
-    _draw_gripper(axes[0], pick, full, "orange", "predicted pick")
-    _draw_gripper(axes[0], place, full, "magenta", "predicted place")
-    rows, cols = full.shape
-    axes[0].set_xlim(-0.5, cols - 0.5)
-    axes[0].set_ylim(rows - 0.5, -0.5)
-    axes[0].legend(loc="lower left", fontsize=7, framealpha=0.7)
-    axes[0].set_title(f"observation (seed {ep.seed})")
-    for ax, p, title in ((axes[1], probability(pick_logits), "pick probability"), (axes[2], probability(place_logits).max(axis=0), "place probability, best rotation")):
+    def centre(pose) -> tuple[float, float]:
+        return (pose.x - x0) / full.pixel_size - 0.5, (pose.y - y0) / full.pixel_size - 0.5  # (column, row)
+
+    def observation(ax) -> None:
+        ax.imshow(ep.color[0])
+        _draw_gripper(ax, SE2(*ep.pick[0]), full, "white", "demonstrated pick")
+        _draw_gripper(ax, SE2(*ep.place[0]), full, "cyan", "demonstrated place")
+        _draw_gripper(ax, pick, full, "orange", "predicted pick")
+        _draw_gripper(ax, place, full, "magenta", "predicted place")
+
+    maps = ((probability(pick_logits), "pick probability"), (probability(place_logits).max(axis=0), "place probability, best rotation"))
+    fig, axes = plt.subplots(2, 3, figsize=(10, 9.5), constrained_layout=True, height_ratios=(2, 1))
+    observation(axes[0, 0])
+    axes[0, 0].legend(loc="lower left", fontsize=7, framealpha=0.7)
+    axes[0, 0].set_title(f"observation (seed {ep.seed})")
+    for ax, (p, title) in zip(axes[0, 1:], maps):
         im = ax.imshow(p, cmap="magma", extent=(-0.5, cols - 0.5, rows - 0.5, -0.5))  # on the observation's pixels
         ax.set_title(title)
         fig.colorbar(im, ax=ax, shrink=0.6)
-    for ax in axes:
-        ax.set_xlabel("column (x), 3.125 mm")
+    # Zooms: the observation at the pick and at the place, and the place heatmap at the place.
+    # Zooms: the observation at the pick and at the place, and the place heatmap at the place on a log
+    # scale (a trained model puts most of the mass on one or two pixels).
+    zooms = ((axes[1, 0], pick, zoom_px, "pick, zoomed"), (axes[1, 1], place, zoom_px, "place, zoomed"), (axes[1, 2], place, zoom_px // 3, "log10 place probability, zoomed"))
+    for ax, pose, half, title in zooms:
+        if ax is axes[1, 2]:
+            log_p = np.log10(np.maximum(maps[1][0], 1e-12))
+            im = ax.imshow(log_p, cmap="magma", vmin=max(log_p.max() - 6, -12), extent=(-0.5, cols - 0.5, rows - 0.5, -0.5))
+            fig.colorbar(im, ax=ax, shrink=0.8)
+            ax.plot(*centre(SE2(*ep.place[0])), marker="+", color="cyan", ms=14, mew=1.5, label="demonstrated")
+            ax.plot(*centre(place), marker="o", mfc="none", color="lime", ms=10, mew=1.5, label="predicted")
+            ax.legend(loc="lower left", fontsize=7, framealpha=0.7)
+        else:
+            observation(ax)
+        c, r = centre(pose)
+        ax.set_xlim(c - half, c + half)
+        ax.set_ylim(r + half, r - half)
+        ax.set_title(title)
+    for ax in axes[0]:
+        ax.set_xlim(-0.5, cols - 0.5)
+        ax.set_ylim(rows - 0.5, -0.5)
+    for ax in axes.flat:
+        ax.set_xlabel(f"column (x), {1000 * full.pixel_size:g} mm")
         ax.set_ylabel("row (y)")
     atomic_write(out, lambda tmp: fig.savefig(tmp, format="png", dpi=90))
     plt.close(fig)
