@@ -375,6 +375,7 @@ pub fn fuse(
     }
     let transforms: Vec<(PixelRays, Matrix4<f64>)> =
         cameras.iter().map(|c| (c.rays(), *c.pose())).collect();
+    let seeing: Vec<Vec<(usize, usize)>> = cameras.iter().map(|c| columns_seeing(c, ws)).collect();
     let total = *offsets.last().expect("offsets start with 0");
 
     let acc = accumulate_parallel(total, ws.num_cells(), |range, acc| {
@@ -393,7 +394,9 @@ pub fn fuse(
             let (v, u0) = (local / w, local % w);
             let u1 = w.min(u0 + (range.end - start));
             let yn = (v as f64 - rays.cy) / rays.fy;
-            for u in u0..u1 {
+            // Only the columns whose rays meet the workspace: every other point would be dropped.
+            let (first, end) = seeing[cam][v];
+            for u in u0.max(first)..u1.min(end) {
                 let pixel = v * w + u;
                 let d = f64::from(depth[pixel]);
                 if !valid_depth(d) {
@@ -415,6 +418,72 @@ pub fn fuse(
     Ok(acc.finish(ws))
 }
 
+/// Per image row, the columns `[first, end)` whose rays can meet the workspace box: the point of any
+/// other pixel, at any depth, lies outside the workspace and is dropped by the heightmap rule, so the
+/// fusion need not compute it (with the default cameras 47% of all pixels).
+///
+/// The rays through the camera centre that meet a convex box form a convex cone, so a row's pixels
+/// that see the box are one interval: the span of the row's crossings with the segments between the
+/// box's projected corners (the convex hull's slice), widened by a pixel against rounding. Every column
+/// when a corner lies behind the camera or in its focal plane, where that projection does not hold.
+fn columns_seeing(cam: &Camera, ws: &Workspace) -> Vec<(usize, usize)> {
+    let (h, w) = cam.image_size();
+    let every = vec![(0, w); h];
+    let (k, t) = (cam.intrinsics(), cam.pose());
+    let [[x0, x1], [y0, y1], [z0, z1]] = ws.bounds();
+    let mut corners = [[0.0f64; 2]; 8];
+    for (i, corner) in corners.iter_mut().enumerate() {
+        let p = [
+            [x0, x1][i & 1] - t[(0, 3)],
+            [y0, y1][(i >> 1) & 1] - t[(1, 3)],
+            [z0, z1][i >> 2] - t[(2, 3)],
+        ];
+        // World to camera: R^T (p - o).
+        let c: [f64; 3] =
+            std::array::from_fn(|j| t[(0, j)] * p[0] + t[(1, j)] * p[1] + t[(2, j)] * p[2]);
+        if c[2] <= 1e-9 {
+            return every;
+        }
+        let (xn, yn) = (c[0] / c[2], c[1] / c[2]);
+        *corner = [
+            k[(0, 0)] * xn + k[(0, 1)] * yn + k[(0, 2)],
+            k[(1, 1)] * yn + k[(1, 2)],
+        ];
+    }
+    (0..h)
+        .map(|v| {
+            let v = v as f64;
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for (i, a) in corners.iter().enumerate() {
+                for b in &corners[i..] {
+                    // Where the segment a-b crosses row v (the corner itself when a == b).
+                    if (a[1] - v) * (b[1] - v) > 0.0 {
+                        continue;
+                    }
+                    let u = if a[1] == b[1] {
+                        if a[0] < b[0] {
+                            a[0]..=b[0]
+                        } else {
+                            b[0]..=a[0]
+                        }
+                    } else {
+                        let u = a[0] + (v - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
+                        u..=u
+                    };
+                    lo = lo.min(*u.start());
+                    hi = hi.max(*u.end());
+                }
+            }
+            if lo > hi {
+                return (0, 0);
+            }
+            let first = (lo - 1.0).floor().clamp(0.0, w as f64) as usize;
+            let end = (hi + 2.0).floor().clamp(0.0, w as f64) as usize;
+            (first, end.max(first))
+        })
+        .collect()
+}
+
 /// Applies a 4x4 rigid transform to flat `(N, 3)` points (NaN points stay NaN).
 ///
 /// # Errors
@@ -433,4 +502,41 @@ pub fn transform_points3(pose: &Matrix4<f64>, points: &[f64]) -> Result<Vec<f64>
             ]
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn columns_outside_the_intervals_never_see_the_workspace() {
+        // Along the ray of every skipped pixel of the default cameras, points at many depths all fall
+        // outside the workspace; and most pixels are skipped, or the intervals would save nothing.
+        let ws = Workspace::default();
+        let (mut kept, mut all) = (0, 0);
+        for cam in Camera::ravens_default() {
+            let (h, w) = cam.image_size();
+            let (rays, t) = (cam.rays(), *cam.pose());
+            for (v, &(first, end)) in columns_seeing(&cam, &ws).iter().enumerate() {
+                assert!(first <= end && end <= w);
+                kept += end - first;
+                all += w;
+                for u in (0..first).chain(end..w) {
+                    for step in 1..=400 {
+                        let [x, y, z] = rays.point(v, u, f64::from(step) * 0.005);
+                        let wx = t[(0, 0)] * x + t[(0, 1)] * y + t[(0, 2)] * z + t[(0, 3)];
+                        let wy = t[(1, 0)] * x + t[(1, 1)] * y + t[(1, 2)] * z + t[(1, 3)];
+                        let wz = t[(2, 0)] * x + t[(2, 1)] * y + t[(2, 2)] * z + t[(2, 3)];
+                        assert!(
+                            ws.cell_index(wx, wy, wz).is_none(),
+                            "pixel ({v}, {u}) sees the workspace"
+                        );
+                    }
+                }
+            }
+            assert_eq!(all % (h * w), 0);
+        }
+        let share = kept as f64 / all as f64;
+        assert!((0.3..0.6).contains(&share), "{share} of the pixels kept"); // 53%
+    }
 }

@@ -10,7 +10,7 @@ use p3_core::fixtures::FixtureParams;
 use p3_core::grasp::GripperParams;
 use p3_core::metrics::{MAX_POSE_VALUE, attention_errors, execution_errors, transport_errors};
 use p3_core::oracle::{Scene, SceneObject, Target};
-use p3_core::projection::{Camera, depth_to_points, fuse, heightmap};
+use p3_core::projection::{Camera, depth_to_points, fuse, heightmap, transform_points3};
 use p3_core::se2::Pose2;
 use p3_core::shapes::library;
 use p3_core::workspace::Workspace;
@@ -114,6 +114,27 @@ proptest! {
         let z_max = 0.3;
         prop_assert!(hm.height.iter().all(|h| h.is_finite() && *h >= 0.0 && f64::from(*h) <= z_max + 1e-6));
         prop_assert_eq!(hm.color.len(), 3 * hm.height.len());
+    }
+
+    #[test]
+    fn fusion_equals_the_composition_of_projection_transform_and_heightmap(
+        depth in prop::collection::vec(prop_oneof![4 => 0.05..2.5f32, 1 => depth_value()], 20 * 24),
+        (fx, skew, cx, cy) in (8.0..60.0f64, -3.0..3.0f64, -4.0..28.0f64, -4.0..24.0f64),
+        position in (-1.0..1.0f64, -1.0..1.0f64, -0.2..1.5f64),
+        euler in (-PI..PI, -PI..PI, -PI..PI),
+    ) {
+        // Cameras anywhere, looking anywhere: above the workspace, beside it, inside it, away from it.
+        // The fusion skips the pixels whose rays miss the workspace; the points it keeps must be exactly
+        // those of the composition, bit for bit.
+        let ws = Workspace::try_new([[-0.3, 0.3], [-0.2, 0.2], [0.0, 0.3]], 0.05).unwrap();
+        let k = Matrix3::new(fx, skew, cx, 0.0, fx * 1.1, cy, 0.0, 0.0, 1.0);
+        let camera = Camera::try_from_euler(k, [position.0, position.1, position.2], [euler.0, euler.1, euler.2], (20, 24)).unwrap();
+        let color: Vec<u8> = (0..depth.len() * 3).map(|i| (i * 7 % 256) as u8).collect();
+        let fused = fuse(std::slice::from_ref(&camera), &[&color], &[&depth], &ws).unwrap();
+        let depth64: Vec<f64> = depth.iter().map(|&d| f64::from(d)).collect();
+        let points = depth_to_points(&depth64, 20, 24, camera.intrinsics()).unwrap();
+        let composed = heightmap(&transform_points3(camera.pose(), &points).unwrap(), &color, &ws).unwrap();
+        prop_assert_eq!(fused, composed);
     }
 
     #[test]
