@@ -130,9 +130,9 @@ def run(
     test: int = 20,
     ema: float = 0.999,
 ) -> dict:
-    """`steps` trains the paper's method, `baseline_steps` the baseline: the baseline is at its plateau
-    after a few hundred steps (RESULTS.md: 20-25% from 1000 to 5000 steps), the paper's method needs
-    about 1000 to pass 50%, and both do not fit ten minutes at 1000 steps each."""
+    """`steps` trains the paper's method, `baseline_steps` the baseline: with averaged weights the
+    baseline stays at 15-25% from 1000 to 4000 steps (RESULTS.md), the paper's method needs about 1000
+    steps and the turned view to pass 50%, and both do not fit ten minutes at 1000 steps each."""
     root = Path(out)
     t0 = time.perf_counter()
     _log(
