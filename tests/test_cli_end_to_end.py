@@ -28,6 +28,13 @@ def test_demos_train_eval(tmp_path):
     assert result["task"] == "block-insertion-cube" and result["steps"]
     assert result["inference"]["turned_view"] is True
     assert (tmp_path / "eval.csv").read_text().startswith("seed,step,attention_mm")
+    assert result["weights"] == "averaged"
+    # The last iterate instead of the average, recorded as such.
+    r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--weights", "last", "--out", str(tmp_path / "last"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "last.json").read_text())["weights"] == "last"
+    r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--weights", "newest")
+    assert r.returncode == 2 and "invalid choice" in r.stderr
     # Bad configuration values come back as one clear line naming the field.
     r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "m2"), "--preset", "tiny", "--steps", "0")
     assert r.returncode == 2 and "invalid steps" in r.stderr

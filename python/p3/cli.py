@@ -94,8 +94,9 @@ def _eval(args: argparse.Namespace) -> int:
     from p3.evaluation import evaluate, format_table, write_results
     from p3.model import load_checkpoint
 
-    model, _ = load_checkpoint(args.model, device=args.device or "cpu")
+    model, _ = load_checkpoint(args.model, device=args.device or "cpu", averaged=args.weights == "averaged")
     result = evaluate(model, args.data, _inference(args), episodes=args.episodes, progress=not args.quiet)
+    result["weights"] = args.weights
     print(format_table({f"{result['task']}: {args.model}": result}))
     if args.out:
         for path in write_results(result, args.out):
@@ -298,6 +299,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--data", required=True, help="test demonstration directory (its seeds and task)")
     _add_inference_options(ev)
     ev.add_argument("--episodes", type=int, default=None)
+    ev.add_argument(
+        "--weights", choices=("averaged", "last"), default="averaged",
+        help="a model trained with --ema: its averaged weights, or the last iterate (RESULTS.md: the average can break)",
+    )
     ev.add_argument("--out", default=None, help="write OUT.json and OUT.csv")
     ev.add_argument("--device", default=None)
     ev.add_argument("--quiet", action="store_true")
