@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import fcntl
 import json
 import time
 from pathlib import Path
@@ -86,6 +87,10 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _key(row: dict) -> tuple:
+    return row["task"], row["model"], row["seed"], row["step"], row.get("turned_view", False)
+
+
 def run_unit(task: str, name: str, seed: int, args: dict, root: str, done: list) -> list[dict]:
     """Trains one (task, model, seed) to its snapshots and evaluates each one not in `done`; returns the
     new rows. Runs in a worker process when `--workers` > 1."""
@@ -148,7 +153,7 @@ def main() -> None:
     root.mkdir(parents=True, exist_ok=True)
     rows_path = root / "rows.json"
     rows: list[dict] = json.loads(rows_path.read_text()) if rows_path.exists() else []
-    done = [(r["task"], r["model"], r["seed"], r["step"], r.get("turned_view", False)) for r in rows]
+    done = [_key(r) for r in rows]
     units = []
     for task in args.tasks.split(","):
         generate(task, args.demos, "train", root / f"{task}-train-{args.demos}", progress=False)
@@ -156,10 +161,15 @@ def main() -> None:
         units += [(task, name, int(seed)) for name in args.models.split(",") for seed in args.seeds.split(",")]
 
     def record(new: list[dict]) -> None:
-        rows.extend(new)
-        atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
-        atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
-        curves_png(rows, root / "curves.png")
+        # Merged into what is on disk now, under a lock: another process may share this directory.
+        with open(root / ".rows.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            on_disk = json.loads(rows_path.read_text()) if rows_path.exists() else []
+            keys = {_key(r) for r in on_disk}
+            rows[:] = on_disk + [r for r in new if _key(r) not in keys]
+            atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
+            atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
+            curves_png(rows, root / "curves.png")
 
     for new in side_by_side(run_unit, [(*u, vars(args), str(root), done) for u in units], args.workers):
         record(new)  # a unit's rows land when it has finished
