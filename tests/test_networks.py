@@ -194,6 +194,7 @@ def test_each_variant_overfits_one_demonstration(one_demo, tmp_path, attention, 
         (lambda: TrainConfig(pick_bins=0), "pick_bins"),
         (lambda: TrainConfig(batch_size=0), "batch_size"),
         (lambda: TrainConfig(lr=-1.0), "lr"),
+        (lambda: TrainConfig(average_check_every=-1), "average_check_every"),
         (lambda: RotationSearch("iterative", 0, 3, 4), "n"),
         (lambda: RotationSearch("iterative", 6, 3, 1.0), "scale"),
         (lambda: RotationSearch("iterative", 6, 0, 4), "iterations"),
@@ -260,6 +261,45 @@ def test_a_weight_average_is_what_the_checkpoint_loads_and_resumes_exactly(one_d
         train(one_demo, tmp_path / "whole", CFG, TrainConfig(steps=5, batch_size=1, lr=1e-2, ema=0.5), progress=False)
     with pytest.raises(p3.InvalidParameterError, match="ema"):
         TrainConfig(ema=1.0)
+
+def test_a_broken_average_restarts_from_the_last_iterate_and_a_healthy_one_is_kept(one_demo, tmp_path):
+    """`check_average` compares both weight sets on the training demonstrations: an average that fits
+    them as well as the last iterate stays; a module whose average does far worse (here: the transport's
+    average replaced by untrained weights) restarts from the last iterate, the other module untouched."""
+    from p3.training import AVERAGE_TOLERANCE_MM, TrainingState, check_average
+
+    cfg = ModelConfig.preset("tiny", transport="qr")
+    train_cfg = TrainConfig(method="exact", steps=200, batch_size=2, lr=1e-3, augment=False, ema=0.9, average_check_every=0)
+    ckpt = train(one_demo, tmp_path, cfg, train_cfg, progress=False)
+    state = TrainingState.resume(ckpt, cfg, train_cfg, torch.device("cpu"))
+    demos = p3.data.Demonstrations(one_demo)
+    healthy = check_average(state, demos)
+    assert [r["module"] for r in healthy] == ["attention", "transport"] and not any(r["restarted"] for r in healthy)
+    kept = _weights(state.averaged)
+    torch.manual_seed(1)
+    state.averaged.transport.load_state_dict(Transporter.new(cfg).transport.state_dict())
+    broken = {r["module"]: r for r in check_average(state, demos)}
+    assert broken["transport"]["restarted"] and not broken["attention"]["restarted"]
+    assert broken["transport"]["averaged_mm"] > broken["transport"]["last_mm"] + AVERAGE_TOLERANCE_MM
+    for a, b in zip(state.averaged.transport.parameters(), state.model.transport.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    for a, b in zip(state.averaged.attention.parameters(), kept):
+        torch.testing.assert_close(a.detach(), b, rtol=0, atol=0)
+
+
+def test_average_checks_run_on_a_fixed_schedule_are_recorded_and_resume_exactly(one_demo, tmp_path):
+    import json
+
+    cfg = TrainConfig(steps=4, batch_size=1, lr=1e-2, ema=0.9, average_check_every=2)
+    whole = train(one_demo, tmp_path / "whole", CFG, cfg, progress=False, resume_every=None)
+    checks = json.loads((tmp_path / "whole" / "average-checks.json").read_text())
+    assert [(r["step"], r["module"]) for r in checks] == [(2, "attention"), (2, "transport"), (4, "attention"), (4, "transport")]
+    train(one_demo, tmp_path / "split", CFG, TrainConfig(steps=3, batch_size=1, lr=1e-2, ema=0.9, average_check_every=2), progress=False)
+    split = train(one_demo, tmp_path / "split", CFG, cfg, progress=False)
+    for a, b in zip(_weights(load_checkpoint(whole)[0]), _weights(load_checkpoint(split)[0])):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert json.loads((tmp_path / "split" / "average-checks.json").read_text()) == checks
+
 
 @pytest.mark.parametrize("preset", ["paper", "cpu", "fast", "tiny"])
 def test_network_pixels_are_the_core_workspace_pixels(preset):

@@ -66,6 +66,7 @@ def _train_configs(args: argparse.Namespace, steps: int):
         symmetric_labels=args.symmetric_labels,
         position_sigma=args.position_sigma,
         ema=args.ema,
+        average_check_every=args.average_check_every,
         snapshots=getattr(args, "snapshots", ()),
         seed=args.seed,
     )
@@ -214,6 +215,10 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--symmetric-labels", action="store_true", help="places equivalent under the object's symmetry are correct, not negatives")
     p.add_argument("--position-sigma", type=float, default=0.0, help="soft position labels of this many pixels, for positions between pixel centres (0: one-hot, as in the paper)")
     p.add_argument("--ema", type=float, default=0.0, help="decay of a moving average of the weights, which the trained model uses (e.g. 0.999; 0: none)")
+    p.add_argument(
+        "--average-check-every", type=int, default=500, metavar="N",
+        help="with --ema: every N steps, restart a module's average where it does much worse than the last iterate on the training demonstrations (0: never)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto", help="bf16 autocast where supported natively (auto), or force one")

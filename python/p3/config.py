@@ -132,6 +132,10 @@ class TrainConfig:
     ends wherever its last noisy steps took it; the average is the centre of where it has been. The
     decay is warmed up as min(ema, (1 + t) / (10 + t)) at step t, so that early snapshots do not lean
     on the initial weights.
+    `average_check_every`: every this many steps (0: never), compare the averaged weights with the last
+    iterate on the training demonstrations and restart a module's average where it has broken
+    (`p3.training.check_average`; RESULTS.md: a sudden move of the weights can break the average). On a
+    fixed schedule, not at the snapshots, so that the average does not depend on where a run stopped.
     `turn_objects`: turn each sample's picked object in place by a random angle, its pick label with it
     (`p3.training.turn_objects`; not in the paper): new object-to-slot arrangements for the transport."""
 
@@ -148,6 +152,7 @@ class TrainConfig:
     symmetric_labels: bool = False
     position_sigma: float = 0.0
     ema: float = 0.0
+    average_check_every: int = 500
     snapshots: tuple[int, ...] = ()
     seed: int = 0
     modules: tuple[str, ...] = MODULES
@@ -169,6 +174,7 @@ class TrainConfig:
         for flag in ("augment", "turn_objects", "symmetric_labels"):
             if not isinstance(getattr(self, flag), bool):
                 _fail(flag, "True or False", getattr(self, flag))
+        _int_at_least("average_check_every", self.average_check_every, 0)
         for s in self.snapshots:
             _int_at_least("snapshots", s, 1)
         _int_at_least("seed", self.seed, 0)

@@ -38,7 +38,10 @@ __all__ = [
     "attention_loss",
     "augment",
     "autocast",
+    "average_broken",
+    "average_errors",
     "bf16_supported",
+    "check_average",
     "latest_checkpoint",
     "resolve_precision",
     "train",
@@ -548,6 +551,53 @@ class TrainingState:
         return atomic_write(path, lambda tmp: torch.save(state, tmp))
 
 
+# The averaged weights of a module are taken as broken when, on the training demonstrations, their mean
+# error exceeds the last iterate's by more than this (benchmarks/results_average_check.py: a broken
+# average is off by tens of millimetres, a healthy one within a millimetre of the last iterate).
+AVERAGE_TOLERANCE_MM = 5.0
+AVERAGE_TOLERANCE_DEG = 10.0
+
+
+def average_errors(averaged: Transporter, last: Transporter, demos: Demonstrations, episodes: int | None = None) -> dict[str, dict[str, float]]:
+    """The mean errors (mm, degrees) of each module on the training demonstrations themselves (replayed
+    along the oracle's trajectories, plain discrete inference), with the averaged weights and with the
+    last iterate: `{module: {"averaged_mm", "averaged_deg", "last_mm", "last_deg"}}`."""
+    from .config import InferenceConfig
+    from .evaluation import evaluate_module  # evaluation imports the simulator; only needed here
+
+    result: dict[str, dict[str, float]] = {}
+    for module in ("attention", "transport"):
+        row = {}
+        for name, model in (("averaged", averaged), ("last", last)):
+            summary = evaluate_module(model, demos, module, InferenceConfig.discrete(), episodes)["summary"]
+            row[f"{name}_mm"], row[f"{name}_deg"] = summary[f"{module}_mm"], summary[f"{module}_deg"]
+        result[module] = row
+    return result
+
+
+def average_broken(errors: dict[str, float]) -> bool:
+    """Whether one module's `average_errors` show broken averaged weights."""
+    return errors["averaged_mm"] > errors["last_mm"] + AVERAGE_TOLERANCE_MM or errors["averaged_deg"] > errors["last_deg"] + AVERAGE_TOLERANCE_DEG
+
+
+def check_average(state: TrainingState, demos: Demonstrations, episodes: int | None = None) -> list[dict]:
+    """Restarts the average of every trained module whose averaged weights have broken (see
+    `AVERAGE_TOLERANCE_MM`): a sudden move of the weights inside the average's window leaves an average
+    of weights from both sides that fits neither. Returns one record per module, with `restarted`."""
+    if state.averaged is None:
+        raise InvalidParameterError("this training state keeps no weight average")
+    errors = average_errors(state.averaged, state.model, demos, episodes)
+    state.model.attention.train()  # evaluation left the weights in eval mode
+    state.model.transport.train()
+    records = []
+    for module, e in errors.items():
+        broken = average_broken(e)
+        if broken:
+            getattr(state.averaged, module).load_state_dict(getattr(state.model, module).state_dict())
+        records.append({"step": state.step, "module": module, **{k: round(v, 4) for k, v in e.items()}, "restarted": broken})
+    return records
+
+
 def train_step(state: TrainingState, data: StepData, cfg: TrainConfig, device: torch.device, precision: str = "fp32") -> tuple[float, float]:
     """One weight update of each module of `cfg.modules` on one batch; returns the two losses (NaN for
     a module not trained)."""
@@ -628,12 +678,32 @@ def train(
             _progress(state.step, train_cfg.steps, la, lt, t0, start)
         if on_step is not None:
             on_step(state.step, train_cfg.steps, la, lt)
+        if state.averaged is not None and train_cfg.average_check_every and state.step % train_cfg.average_check_every == 0:
+            _record_average_check(out, check_average(state, demos, episodes))
         if state.step in snapshots:
             latest = state.save(out / f"step-{state.step:06d}.pt", model_cfg, train_cfg)
         elif resume_every and state.step % resume_every == 0:
             state.save(out / RESUME_FILE, model_cfg, train_cfg)
     (out / RESUME_FILE).unlink(missing_ok=True)  # the last snapshot holds the final state
     return latest
+
+
+AVERAGE_CHECKS_FILE = "average-checks.json"
+
+
+def _record_average_check(out: Path, records: list[dict]) -> None:
+    """Appends a snapshot's checks to `average-checks.json` in the run directory and reports every
+    restart (always: it changes the model)."""
+    path = out / AVERAGE_CHECKS_FILE
+    done = [r for r in (json.loads(path.read_text()) if path.exists() else []) if r["step"] != records[0]["step"]]  # a resumed run redoes its step
+    atomic_write(path, lambda p: p.write_text(json.dumps(done + records, indent=2)))
+    for r in records:
+        if r["restarted"]:
+            sys.stderr.write(
+                f"\nstep {r['step']}: the {r['module']}'s averaged weights broke on the training demonstrations "
+                f"({r['averaged_mm']:.1f} mm / {r['averaged_deg']:.1f} deg against the last iterate's {r['last_mm']:.1f} mm / "
+                f"{r['last_deg']:.1f} deg); its average restarts from the last iterate\n"
+            )
 
 
 def _progress(step: int, total: int, la: float, lt: float, t0: float, start: int, stream=sys.stderr) -> None:
