@@ -15,12 +15,14 @@ def test_demos_train_eval(tmp_path):
         r = p3("demos", "--task", "block-insertion-cube", "--n", n, "--split", split, "--out", str(out), "--render", "ortho", "--quiet")
         assert r.returncode == 0, r.stderr
     r = p3("train", "--data", str(train_dir), "--out", str(ckpt_dir), "--preset", "tiny", "--method", "exact", "--steps", "2", "--batch-size", "2",
-           "--ema", "0.9", "--turn-objects", "--quiet")
+           "--ema", "0.9", "--average-check-every", "1", "--turn-objects", "--quiet")
     assert r.returncode == 0, r.stderr
     ckpt = ckpt_dir / "step-000002.pt"
     assert ckpt.is_file() and "checkpoint:" in r.stdout
     trained = json.loads((ckpt_dir / "config.json").read_text())["train"]
-    assert trained["ema"] == 0.9 and trained["turn_objects"] is True
+    assert trained["ema"] == 0.9 and trained["turn_objects"] is True and trained["average_check_every"] == 1
+    checks = json.loads((ckpt_dir / "average-checks.json").read_text())
+    assert [(c["step"], c["module"]) for c in checks] == [(1, "attention"), (1, "transport"), (2, "attention"), (2, "transport")]
     r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--inference", "iterative", "--turned-view", "--out", str(tmp_path / "eval"), "--quiet")
     assert r.returncode == 0, r.stderr
     assert "| model | attention mm" in r.stdout
@@ -40,6 +42,8 @@ def test_demos_train_eval(tmp_path):
     assert r.returncode == 2 and "invalid steps" in r.stderr
     r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "m3"), "--preset", "tiny", "--ema", "1.5")
     assert r.returncode == 2 and "invalid ema" in r.stderr
+    r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "m4"), "--preset", "tiny", "--average-check-every", "-5")
+    assert r.returncode == 2 and "invalid average_check_every" in r.stderr
     r = p3("eval", "--model", str(ckpt), "--data", str(test_dir), "--pick-scale", "1.0")
     assert r.returncode == 2 and "invalid scale" in r.stderr
 
