@@ -99,7 +99,8 @@ def run_unit(task: str, name: str, seed: int, args: dict, root: str, done: list)
     snapshots = [int(s) for s in args["snapshots"].split(",")]
     train_dir, test_dir = root / f"{task}-train-{args['demos']}", root / f"{task}-test-{args['test']}"
     attention, transport, method, sigma, inference = MODELS[name]
-    cfg = ModelConfig.preset(args["preset"], attention=attention, transport=transport)
+    anchor = "pick" if name == "baseline" else args["place_anchor"]  # the baseline reads the place as Transporter Networks do
+    cfg = ModelConfig.preset(args["preset"], attention=attention, transport=transport, place_anchor=anchor)
     run_dir = root / f"{task}-{name}-seed{seed}"
     rows = []
     t0 = time.perf_counter()
@@ -134,6 +135,10 @@ def main() -> None:
     parser.add_argument("--lr", type=float, default=1e-4)
     parser.add_argument("--batch-size", type=int, default=1)
     parser.add_argument("--preset", default="cpu")
+    parser.add_argument(
+        "--place-anchor", choices=("crop", "pick"), default="crop",
+        help="what the transport of every model but the baseline locates (ModelConfig.place_anchor; 'pick' for runs trained before it existed)",
+    )
     parser.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average, for every model (0: none)")
     parser.add_argument("--turn-objects", action="store_true", help="turn picked objects in place as augmentation, for every model")
     parser.add_argument("--turned-view", action="store_true", help="evaluate every snapshot a second time with the turned view added")

@@ -58,8 +58,9 @@ def table(rows: list[dict]) -> str:
 def teach_and_evaluate(name: str, args: dict, root: str) -> dict:
     """One model's teaching session (resumed where it stopped) and its evaluation: its row of the table."""
     attention, transport, method, sigma, inference = MODELS[name]
+    anchor = "pick" if name == "baseline" else args["place_anchor"]  # the baseline reads the place as Transporter Networks do
     out = Path(root) / name
-    model = ModelConfig.preset(args["preset"], attention=attention, transport=transport)
+    model = ModelConfig.preset(args["preset"], attention=attention, transport=transport, place_anchor=anchor)
     train = TrainConfig(method=method, batch_size=args["batch_size"], lr=args["lr"], seed=args["seed"], position_sigma=sigma, ema=args["ema"])
     robot = SimRobot(args["task"], render=args["render"])
     operator = SimulatedOperator(lambda: robot.scene, noise_mm=args["noise_mm"], noise_deg=args["noise_deg"], seed=args["seed"])
@@ -88,6 +89,10 @@ def main() -> None:
     parser.add_argument("--render", default="cameras")
     parser.add_argument("--lr", type=float, default=1e-4)
     parser.add_argument("--batch-size", type=int, default=1)
+    parser.add_argument(
+        "--place-anchor", choices=("crop", "pick"), default="crop",
+        help="what the transport of every model but the baseline locates (ModelConfig.place_anchor; 'pick' for runs trained before it existed)",
+    )
     parser.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average (RESULTS.md: 0.999 with lr 1e-3)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1, help="models taught side by side, the cores split between them")

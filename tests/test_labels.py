@@ -155,3 +155,30 @@ def test_symmetric_labels_reward_every_equivalent_place(method):
     plain = transport_loss(model, batch, TrainConfig(method=method, place_bins=36), g)
     # Plain labels: at best no better than a uniform guess over (rotation, pixel), log(R H W) > 10.
     assert float(symmetric) < 1.0 and float(plain) > 10.0
+
+
+def test_the_crop_anchored_place_label_is_where_the_object_motion_takes_the_crop_centre(l_demos):
+    """With `place_anchor="crop"` the transport's label is where the rigid motion pick -> place of
+    the gripper takes the centre of the pick's pixel (where the query crop is cut): the place composed
+    with the inverse pick, applied to that point. Checked in world coordinates through the core's SE(2)
+    after random augmentation (which puts picks anywhere within their pixels)."""
+    from p3.se2 import compose, inverse, transform_points
+    from p3.training import crop_centre_offset
+
+    data = StepData(l_demos, CFG)
+    batch = augment(data.batch(torch.arange(len(data)).repeat(8)), torch.Generator().manual_seed(3))
+    ps = CFG.pixel_size
+    (x0, _), (y0, _), _ = CFG.workspace.bounds
+
+    def world(rc: torch.Tensor) -> np.ndarray:  # continuous (row, col) -> (x, y)
+        return np.stack([x0 + rc[:, 1].double().numpy() * ps, y0 + rc[:, 0].double().numpy() * ps], axis=1)
+
+    pick = np.concatenate([world(batch.continuous("pick")), batch.pick_theta.double().numpy()[:, None]], axis=1)
+    place = np.concatenate([world(batch.continuous("place")), batch.place_theta.double().numpy()[:, None]], axis=1)
+    centre = world(batch.pick_px.to(torch.float32) + 0.5)
+    offset = (batch.pick_px.to(torch.float32) + 0.5 - batch.continuous("pick")).abs()
+    assert offset.max() > 0.4 and offset.min() < 0.1  # the picks really lie all over their pixels
+    label = world(batch.continuous("place") + crop_centre_offset(batch, batch.place_theta - batch.pick_theta))
+    motion = compose(place, inverse(pick))
+    expected = np.stack([transform_points(m, c[None])[0] for m, c in zip(motion, centre)])
+    np.testing.assert_allclose(label, expected, atol=1e-4 * ps)  # float32 pixels

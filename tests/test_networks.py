@@ -301,6 +301,43 @@ def test_average_checks_run_on_a_fixed_schedule_are_recorded_and_resume_exactly(
     assert json.loads((tmp_path / "split" / "average-checks.json").read_text()) == checks
 
 
+@pytest.mark.parametrize("anchor", ["crop", "pick"])
+def test_moving_the_pick_within_its_pixel_moves_the_crop_anchored_place_rigidly(one_demo, anchor):
+    """The crop is cut at the pick's pixel, so the network sees the same thing for every pick inside
+    it: with `place_anchor="crop"` the place moves with the pick's offset turned by the transport's
+    rotation (the object is carried rigidly); with "pick" it does not move at all."""
+    torch.manual_seed(0)
+    cfg = ModelConfig.preset("tiny", transport="qr", place_anchor=anchor)
+    model = Transporter.new(cfg).eval()
+    ep = p3.data.Demonstrations(one_demo)[0]
+    obs = prepare_observations(ep.height[:1], ep.color[:1], cfg.downsample)
+    ps = cfg.pixel_size
+    (x0, _), (y0, _), _ = cfg.workspace.bounds
+    col, row = math.floor((ep.pick[0, 0] - x0) / ps), math.floor((ep.pick[0, 1] - y0) / ps)
+    search = InferenceConfig.iterative().place
+    places = []
+    for fx, fy in ((0.1, 0.2), (0.9, 0.6)):  # two picks inside the same pixel
+        pick = p3.SE2(x0 + (col + fx) * ps, y0 + (row + fy) * ps, 0.3)
+        places.append(predict_place(model, obs, pick, search)[0])
+    a, b = places
+    assert a.theta == pytest.approx(b.theta)
+    turn = a.theta - 0.3
+    ex, ey = 0.8 * ps, 0.4 * ps
+    expected = (math.cos(turn) * ex - math.sin(turn) * ey, math.sin(turn) * ex + math.cos(turn) * ey) if anchor == "crop" else (0.0, 0.0)
+    assert (b.x - a.x, b.y - a.y) == pytest.approx(expected, abs=1e-9)
+
+
+def test_checkpoints_from_before_the_place_anchor_read_the_place_as_the_gripper(tmp_path):
+    model = Transporter.new(CFG)
+    state = {"format": p3.model.CHECKPOINT_FORMAT, "step": 0, "model": {k: v for k, v in CFG.to_dict().items() if k != "place_anchor"},
+             "attention": model.attention.state_dict(), "transport": model.transport.state_dict()}
+    torch.save(state, tmp_path / "old.pt")
+    assert load_checkpoint(tmp_path / "old.pt")[0].cfg.place_anchor == "pick"
+    assert CFG.place_anchor == "crop"
+    with pytest.raises(p3.InvalidParameterError, match="invalid place_anchor"):
+        ModelConfig(place_anchor="gripper")
+
+
 @pytest.mark.parametrize("preset", ["paper", "cpu", "fast", "tiny"])
 def test_network_pixels_are_the_core_workspace_pixels(preset):
     """The torch-side conversions (batched, differentiable) agree with the core's Workspace, which

@@ -55,7 +55,7 @@ def _snapshots(text: str) -> tuple[int, ...]:
 def _train_configs(args: argparse.Namespace, steps: int):
     from p3.config import ModelConfig, TrainConfig
 
-    model = ModelConfig.preset(args.preset, attention=args.attention, transport=args.transport)
+    model = ModelConfig.preset(args.preset, attention=args.attention, transport=args.transport, place_anchor=args.place_anchor)
     cfg = TrainConfig(
         method=args.method,
         steps=steps,
@@ -207,6 +207,11 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", choices=PRESETS, default="cpu", help="resolution and width (README: Presets)")
     p.add_argument("--attention", choices=("ic", "fc"), default="ic", help="input crop or feature crop")
     p.add_argument("--transport", choices=("cr", "qr"), default="cr", help="crop rotated or query rotated")
+    p.add_argument(
+        "--place-anchor", choices=("crop", "pick"), default="crop",
+        help="what the transport locates: where the query crop's centre goes, the gripper following from the pick's offset (crop; exact for "
+        "picks between pixel centres), or the gripper's place directly (pick; Transporter Networks)",
+    )
     p.add_argument("--method", choices=("discrete", "exact"), default="discrete", help="training method")
     p.add_argument("--batch-size", type=int, default=4)
     p.add_argument("--lr", type=float, default=1e-4)

@@ -22,6 +22,7 @@ __all__ = ["ATTENTION_VARIANTS", "InferenceConfig", "ModelConfig", "TRANSPORT_VA
 
 ATTENTION_VARIANTS = ("ic", "fc")  # input crop / feature crop
 TRANSPORT_VARIANTS = ("cr", "qr")  # crop rotated / query rotated
+PLACE_ANCHORS = ("crop", "pick")
 TRAINING_METHODS = ("discrete", "exact")
 MODULES = ("attention", "transport")
 INFERENCE_METHODS = ("discrete", "iterative")
@@ -55,6 +56,11 @@ class ModelConfig:
     - `fc_channels`: channels of the attention network's output that the feature-crop variant crops.
     - `skips`: encoder-to-decoder skip connections in every ResNet43 (without them the transport does
       not learn place rotations; `False` is Transporter Networks' plain hourglass).
+    - `place_anchor`: what the transport's peak locates. "crop": where the centre of the query crop
+      goes; the crop is cut at the pick's pixel, and the gripper's place follows from the pick's offset
+      from that pixel's centre, turned with the object (exact for picks between pixel centres, whose
+      offset the crop cannot show). "pick": the gripper's place itself, as in Transporter Networks (the
+      pick's offset within its pixel is ignored, an error of up to half a pixel per axis).
     """
 
     attention: str = "ic"
@@ -65,9 +71,11 @@ class ModelConfig:
     fc_channels: int = 4
     key_channels: int = 3
     skips: bool = True
+    place_anchor: str = "crop"
 
     def __post_init__(self) -> None:
         _choice("attention", self.attention, ATTENTION_VARIANTS)
+        _choice("place_anchor", self.place_anchor, PLACE_ANCHORS)
         _choice("transport", self.transport, TRANSPORT_VARIANTS)
         _int_at_least("downsample", self.downsample, 1)
         rows, cols = BASE_WORKSPACE.shape

@@ -130,6 +130,12 @@ def predict_place(
         best = float(rotations[0, k])
         row, col = (flat % (h * w)) // w, flat % w
     x, y = _position(model, logits[k], row, col, subpixel)
+    if model.cfg.place_anchor == "crop":
+        # (x, y) is where the crop's centre goes; the gripper is the pick's offset from it, turned.
+        cx, cy = _world(model, float(pick_px[0, 0]) + 0.5, float(pick_px[0, 1]) + 0.5)
+        dx, dy = pick.x - cx, pick.y - cy
+        c, s = math.cos(best), math.sin(best)
+        x, y = x + c * dx - s * dy, y + s * dx + c * dy
     return SE2(x, y, pick.theta + best), logits
 
 

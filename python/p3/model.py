@@ -18,6 +18,9 @@ from .networks import Attention, Transport
 __all__ = ["CheckpointError", "Transporter", "load_checkpoint", "prepare_observations"]
 
 CHECKPOINT_FORMAT = "p3-transporter-checkpoint-1"
+# What a checkpoint written before a ModelConfig setting existed was trained with: no skip connections,
+# the place read as the gripper's.
+SETTINGS_BEFORE_THEY_EXISTED = {"skips": False, "place_anchor": "pick"}
 
 
 class CheckpointError(P3Error):
@@ -85,8 +88,8 @@ def load_checkpoint(path: str | os.PathLike, device: str = "cpu", averaged: bool
         raise CheckpointError(f"{path}: unreadable checkpoint ({type(e).__name__}: {e})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not a p3 checkpoint")
-    # Checkpoints from before skip connections existed were trained without them.
-    model = Transporter.new(ModelConfig(**{"skips": False, **ckpt["model"]}))
+    # Checkpoints from before a setting existed were trained as it was then.
+    model = Transporter.new(ModelConfig(**{**SETTINGS_BEFORE_THEY_EXISTED, **ckpt["model"]}))
     suffix = "_ema" if averaged and "attention_ema" in ckpt else ""
     model.attention.load_state_dict(ckpt["attention" + suffix])
     model.transport.load_state_dict(ckpt["transport" + suffix])

@@ -146,13 +146,15 @@ def run(
     # a larger step than the paper's 1e-4 to get anywhere in a few hundred steps (RESULTS.md).
     # Both keep a moving average of their weights and are evaluated with it (RESULTS.md: the last iterate
     # of batch-1 Adam swings by tens of points between nearby steps).
+    # The baseline reads its place as the gripper's, as Transporter Networks do; the paper's method as
+    # where the crop's centre goes (exact for picks between pixel centres; ModelConfig.place_anchor).
     runs = {
-        f"baseline (ic-cr, discrete training and inference), {baseline_steps} steps": ("cr", "discrete", 0.0, baseline_steps, InferenceConfig.discrete(subpixel=False)),
-        f"paper's method (ic-qr, exact training, iterative inference s=4), {steps} steps": ("qr", "exact", 0.5, steps, InferenceConfig.iterative(4, 4)),
+        f"baseline (ic-cr, discrete training and inference), {baseline_steps} steps": ("cr", "pick", "discrete", 0.0, baseline_steps, InferenceConfig.discrete(subpixel=False)),
+        f"paper's method (ic-qr, exact training, iterative inference s=4), {steps} steps": ("qr", "crop", "exact", 0.5, steps, InferenceConfig.iterative(4, 4)),
     }
     results = {}
-    for name, (transport, method, sigma, n, inference) in runs.items():
-        model_cfg = ModelConfig.preset(preset, attention="ic", transport=transport)
+    for name, (transport, anchor, method, sigma, n, inference) in runs.items():
+        model_cfg = ModelConfig.preset(preset, attention="ic", transport=transport, place_anchor=anchor)
         train_cfg = TrainConfig(method=method, steps=n, batch_size=1, lr=lr, position_sigma=sigma, ema=ema)
         ckpt = train(train_dir, root / f"model-{method}", model_cfg, train_cfg, progress=sys.stderr.isatty())
         model, _ = load_checkpoint(ckpt)

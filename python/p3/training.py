@@ -42,6 +42,7 @@ __all__ = [
     "average_errors",
     "bf16_supported",
     "check_average",
+    "crop_centre_offset",
     "latest_checkpoint",
     "resolve_precision",
     "train",
@@ -314,6 +315,29 @@ def position_targets(rc: torch.Tensor, h: int, w: int, sigma: float) -> torch.Te
     return torch.softmax(-d2.reshape(len(rc), h * w) / (2 * sigma**2), dim=1)
 
 
+def crop_centre_offset(batch: Batch, turn: torch.Tensor) -> torch.Tensor:
+    """Where the centre of the query crop goes relative to the gripper, in pixels (..., 2) as (row, col),
+    when the object turns by `turn` (B,) or (B, J) radians from pick to place: R(turn) (c - p), with c
+    the centre of the pick's pixel (where the crop is cut) and p the pick (`ModelConfig.place_anchor`
+    "crop": the transport's label is the place plus this)."""
+    d = batch.pick_px.to(torch.float32) + 0.5 - batch.continuous("pick")  # (B, 2) (row = y, col = x)
+    shape = (-1,) + (1,) * (turn.dim() - 1)
+    dy, dx = d[:, 0].view(shape), d[:, 1].view(shape)
+    c, s = torch.cos(turn), torch.sin(turn)
+    return torch.stack([s * dx + c * dy, c * dx - s * dy], dim=-1)
+
+
+def _place_label(model: Transporter, batch: Batch, delta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The transport's position label for a turn `delta` (B,) from pick to place: its continuous (row,
+    col) (B, 2) and its pixel (B, 2), for the model's `place_anchor`."""
+    if model.cfg.place_anchor == "pick":
+        return batch.continuous("place"), batch.place_px
+    rc = batch.continuous("place") + crop_centre_offset(batch, delta)
+    h, w = model.cfg.image_shape
+    px = torch.stack([torch.floor(rc[:, 0]).clamp(0, h - 1), torch.floor(rc[:, 1]).clamp(0, w - 1)], dim=1).long()
+    return rc, px
+
+
 def _position_loss(logits: torch.Tensor, batch: Batch, which: str, sigma: float) -> torch.Tensor:
     """Cross-entropy of position logits (B, H, W) against the label: one-hot at its pixel (sigma = 0,
     as in Transporter Networks) or soft around its continuous position."""
@@ -367,13 +391,14 @@ def transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator
         bins = torch.zeros(b, dtype=torch.long, device=dev)
     logits = model.transport.logits(batch.obs, batch.pick_px, rotations).float()  # (B, R, H, W)
     r = rotations.shape[1]
+    place_rc, place_px = _place_label(model, batch, delta)
     if cfg.position_sigma == 0:
-        target = bins * h * w + _pixel_targets(batch.place_px, w)
+        target = bins * h * w + _pixel_targets(place_px, w)
         return F.cross_entropy(logits.reshape(b, r * h * w), target)
     # The label's rotation, softly at the place: -sum q log p over that rotation's pixels.
     log_p = torch.log_softmax(logits.reshape(b, r * h * w), dim=1).view(b, r, h * w)
     at_rotation = log_p[torch.arange(b, device=dev), bins]  # (B, H * W)
-    q = position_targets(batch.continuous("place"), h, w, cfg.position_sigma)
+    q = position_targets(place_rc, h, w, cfg.position_sigma)
     return -(q * at_rotation).sum(dim=1).mean()
 
 
@@ -389,6 +414,12 @@ def _symmetric_transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig
     eq_rot = torch.remainder(delta[:, None] + batch.equivalent_rotations, TAU)  # (B, J)
     j = eq_rot.shape[1]
     positives_px = torch.cat([batch.place_px[:, None], batch.equivalent_px], dim=1)  # (B, 1 + J, 2)
+    if model.cfg.place_anchor == "crop":
+        # Each positive moved to where the crop's centre goes under its own turn (equivalent places are
+        # known to the pixel only, so the shift is added to their pixels' centres).
+        turns = torch.cat([delta[:, None], eq_rot], dim=1)  # (B, 1 + J)
+        rc = torch.cat([batch.continuous("place")[:, None], batch.equivalent_px.to(torch.float32) + 0.5], dim=1) + crop_centre_offset(batch, turns)
+        positives_px = torch.stack([torch.floor(rc[..., 0]).clamp(0, h - 1), torch.floor(rc[..., 1]).clamp(0, w - 1)], dim=-1).long()
     valid = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=dev), batch.equivalent_valid], dim=1)
     if cfg.method == "discrete":
         n = cfg.place_bins
@@ -519,7 +550,7 @@ class TrainingState:
     def resume(path: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, device: torch.device) -> TrainingState:
         """The state of a checkpoint, which must have been written with the same settings."""
         model, ckpt = load_checkpoint(path, device=str(device), averaged=False)
-        if ckpt["model"] != model_cfg.to_dict() or _comparable(ckpt["train"]) != _comparable(train_cfg.to_dict()):
+        if model.cfg.to_dict() != model_cfg.to_dict() or _comparable(ckpt["train"]) != _comparable(train_cfg.to_dict()):
             raise CheckpointError(f"{path}: trained with other settings; use another output directory")
         state = TrainingState.new(model, train_cfg)
         state.opt_attention.load_state_dict(ckpt["opt_attention"])
