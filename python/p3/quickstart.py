@@ -82,7 +82,9 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
         _draw_gripper(ax, pick, full, "orange", "predicted pick")
         _draw_gripper(ax, place, full, "magenta", "predicted place")
 
-    maps = ((probability(pick_logits), "pick probability"), (probability(place_logits).max(axis=0), "place probability, best rotation"))
+    # A crop-anchored transport's map locates the crop's centre (cut at the pick's pixel), not the gripper.
+    of = "\nof the crop's centre" if model.cfg.place_anchor == "crop" else ""
+    maps = ((probability(pick_logits), "pick probability"), (probability(place_logits).max(axis=0), f"place probability{of}, best rotation"))
     fig, axes = plt.subplots(2, 3, figsize=(10, 9.5), constrained_layout=True, height_ratios=(2, 1))
     observation(axes[0, 0])
     axes[0, 0].legend(loc="lower left", fontsize=7, framealpha=0.7)
@@ -91,10 +93,9 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
         im = ax.imshow(p, cmap="magma", extent=(-0.5, cols - 0.5, rows - 0.5, -0.5))  # on the observation's pixels
         ax.set_title(title)
         fig.colorbar(im, ax=ax, shrink=0.6)
-    # Zooms: the observation at the pick and at the place, and the place heatmap at the place.
     # Zooms: the observation at the pick and at the place, and the place heatmap at the place on a log
     # scale (a trained model puts most of the mass on one or two pixels).
-    zooms = ((axes[1, 0], pick, zoom_px, "pick, zoomed"), (axes[1, 1], place, zoom_px, "place, zoomed"), (axes[1, 2], place, zoom_px // 3, "log10 place probability, zoomed"))
+    zooms = ((axes[1, 0], pick, zoom_px, "pick, zoomed"), (axes[1, 1], place, zoom_px, "place, zoomed"), (axes[1, 2], place, zoom_px // 3, f"log10 place probability{of}, zoomed"))
     for ax, pose, half, title in zooms:
         if ax is axes[1, 2]:
             log_p = np.log10(np.maximum(maps[1][0], 1e-12))
