@@ -10,6 +10,7 @@ trains two runs side by side (one thread each); a run's rows land in `rows.json`
 
     python benchmarks/results_policies.py --out runs/policies                      # everything
     python benchmarks/results_policies.py --tasks block-insertion-cube --models baseline,ic-qr --seeds 0
+    python benchmarks/results_policies.py --out runs/policies --table-only   # what is evaluated so far
 """
 
 from __future__ import annotations
@@ -91,6 +92,25 @@ def _key(row: dict) -> tuple:
     return row["task"], row["model"], row["seed"], row["step"], row.get("turned_view", False)
 
 
+def rows_on_disk(root: Path) -> list[dict]:
+    """The rows of every snapshot evaluation under `root`, read back from the run directories'
+    `eval-NNNNNN[-turned].json` (finished or not): what `--table-only` tabulates."""
+    rows = []
+    for path in sorted(root.glob("*-seed*/eval-[0-9][0-9][0-9][0-9][0-9][0-9]*.json")):
+        stem = path.stem.removeprefix("eval-")
+        step, _, suffix = stem.partition("-")
+        if suffix not in ("", "turned"):
+            continue  # evaluations of other scripts (e.g. without sub-pixel refinement)
+        run = path.parent.name
+        head, _, seed = run.rpartition("-seed")
+        name = next((m for m in MODELS if head.endswith("-" + m)), None)
+        if name is None:
+            continue
+        summary = json.loads(path.read_text())["summary"]
+        rows.append({"task": head[: -len(name) - 1], "model": name, "seed": int(seed), "step": int(step), "turned_view": suffix == "turned", **{k: summary[k] for k in KEYS}})
+    return rows
+
+
 def run_unit(task: str, name: str, seed: int, args: dict, root: str, done: list) -> list[dict]:
     """Trains one (task, model, seed) to its snapshots and evaluates each one not in `done`; returns the
     new rows. Runs in a worker process when `--workers` > 1."""
@@ -148,6 +168,7 @@ def main() -> None:
         "thread each make 1.3x the steps of one run of two threads: BENCHMARKS.md)",
     )
     parser.add_argument("--out", default="runs/policies")
+    parser.add_argument("--table-only", action="store_true", help="train nothing: tabulate every snapshot evaluated under --out so far, finished runs or not")
     args = parser.parse_args()
     if args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
@@ -155,6 +176,14 @@ def main() -> None:
     if unknown:
         parser.error(f"unknown models {unknown}; choose from {list(MODELS)}")
     root = Path(args.out)
+    if args.table_only:
+        rows = rows_on_disk(root)
+        if not rows:
+            parser.error(f"{root}: no evaluated snapshots")
+        atomic_write(root / "table-so-far.md", lambda p: p.write_text(table(rows) + "\n"))
+        curves_png(rows, root / "curves-so-far.png")
+        print(table(rows))
+        return
     root.mkdir(parents=True, exist_ok=True)
     rows_path = root / "rows.json"
     rows: list[dict] = json.loads(rows_path.read_text()) if rows_path.exists() else []
