@@ -110,7 +110,8 @@ def predict_place(
     round's logits (R, H, W). Every round re-estimates position and rotation together; the position is
     refined on the logits of the best rotation. `turned_view`: the logits are the sum of those of the
     scene and of the scene turned by pi with the pick turned alike (turned back); the rotation from
-    pick to place is the same in both."""
+    pick to place is the same in both. With `place_anchor` "crop" the logits locate the crop's centre
+    (the centre of the pick's pixel), and the place is moved by the pick's offset from it, turned."""
     ws = model.workspace
     pose = torch.from_numpy(pick.as_array()[None, :])
     pick_px = pixels_of(pose, ws.bounds, ws.pixel_size, model.cfg.image_shape).to(obs.device)

@@ -132,8 +132,8 @@ def run(
     ema: float = 0.999,
 ) -> dict:
     """`steps` trains the paper's method, `baseline_steps` the baseline: with averaged weights the
-    baseline stays at 15-25% from 1000 to 4000 steps (RESULTS.md), the paper's method needs about 1000
-    steps and the turned view to pass 50%, and both do not fit ten minutes at 1000 steps each."""
+    baseline stays at 15-25% from 1000 to 4000 steps (RESULTS.md), the paper's method reaches about 50%
+    after 1000 steps, and both do not fit ten minutes at 1000 steps each."""
     root = Path(out)
     t0 = time.perf_counter()
     _log(

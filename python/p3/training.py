@@ -327,15 +327,18 @@ def crop_centre_offset(batch: Batch, turn: torch.Tensor) -> torch.Tensor:
     return torch.stack([s * dx + c * dy, c * dx - s * dy], dim=-1)
 
 
+def _floor_pixels(rc: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    """The pixels (..., 2) of continuous (row, col) positions (..., 2), clamped to the image."""
+    return torch.stack([torch.floor(rc[..., 0]).clamp(0, h - 1), torch.floor(rc[..., 1]).clamp(0, w - 1)], dim=-1).long()
+
+
 def _place_label(model: Transporter, batch: Batch, delta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """The transport's position label for a turn `delta` (B,) from pick to place: its continuous (row,
     col) (B, 2) and its pixel (B, 2), for the model's `place_anchor`."""
     if model.cfg.place_anchor == "pick":
         return batch.continuous("place"), batch.place_px
     rc = batch.continuous("place") + crop_centre_offset(batch, delta)
-    h, w = model.cfg.image_shape
-    px = torch.stack([torch.floor(rc[:, 0]).clamp(0, h - 1), torch.floor(rc[:, 1]).clamp(0, w - 1)], dim=1).long()
-    return rc, px
+    return rc, _floor_pixels(rc, *model.cfg.image_shape)
 
 
 def _position_loss(logits: torch.Tensor, batch: Batch, which: str, sigma: float) -> torch.Tensor:
@@ -419,7 +422,7 @@ def _symmetric_transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig
         # known to the pixel only, so the shift is added to their pixels' centres).
         turns = torch.cat([delta[:, None], eq_rot], dim=1)  # (B, 1 + J)
         rc = torch.cat([batch.continuous("place")[:, None], batch.equivalent_px.to(torch.float32) + 0.5], dim=1) + crop_centre_offset(batch, turns)
-        positives_px = torch.stack([torch.floor(rc[..., 0]).clamp(0, h - 1), torch.floor(rc[..., 1]).clamp(0, w - 1)], dim=-1).long()
+        positives_px = _floor_pixels(rc, h, w)
     valid = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=dev), batch.equivalent_valid], dim=1)
     if cfg.method == "discrete":
         n = cfg.place_bins
@@ -723,7 +726,7 @@ AVERAGE_CHECKS_FILE = "average-checks.json"
 
 
 def _record_average_check(out: Path, records: list[dict]) -> None:
-    """Appends a snapshot's checks to `average-checks.json` in the run directory and reports every
+    """Appends one step's checks to `average-checks.json` in the run directory and reports every
     restart (always: it changes the model)."""
     path = out / AVERAGE_CHECKS_FILE
     done = [r for r in (json.loads(path.read_text()) if path.exists() else []) if r["step"] != records[0]["step"]]  # a resumed run redoes its step
