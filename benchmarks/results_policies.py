@@ -27,7 +27,7 @@ from _common import side_by_side
 
 from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.data import generate
-from p3.evaluation import evaluate, write_results
+from p3.evaluation import evaluate, summary_of, write_results
 from p3.files import atomic_write
 from p3.model import load_checkpoint
 from p3.training import train
@@ -106,7 +106,7 @@ def rows_on_disk(root: Path) -> list[dict]:
         name = next((m for m in MODELS if head.endswith("-" + m)), None)
         if name is None:
             continue
-        summary = json.loads(path.read_text())["summary"]
+        summary = summary_of(json.loads(path.read_text()))
         rows.append({"task": head[: -len(name) - 1], "model": name, "seed": int(seed), "step": int(step), "turned_view": suffix == "turned", **{k: summary[k] for k in KEYS}})
     return rows
 
@@ -200,7 +200,9 @@ def main() -> None:
             fcntl.flock(lock, fcntl.LOCK_EX)
             on_disk = json.loads(rows_path.read_text()) if rows_path.exists() else []
             keys = {_key(r) for r in on_disk}
-            rows[:] = on_disk + [r for r in new if _key(r) not in keys]
+            # Every row as its evaluation on disk reads now (success over episodes, not attempts).
+            current = {_key(r): r for r in rows_on_disk(root)}
+            rows[:] = [current.get(_key(r), r) for r in on_disk + [r for r in new if _key(r) not in keys]]
             atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
             atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
             curves_png(rows, root / "curves.png")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from results_policies import MODELS
 
-from p3.evaluation import evaluate, write_results
+from p3.evaluation import evaluate, summary_of, write_results
 from p3.files import atomic_write
 from p3.model import load_checkpoint
 
@@ -42,13 +42,13 @@ def main() -> None:
                 raise SystemExit(f"{with_refinement}: evaluate the snapshot with results_policies.py{' --turned-view' if turned else ''} first")
             plain = out / f"seed{seed}-eval-{args.step:06d}-nosubpixel{suffix}"
             if plain.with_suffix(".json").is_file():
-                off = json.loads(plain.with_suffix(".json").read_text())["summary"]
+                off = summary_of(json.loads(plain.with_suffix(".json").read_text()))
             else:
                 inference = dataclasses.replace(MODELS[args.model][4], subpixel=False, turned_view=turned)
                 off = evaluate(model, root / f"{args.task}-test-{args.test}", inference, progress=False)
                 write_results(off, plain)
                 off = off["summary"]
-            on = json.loads(with_refinement.read_text())["summary"]
+            on = summary_of(json.loads(with_refinement.read_text()))
             for name, s in (("off", off), ("on", on)):
                 lines.append(
                     f"| {seed} | {'turned' if turned else 'plain'} | {name} | {s['attention_mm']:.2f} | {s['transport_mm']:.2f} | "

@@ -23,20 +23,22 @@ from .inference import predict_pick, predict_place
 from .model import Transporter, prepare_observations
 from .sim import make_env
 
-__all__ = ["evaluate", "evaluate_module", "format_table", "write_results"]
+__all__ = ["evaluate", "evaluate_module", "format_table", "summarize", "summary_of", "write_results"]
 
 
 def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, inference: InferenceConfig, episodes: int | None = None, progress: bool = True) -> dict:
-    """Per-step errors and their summary over the seeds of a test directory. Translations in mm,
-    rotations in degrees."""
+    """Per-step errors, per-episode outcomes and their summary over the seeds of a test directory:
+    errors are means over the steps (every attempt), the success rate is over the episodes.
+    Translations in mm, rotations in degrees."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     env = make_env(demos.task, render=demos.metadata.get("render", "cameras"))
     model.eval()
     device = next(model.attention.parameters()).device
-    rows = []
+    rows, outcomes = [], []
     chosen = list(demos)[: episodes if episodes is not None else len(demos)]
     for n, ep in enumerate(chosen):
         obs = env.reset(ep.seed)
+        steps_before = len(rows)
         for t in range(env.max_steps):
             scene = env.scene
             if not scene.grasp_segments():
@@ -67,12 +69,15 @@ def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, infer
             obs = result.observation
             if result.done:
                 break
+        # An episode succeeds when every object ends in its slot within the task's steps (a retry after
+        # a failed attempt counts, as in the simulator's episode); its steps are attempts, not trials.
+        outcomes.append({"seed": ep.seed, "steps": len(rows) - steps_before, "success": not env.scene.pending()})
         if progress:
             sys.stderr.write(f"\revaluated {n + 1}/{len(chosen)} episodes")
             sys.stderr.flush()
     if progress:
         sys.stderr.write("\n")
-    return {"task": demos.task, "inference": inference.to_dict(), "steps": rows, "summary": summarize(rows)}
+    return {"task": demos.task, "inference": inference.to_dict(), "steps": rows, "episodes": outcomes, "summary": summarize(rows, outcomes)}
 
 
 def evaluate_module(
@@ -124,7 +129,9 @@ def evaluate_module(
     return {"task": demos.task, "module": module, "inference": inference.to_dict(), "steps": rows, "summary": summary}
 
 
-def summarize(rows: list[dict]) -> dict:
+def summarize(rows: list[dict], episodes: list[dict]) -> dict:
+    """Mean errors over the steps (attempts) and the success rate over the episodes."""
+
     def mean(key: str) -> float:
         values = np.array([r[key] for r in rows], float)
         values = values[np.isfinite(values)]
@@ -132,9 +139,26 @@ def summarize(rows: list[dict]) -> dict:
 
     keys = ("attention_mm", "attention_deg", "transport_mm", "transport_deg", "execution_mm", "execution_deg")
     out = {k: mean(k) for k in keys}
-    out["success_rate"] = float(np.mean([r["success"] for r in rows])) if rows else float("nan")
+    out["success_rate"] = float(np.mean([e["success"] for e in episodes])) if episodes else float("nan")
     out["steps"] = len(rows)
+    out["episodes"] = len(episodes)
     return out
+
+
+def summary_of(result: dict) -> dict:
+    """The summary of an evaluation as `evaluate` computes it now. Evaluations written before the
+    episodes were recorded averaged success over steps (a failed attempt and its successful retry
+    made 50%); for them the episodes are rebuilt from the steps, which is exact for the insertion
+    tasks (one object: the episode succeeds when one of its steps does) and refused for the others."""
+    if "episodes" in result:
+        return result["summary"]
+    if not result["task"].startswith("block-insertion-"):
+        raise P3Error(f"{result['task']}: this evaluation predates its episode records; evaluate it again")
+    by_seed: dict[int, list[dict]] = {}
+    for r in result["steps"]:
+        by_seed.setdefault(int(r["seed"]), []).append(r)
+    episodes = [{"seed": seed, "steps": len(rs), "success": any(r["success"] for r in rs)} for seed, rs in by_seed.items()]
+    return summarize(result["steps"], episodes)
 
 
 def format_table(results: dict[str, dict]) -> str:
