@@ -19,6 +19,7 @@ finished, and its wall time is then that of one core.
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 from pathlib import Path
 
@@ -108,10 +109,18 @@ def main() -> None:
     rows_path = root / "rows.json"
     rows: list[dict] = json.loads(rows_path.read_text()) if rows_path.exists() else []
     todo = [name for name in args.models.split(",") if not any(r["model"] == name for r in rows)]
+
+    def record(row: dict) -> None:
+        # Merged into what is on disk now, under a lock: another process may teach other models here.
+        with open(root / ".rows.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            on_disk = json.loads(rows_path.read_text()) if rows_path.exists() else []
+            rows[:] = [r for r in on_disk if r["model"] != row["model"]] + [row]
+            atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
+            atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
+
     for row in side_by_side(teach_and_evaluate, [(name, vars(args), str(root)) for name in todo], args.workers):
-        rows.append(row)
-        atomic_write(rows_path, lambda p: p.write_text(json.dumps(rows, indent=2)))
-        atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
+        record(row)  # a model's row lands when it has finished
     print(table(rows))
 
 
