@@ -49,8 +49,9 @@ def curves_png(rows: list[dict], out: Path) -> None:
 
     tasks = sorted({r["task"] for r in rows})
     fig, axes = plt.subplots(len(tasks), 3, figsize=(12, 3.2 * len(tasks)), squeeze=False, constrained_layout=True)
+    colours = dict(zip(MODELS, plt.rcParams["axes.prop_cycle"].by_key()["color"]))  # one per model in every panel
     for t, task in enumerate(tasks):
-        for name, turned in ((n, t) for n in MODELS for t in (False, True)):
+        for name, turned in ((n, view) for n in MODELS for view in (False, True)):
             mine = [r for r in rows if r["task"] == task and r["model"] == name and r.get("turned_view", False) == turned]
             steps = sorted({r["step"] for r in mine})
             if not steps:
@@ -59,11 +60,12 @@ def curves_png(rows: list[dict], out: Path) -> None:
                 values = [[r[key] for r in mine if r["step"] == s] for s in steps]
                 mean = np.array([np.mean(v) for v in values])
                 lo, hi = np.array([np.min(v) for v in values]), np.array([np.max(v) for v in values])
-                ax.plot(steps, mean, marker="o", label=name + (" + turned view" if turned else ""))
-                ax.fill_between(steps, lo, hi, alpha=0.2)
+                style = dict(color=colours[name], linestyle="--" if turned else "-")  # the turned view dashed
+                ax.plot(steps, mean, marker="o", label=name + (" + turned view" if turned else ""), **style)
+                ax.fill_between(steps, lo, hi, alpha=0.15, color=colours[name])
                 ax.set_title(f"{task}: {label}")
                 ax.set_xlabel("training steps")
-        axes[t][0].legend()
+        axes[t][2].legend(fontsize="small")
     atomic_write(out, lambda tmp: fig.savefig(tmp, format="png", dpi=90))
     plt.close(fig)
 
