@@ -20,8 +20,8 @@ def numpy_attention(segments, picks):
     return [numpy_metrics.attention_error(segments, picks[i : i + CHUNK]) for i in range(0, len(picks), CHUNK)]
 
 
-def numpy_transport(valid, places, order):
-    return [numpy_metrics.transport_error(valid, places[i : i + CHUNK], order) for i in range(0, len(places), CHUNK)]
+def numpy_transport(valid, places):
+    return [numpy_metrics.transport_error(valid, places[i : i + CHUNK]) for i in range(0, len(places), CHUNK)]
 
 
 def main() -> None:
@@ -33,7 +33,6 @@ def main() -> None:
 
     i = 0
     pick = next(s for s in segments if s.object_index == i).pose_at(0.3)
-    order = p3.shapes.get(scene.objects[i][0]).symmetry_order
     valid = np.array([p.as_array() for p in scene.place_poses(i, pick)])
     places = np.c_[valid[rng.integers(0, len(valid), N), :2] + rng.normal(0, 0.01, (N, 2)), rng.uniform(-4, 4, N)]
 
@@ -49,7 +48,7 @@ def main() -> None:
         (
             "transport error, 10^6 places",
             lambda: p3.metrics.transport_error(scene, i, pick, places),
-            lambda: numpy_transport(valid, places, order),
+            lambda: numpy_transport(valid, places),
         ),
     ]:
         t_p3 = best_time(ours_fn, repeats=20)

@@ -94,9 +94,10 @@ def attention_error(segments, picks):
     return t * 1e3, np.degrees(r), hit
 
 
-def transport_error(place_poses, places, order):
-    """place_poses: (M, 3) valid places; places (N, 3); order: the object's symmetry order."""
+def transport_error(place_poses, places):
+    """place_poses: (M, 3) valid places, every symmetric turn of the object among them; places (N, 3).
+    Rotations are compared over the full turn."""
     p = np.asarray(place_poses)
-    t, r = segment_errors(places[:, :2], places[:, 2], p[:, :2], p[:, :2], p[:, 2], order)
+    t, r = segment_errors(places[:, :2], places[:, 2], p[:, :2], p[:, :2], p[:, 2], 1)
     t, r, hit = best(t, r)
     return t * 1e3, np.degrees(r), hit

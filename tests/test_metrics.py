@@ -43,11 +43,11 @@ def test_transport_error_matches_numpy_reference(names):
         valid = np.array([p.as_array() for p in scene.place_poses(i, pick)])
         places = np.c_[valid[rng.integers(0, len(valid), 500), :2] + rng.normal(0, 0.01, (500, 2)), rng.uniform(-4, 4, 500)]
         got = p3.metrics.transport_error(scene, i, pick, places)
-        want = ref.transport_error(valid, places, order)
+        want = ref.transport_error(valid, places)
         np.testing.assert_allclose(got[0], want[0], atol=1e-7)
         np.testing.assert_allclose(got[1], want[1], atol=1e-7)
         np.testing.assert_array_equal(got[2], want[2])
-        assert np.all(got[1] <= 180 / order + 1e-9)
+        assert len(valid) % order == 0  # every symmetric turn is a valid place of its own
 
 
 def test_units_are_mm_and_degrees():

@@ -290,3 +290,23 @@ def test_the_web_app_answers_bad_requests_with_4xx_and_keeps_waiting(tmp_path):
     finally:
         operator.close()
         waiting.join(timeout=10)
+
+
+@pytest.mark.parametrize("seed", [1, 3, 5, 7])
+def test_a_corrected_place_puts_a_cube_held_off_its_centre_into_its_slot(seed):
+    # The operator's place for a pick off the cube's centre: a proposal at the right place turned by
+    # the cube's 90 degrees about the gripper (not about the cube) carries the cube 14 mm away; its
+    # correction must put the cube into its slot, as a real operator's would.
+    env = p3.make_env("block-insertion-cube", render="ortho")
+    env.reset(seed)
+    scene = env.scene
+    segment = max((s for s in scene.grasp_segments() if s.object_index == 0), key=lambda s: math.dist(s.pose_at(0).as_array()[:2], s.pose_at(1).as_array()[:2]))
+    pick = segment.pose_at(0.1)  # near one end of the segment: far from the cube's centre
+    centre = scene.objects[0][1]
+    assert math.hypot(pick.x - centre.x, pick.y - centre.y) > 0.005
+    place = p3.Oracle(scene, seed=seed).sample_place(0, pick)
+    proposal = place @ p3.SE2(0.0, 0.0, math.pi / 2)
+    op = SimulatedOperator(lambda: scene)
+    fix = op.correct(Proposal("place", proposal, None, 0, 0, pick=pick))
+    assert not fix.accepted
+    assert env.step(pick, fix.pose).success

@@ -52,7 +52,9 @@ def attention_error(scene: Scene, picks: ArrayLike) -> Errors:
 
 def transport_error(scene: Scene, object_index: int, true_pick: SE2 | ArrayLike, places: ArrayLike) -> Errors:
     """`(translation_mm, rotation_deg, hit)` of `(N, 3)` predicted places of object `object_index`
-    picked at `true_pick`."""
+    picked at `true_pick`, against every valid place (each free target and each symmetric turn of the
+    object about its centre); the rotation is compared over the full turn with each valid place's
+    own angle (a place turned about the gripper carries an object held off its centre elsewhere)."""
     return _core.transport_error(scene, int(object_index), _pose(true_pick, "true_pick"), _poses(places, "places"))
 
 

@@ -186,6 +186,14 @@ impl RotationRule {
     }
 }
 
+/// How a place's rotation is compared: over the full turn, against each valid place's own angle. The
+/// valid places already hold every symmetric turn of the object about its centre; a place turned
+/// about the gripper instead (what comparing modulo the object's 2*pi/k would also accept) carries an
+/// object held off its centre to another position, off its target.
+fn place_rotation() -> RotationRule {
+    RotationRule::new(Some(1))
+}
+
 /// The metric rule for one predicted pose against the candidates (rotation compared by their rule).
 ///
 /// A first pass finds the smallest distance, overall and per group; a second one, over the nearby
@@ -565,14 +573,9 @@ pub fn transport_errors_into(
     let valid = scene.place_sets(object, true_pick)?;
     // The poses of one target (its symmetric turns) come together: group them.
     let per_target = valid.len() / scene.free_targets(object)?.len();
-    let rule = RotationRule::new(
-        shapes::library()[scene.objects()[object].shape]
-            .symmetry
-            .order(),
-    );
     let sets = Candidates::new(
         valid.iter().enumerate().map(|(i, s)| (i / per_target, s)),
-        rule,
+        place_rotation(),
     );
     fill(places, units, out, Nearest { sets: &sets })
 }
@@ -733,18 +736,15 @@ pub fn nearest_pick(scene: &Scene, pick: &Pose2) -> Result<(usize, Pose2)> {
 }
 
 /// The valid place nearest to `place` by the transport error's rule, for object `object` held at
-/// `pick`: one of the poses `T_target * R(2*pi*j/k) * G`, with the rotation left as `place`'s for an
-/// object of continuous symmetry.
+/// `pick`: one of the poses `T_target * R(2*pi*j/k) * G` (for an object of continuous symmetry, a
+/// point of their circle with its own angle), where the held object lies exactly on its target.
 ///
 /// # Errors
 /// As [`Scene::place_sets`]; out-of-range and non-finite values of `place`.
 pub fn nearest_place(scene: &Scene, object: usize, pick: &Pose2, place: &Pose2) -> Result<Pose2> {
     ensure_pose("place", place)?;
     let valid = scene.place_sets(object, pick)?;
-    let order = shapes::library()[scene.objects()[object].shape]
-        .symmetry
-        .order();
-    nearest_valid(valid.iter().map(|s| (0, s)), order, place)
+    nearest_valid(valid.iter().map(|s| (0, s)), Some(1), place)
         .map(|(_, p)| p)
         .ok_or_else(|| Error::invalid("object", format!("object {object} has no free target")))
 }

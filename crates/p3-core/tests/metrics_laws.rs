@@ -147,9 +147,9 @@ proptest! {
             prop_assert!(att.hit && att.translation < 1e-9 && att.rotation < 1e-9, "{att:?}");
             let tr = transport_errors(&s, i, &pick, &place.to_array()).unwrap()[0];
             prop_assert!(tr.hit && tr.translation < 1e-9 && tr.rotation < 1e-9, "{tr:?}");
-            let k = library()[s.objects()[i].shape].symmetry.order().unwrap_or(u32::MAX);
+            // Places compare their rotation over the full turn (the symmetric turns are poses of their own).
             for e in transport_errors(&s, i, &pick, &flat(&preds, &Pose2::IDENTITY)).unwrap() {
-                prop_assert!(e.rotation <= PI / f64::from(k) + 1e-9);
+                prop_assert!(e.rotation <= PI + 1e-9 && e.translation >= 0.0);
             }
         }
         for e in attention_errors(&s, &flat(&preds, &Pose2::IDENTITY)).unwrap() {
@@ -181,8 +181,7 @@ proptest! {
             let z = transport_errors(&s, o, &true_pick, &q.to_array()).unwrap()[0];
             prop_assert!(z.hit && z.translation < 1e-9 && z.rotation < 1e-9, "{z:?}");
             prop_assert!(((pred.x - q.x).hypot(pred.y - q.y) - e.translation).abs() < 1e-9);
-            let k = library()[s.objects()[o].shape].symmetry.order();
-            let rotation = k.map_or(0.0, |k| angle_distance(pred.theta, q.theta, k));
+            let rotation = angle_distance(pred.theta, q.theta, 1);
             prop_assert!((rotation - e.rotation).abs() < 1e-9, "{rotation} vs {}", e.rotation);
         }
     }
@@ -285,6 +284,43 @@ fn several_targets_of_a_shape_are_all_valid() {
         seen[usize::from(place.y < 0.0)] = true;
     }
     assert!(seen[0] && seen[1], "the oracle must use both targets");
+}
+
+#[test]
+fn a_symmetric_turn_of_a_place_is_about_the_object_not_the_gripper() {
+    // A cube held 10 mm off its centre (along the jaws' pads): turning the place by 90 degrees about
+    // the target's centre keeps the cube on its target (exact); turning it about the gripper's own
+    // centre carries the cube 14 mm away (not exact, although the angle differs by the cube's period).
+    let cube = shapes::index_of("cube").unwrap();
+    let target = Pose2::new(0.6, -0.1, 0.3);
+    let s = scene(&[(cube, Pose2::new(0.4, 0.1, 0.0))], &[(cube, target)]);
+    let pick = Pose2::new(0.4, 0.11, 0.0);
+    assert!(
+        attention_errors(&s, &pick.to_array()).unwrap()[0].translation < 1e-9,
+        "a valid pick"
+    );
+    let grasp = Pose2::new(0.4, 0.1, 0.0).relative(&pick);
+    let place = target.compose(&grasp);
+    let about_object = target.compose(&Pose2::rotation(FRAC_PI_2)).compose(&grasp);
+    let about_gripper = place.compose(&Pose2::rotation(FRAC_PI_2));
+    for p in [place, about_object] {
+        let e = transport_errors(&s, 0, &pick, &p.to_array()).unwrap()[0];
+        assert!(e.translation < 1e-9 && e.rotation < 1e-9, "{e:?}");
+        let q = nearest_place(&s, 0, &pick, &p).unwrap();
+        assert!(
+            q.relative(&p).to_array().iter().all(|v| v.abs() < 1e-9),
+            "{q:?} vs {p:?}"
+        );
+    }
+    let e = transport_errors(&s, 0, &pick, &about_gripper.to_array()).unwrap()[0];
+    assert!(e.translation > 0.005 || e.rotation > 0.1, "{e:?}");
+    // Its nearest valid place puts the cube back on its target.
+    let q = nearest_place(&s, 0, &pick, &about_gripper).unwrap();
+    let lands = q.compose(&grasp.inverse());
+    assert!(
+        (lands.x - target.x).hypot(lands.y - target.y) < 1e-9,
+        "{lands:?}"
+    );
 }
 
 #[test]

@@ -413,7 +413,7 @@ def _teach_step(robot: Robot, operator: Operator, weights: _Weights, view, infer
         place_fix = operator.correct(Proposal("place", proposed_place, view, demo, step, pick=pick))
         place = robot.servo(place_fix.pose)
         robot.place()
-        entry["place"] = _correction_entry(proposed_place, place, place_fix.accepted, set_up.symmetry(held))
+        entry["place"] = _correction_entry(proposed_place, place, place_fix.accepted, 1)  # as the transport error compares
     outcome = robot.release()
     entry.update(success=outcome.success, failure=outcome.failure, done=outcome.done)
     return entry

@@ -10,7 +10,6 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .._core import SE2, P3Error
-from ..data import symmetry_order
 from ..se2 import angle_distance
 from .robot import Heightmap
 
@@ -46,8 +45,9 @@ class Operator(Protocol):
 
 
 def correction_size(proposed: SE2, corrected: SE2, order: int) -> tuple[float, float]:
-    """How far a correction moved the gripper: millimetres and degrees (rotation modulo `order`, the
-    gripper's 2 for picks, the object's symmetry for places; 0: continuous, no rotation)."""
+    """How far a correction moved the gripper: millimetres and degrees (rotation modulo 2*pi/`order`:
+    the gripper's 2 for picks, 1 for places, whose symmetric turns about the object's centre are
+    places of their own; 0: no rotation)."""
     mm = 1000 * math.hypot(corrected.x - proposed.x, corrected.y - proposed.y)
     deg = 0.0 if order == 0 else math.degrees(float(angle_distance(proposed.theta, corrected.theta, order=order)))
     return mm, deg
@@ -88,7 +88,7 @@ class SimulatedOperator:
                 raise P3Error("a place proposal needs the pick it was proposed for")
             i, _ = scene.nearest_pick(proposal.pick)
             valid = scene.nearest_place(i, proposal.pick, proposal.pose)
-            order = symmetry_order(scene.objects[i][0])
+            order = 1  # the object's symmetric turns are places of their own (about its centre, not the gripper's)
         else:
             raise P3Error(f"invalid proposal kind: expected 'pick' or 'place', got {proposal.kind!r}")
         mm, deg = correction_size(proposal.pose, valid, order)
