@@ -5,8 +5,10 @@
   if none is that close, the nearest segment counts and it is a miss. Rotation uses the gripper's
   2-fold symmetry, so it never exceeds 90 degrees.
 - `transport_error(scene, object_index, true_pick, places)`: each predicted place against every valid
-  place pose of the true pick, over all free matching targets and symmetric turns, by the same rule.
-  It never exceeds 180/k degrees for an object of symmetry order k.
+  place pose of the true pick, over all free matching targets and the object's symmetric turns about
+  its centre, by the same rule, with the rotation compared over the full turn: a place turned about
+  the gripper by the object's period is not a symmetric turn (it moves an object held off its centre
+  off its target). For a pick at the object's centre it never exceeds 180/k degrees (symmetry order k).
 - `execution_error(scene, object_index, final_poses)`: each final object pose against the nearest free
   target of its shape: translation, symmetry-aware rotation, and whether it lies inside the slot.
 """

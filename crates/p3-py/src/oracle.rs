@@ -223,7 +223,8 @@ impl PyScene {
     }
 
     /// The valid place nearest to `place` by the transport error's rule, for object `object_index`
-    /// held at `pick`.
+    /// held at `pick`: a pose at which the held object lies exactly on a free target (in one of its
+    /// symmetric turns about its centre).
     fn nearest_place(&self, object_index: usize, pick: PySE2, place: PySE2) -> PyResult<PySE2> {
         metrics::nearest_place(&self.0, object_index, &pick.0, &place.0)
             .map(PySE2)
