@@ -190,9 +190,7 @@ impl RotationRule {
 /// valid places already hold every symmetric turn of the object about its centre; a place turned
 /// about the gripper instead (what comparing modulo the object's 2*pi/k would also accept) carries an
 /// object held off its centre to another position, off its target.
-fn place_rotation() -> RotationRule {
-    RotationRule::new(Some(1))
-}
+const PLACE_ORDER: Option<u32> = Some(1);
 
 /// The metric rule for one predicted pose against the candidates (rotation compared by their rule).
 ///
@@ -575,7 +573,7 @@ pub fn transport_errors_into(
     let per_target = valid.len() / scene.free_targets(object)?.len();
     let sets = Candidates::new(
         valid.iter().enumerate().map(|(i, s)| (i / per_target, s)),
-        place_rotation(),
+        RotationRule::new(PLACE_ORDER),
     );
     fill(places, units, out, Nearest { sets: &sets })
 }
@@ -744,7 +742,7 @@ pub fn nearest_pick(scene: &Scene, pick: &Pose2) -> Result<(usize, Pose2)> {
 pub fn nearest_place(scene: &Scene, object: usize, pick: &Pose2, place: &Pose2) -> Result<Pose2> {
     ensure_pose("place", place)?;
     let valid = scene.place_sets(object, pick)?;
-    nearest_valid(valid.iter().map(|s| (0, s)), Some(1), place)
+    nearest_valid(valid.iter().map(|s| (0, s)), PLACE_ORDER, place)
         .map(|(_, p)| p)
         .ok_or_else(|| Error::invalid("object", format!("object {object} has no free target")))
 }
