@@ -17,7 +17,7 @@ import numpy_metrics  # noqa: E402
 import numpy_reference  # noqa: E402
 import scenes  # noqa: E402
 
-__all__ = ["best_time", "numpy_metrics", "numpy_reference", "oracle_episode", "report", "scenes", "side_by_side"]
+__all__ = ["best_time", "machine", "numpy_metrics", "numpy_reference", "oracle_episode", "report", "scenes", "side_by_side"]
 
 
 def best_time(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.2) -> float:
@@ -34,6 +34,21 @@ def best_time(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.2)
             fn()
         best = min(best, (time.perf_counter() - t0) / calls)
     return best
+
+
+def machine() -> str:
+    """The processor and the vector instructions torch uses on it, e.g. "AMD EPYC (AVX2)": a timing
+    means little without it (bf16 training is fast only where the CPU has AMX or AVX-512 BF16)."""
+    import platform
+
+    import torch
+
+    name = platform.processor() or platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines() if line.startswith("model name")]
+        name = names[0] if names else name
+    return f"{name} ({torch.backends.cpu.get_cpu_capability()})"
 
 
 def report(name: str, p3_s: float, baseline_s: float, extra: str = "") -> str:

@@ -24,7 +24,7 @@ import json
 from pathlib import Path
 
 import torch
-from _common import side_by_side
+from _common import machine, side_by_side
 
 from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.files import atomic_write
@@ -51,9 +51,17 @@ def table(rows: list[dict]) -> str:
         lines.append(
             f"| {r['model']} | {100 * r['success_rate']:.0f}% | {PAPER[r['model']]}% | {r['execution_mm']:.2f} | {r['execution_deg']:.2f} | "
             f"{c['pick']['corrected']}/{c['pick']['proposals']} ({c['pick']['mean_mm']:.1f} mm, {c['pick']['mean_deg']:.1f} deg) | "
-            f"{c['place']['corrected']}/{c['place']['proposals']} ({c['place']['mean_mm']:.1f} mm, {c['place']['mean_deg']:.1f} deg) | {r['teach_minutes']:.0f} min ({r.get('threads', 2)} threads) |"
+            f"{c['place']['corrected']}/{c['place']['proposals']} ({c['place']['mean_mm']:.1f} mm, {c['place']['mean_deg']:.1f} deg) | {r['teach_minutes']:.0f} min ({_where(r)}) |"
         )
     return "\n".join(lines)
+
+
+def _where(row: dict) -> str:
+    """How a row's wall time was measured: threads, precision and processor (the rows of older runs
+    hold only the threads)."""
+    threads = row.get("threads", 2)
+    parts = [f"{threads} thread{'s' if threads != 1 else ''}"] + [row[k] for k in ("precision", "machine") if k in row]
+    return ", ".join(parts)
 
 
 def teach_and_evaluate(name: str, args: dict, root: str) -> dict:
@@ -67,13 +75,14 @@ def teach_and_evaluate(name: str, args: dict, root: str) -> dict:
     operator = SimulatedOperator(lambda: robot.scene, noise_mm=args["noise_mm"], noise_deg=args["noise_deg"], seed=args["seed"])
     teach(args["task"], robot, operator, out, model, train, TeachConfig(args["demos"], args["steps_per_demo"]), inference)
     teach_s = read_session(out)["wall_s"]  # teaching and training, summed over resumed parts
+    precision = json.loads((out / "model" / "config.json").read_text())["precision"]
     result = evaluate_teaching(out, episodes=args["test"], inference=inference)
     s = result["summary"]
     print(f"{name}: {100 * s['success_rate']:.0f}% success ({teach_s / 60:.0f} min of teaching)", flush=True)
     return {
         "model": name, **{k: s[k] for k in ("success_rate", "execution_mm", "execution_deg")}, "corrections": result["corrections"], "teach_minutes": teach_s / 60,
         "threads": torch.get_num_threads(), "noise_mm": args["noise_mm"], "noise_deg": args["noise_deg"], "steps": args["demos"] * args["steps_per_demo"],
-        "preset": args["preset"], "lr": args["lr"], "ema": args["ema"],
+        "preset": args["preset"], "lr": args["lr"], "ema": args["ema"], "precision": precision, "machine": machine(),
     }
 
 
