@@ -3,6 +3,7 @@ that live in the test suite (the same code the Rust results are checked against)
 
 from __future__ import annotations
 
+import argparse
 import multiprocessing
 import os
 import sys
@@ -17,7 +18,7 @@ import numpy_metrics  # noqa: E402
 import numpy_reference  # noqa: E402
 import scenes  # noqa: E402
 
-__all__ = ["best_time", "machine", "numpy_metrics", "numpy_reference", "oracle_episode", "report", "scenes", "side_by_side"]
+__all__ = ["best_time", "check_models_and_workers", "machine", "numpy_metrics", "numpy_reference", "oracle_episode", "report", "scenes", "side_by_side"]
 
 
 def best_time(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.2) -> float:
@@ -34,6 +35,16 @@ def best_time(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.2)
             fn()
         best = min(best, (time.perf_counter() - t0) / calls)
     return best
+
+
+def check_models_and_workers(parser: argparse.ArgumentParser, args: argparse.Namespace, models: dict) -> None:
+    """The checks shared by the result scripts: `--models` (comma-separated) names known models and
+    `--workers` is at least 1; otherwise the parser's usage error."""
+    if args.workers < 1:
+        parser.error(f"--workers must be at least 1, got {args.workers}")
+    unknown = sorted(set(args.models.split(",")) - set(models))
+    if unknown:
+        parser.error(f"unknown models {unknown}; choose from {list(models)}")
 
 
 def machine() -> str:

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import side_by_side
+from _common import check_models_and_workers, side_by_side
 
 from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.data import generate
@@ -172,11 +172,7 @@ def main() -> None:
     parser.add_argument("--out", default="runs/policies")
     parser.add_argument("--table-only", action="store_true", help="train nothing: tabulate every snapshot evaluated under --out so far, finished runs or not")
     args = parser.parse_args()
-    if args.workers < 1:
-        parser.error(f"--workers must be at least 1, got {args.workers}")
-    unknown = sorted(set(args.models.split(",")) - set(MODELS))
-    if unknown:
-        parser.error(f"unknown models {unknown}; choose from {list(MODELS)}")
+    check_models_and_workers(parser, args, MODELS)
     root = Path(args.out)
     if args.table_only:
         rows = rows_on_disk(root)

@@ -24,7 +24,7 @@ import json
 from pathlib import Path
 
 import torch
-from _common import machine, side_by_side
+from _common import check_models_and_workers, machine, side_by_side
 
 from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.files import atomic_write
@@ -108,11 +108,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1, help="models taught side by side, the cores split between them")
     parser.add_argument("--out", default="runs/teaching")
     args = parser.parse_args()
-    if args.workers < 1:
-        parser.error(f"--workers must be at least 1, got {args.workers}")
-    unknown = sorted(set(args.models.split(",")) - set(MODELS))
-    if unknown:
-        parser.error(f"unknown models {unknown}; choose from {list(MODELS)}")
+    check_models_and_workers(parser, args, MODELS)
     root = Path(args.out)
     root.mkdir(parents=True, exist_ok=True)
     rows_path = root / "rows.json"
