@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -137,14 +138,22 @@ class Interrupting(SimulatedOperator):
 
 def test_an_interrupted_session_resumes_after_its_last_finished_demonstration(tmp_path):
     robot = SimRobot(TASK, render="ortho")
+    t0 = time.perf_counter()
     with pytest.raises(KeyboardInterrupt):
         run(tmp_path, demos=3, steps=2, robot=robot, operator=Interrupting(lambda: robot.scene, at=1))
+    elapsed = time.perf_counter() - t0
     first = read_log(tmp_path)
     assert len(first) == 1 and len(Demonstrations(tmp_path / "samples")) == 1
+    # The stopped part's wall time counts whole, the wait for demonstration 0's training included
+    # (most of it: a training process starting), not just up to the last finished demonstration.
+    stopped = read_session(tmp_path)
+    assert stopped["finished"] is False and stopped["wall_s"] >= 0.8 * elapsed
     last = run(tmp_path, demos=3, steps=2)
     log = read_log(tmp_path)
     assert [d["demo"] for d in log] == [0, 1, 2] and log[0] == first[0]
     assert load_checkpoint(last)[1]["step"] == 6
+    resumed = read_session(tmp_path)
+    assert resumed["finished"] is True and resumed["wall_s"] > stopped["wall_s"]
     # A session that is done does nothing more.
     assert run(tmp_path, demos=3, steps=2) == last and read_log(tmp_path) == log
 

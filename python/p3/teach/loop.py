@@ -25,6 +25,7 @@ import multiprocessing
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,6 +62,7 @@ SETTINGS_FILE = "teach.json"
 LOG_FILE = "log.json"
 STATUS_FILE = "training.json"
 SESSION_FILE = "session.json"
+TICK_S = 10.0  # how often the wall time is recorded while the training runs (what a kill can lose)
 
 
 class TeachError(P3Error):
@@ -205,13 +207,18 @@ class BackgroundTrainer:
             )
             self._process.start()
 
-    def wait(self, progress: bool = False) -> None:
-        """Returns when the model has trained to the requested step."""
+    def wait(self, progress: bool = False, tick: Callable[[], None] | None = None) -> None:
+        """Returns when the model has trained to the requested step, calling `tick` every
+        `TICK_S` seconds while it waits."""
         shown = ""
+        last_tick = time.perf_counter()
         while True:
             self.poll()
             if self._process is None:
                 return
+            if tick is not None and time.perf_counter() - last_tick >= TICK_S:
+                tick()
+                last_tick = time.perf_counter()
             if progress:
                 s = training_status(self.out)
                 line = f"\rtraining in the background: step {s['step']}/{self.target} on {s['dataset']} samples "
@@ -333,14 +340,16 @@ def teach(
     wall0 = float(before.get("wall_s", 0.0)) if isinstance(before, dict) else 0.0
     started = time.perf_counter()
 
-    def record(finished: bool) -> None:
+    finished = False
+
+    def record() -> None:
         _write_json(session_path, {"wall_s": wall0 + time.perf_counter() - started, "finished": finished})
 
     try:
         train_after(len(log))  # a resumed session: finish the training its last demonstration asked for
         for k in range(len(log), config.demos):
             if config.wait:
-                trainer.wait(progress)
+                trainer.wait(progress, tick=record)
                 if progress and stored:
                     sys.stderr.write("\n")
             seed = split_seed("train", k)
@@ -382,13 +391,16 @@ def teach(
                 stored += 1
             log.append({"demo": k, "seed": seed, "stored": len(picks), "seconds": time.perf_counter() - t0, "steps": steps})
             _write_json(out / LOG_FILE, log)
-            record(False)
+            record()
             train_after(k + 1)
-        trainer.wait(progress)
+        trainer.wait(progress, tick=record)
         if progress:
             sys.stderr.write("\n")
-        record(True)
+        finished = True
     finally:
+        # Also when stopped (Ctrl-C, an error): the time spent since the last record counts, since
+        # the training it paid for is kept (its last 25 steps' state) and resumed from.
+        record()
         trainer.stop()
     last = latest_checkpoint(out / "model")
     if last is None:
