@@ -2,8 +2,8 @@
 each taught set-up of a teaching log replayed in the simulator (exact top-down view) with its corrected
 pick and three places: the stored corrected one (with the servoing noise), the operator's rule without
 the noise (the nearest valid place for the object held as it lay relative to the pick), and that rule
-applied to the nearest valid pick instead (the object held as the closing jaws leave it: centred
-between them, aligned with them). Prints the cube's distance from its slot's centre after each.
+applied to the nearest valid pick instead (the object held about as the closing jaws leave it:
+centred between them, aligned with them; the simulator's grasp does not centre it exactly). Prints the cube's distance from its slot's centre after each.
 
     python benchmarks/diagnose_operator_places.py results/teaching/ic-qr/log.json results/teaching/fc-qr/log.json
 """
