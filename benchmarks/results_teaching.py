@@ -82,7 +82,7 @@ def teach_and_evaluate(name: str, args: dict, root: str) -> dict:
     return {
         "model": name, **{k: s[k] for k in ("success_rate", "execution_mm", "execution_deg")}, "corrections": result["corrections"], "teach_minutes": teach_s / 60,
         "threads": torch.get_num_threads(), "noise_mm": args["noise_mm"], "noise_deg": args["noise_deg"], "steps": args["demos"] * args["steps_per_demo"],
-        "preset": args["preset"], "lr": args["lr"], "ema": args["ema"], "precision": precision, "machine": machine(),
+        "preset": args["preset"], "lr": args["lr"], "ema": args["ema"], "seed": args["seed"], "precision": precision, "machine": machine(),
     }
 
 
