@@ -25,18 +25,19 @@ from pathlib import Path
 import numpy as np
 from _common import check_models_and_workers, side_by_side
 
-from p3.config import InferenceConfig, ModelConfig, TrainConfig
+from p3 import recipes
 from p3.data import generate
 from p3.evaluation import evaluate, summary_of, write_results
 from p3.files import atomic_write
 from p3.model import load_checkpoint
 from p3.training import train
 
-# name -> (attention, transport, training method, soft position labels (pixels), inference)
+# name -> (recipe, model settings over it): every other setting is the recipe's (p3.recipes) unless
+# given on the command line.
 MODELS = {
-    "baseline": ("ic", "cr", "discrete", 0.0, InferenceConfig.discrete(subpixel=False)),
-    "ic-qr": ("ic", "qr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
-    "fc-qr": ("fc", "qr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
+    "baseline": ("baseline", {}),
+    "ic-qr": ("p3", {}),
+    "fc-qr": ("p3", {"attention": "fc"}),
 }
 KEYS = ("attention_mm", "attention_deg", "transport_mm", "transport_deg", "execution_mm", "execution_deg", "success_rate")
 
@@ -120,24 +121,24 @@ def run_unit(task: str, name: str, seed: int, args: dict, root: str, done: list)
     done = {tuple(d) for d in done}
     snapshots = [int(s) for s in args["snapshots"].split(",")]
     train_dir, test_dir = root / f"{task}-train-{args['demos']}", root / f"{task}-test-{args['test']}"
-    attention, transport, method, sigma, inference = MODELS[name]
-    anchor = "pick" if name == "baseline" else args["place_anchor"]  # the baseline reads the place as Transporter Networks do
-    cfg = ModelConfig.preset(args["preset"], attention=attention, transport=transport, place_anchor=anchor)
+    recipe_name, model_settings = MODELS[name]
+    recipe = recipes.get(recipe_name)
+    if args["place_anchor"] and name != "baseline":  # the baseline reads the place as Transporter Networks do
+        model_settings = {**model_settings, "place_anchor": args["place_anchor"]}
+    cfg = recipe.model_config(args["preset"], **model_settings)
+    given = {k: args[k] for k in ("batch_size", "lr", "ema") if args[k] is not None}
     run_dir = root / f"{task}-{name}-seed{seed}"
     rows = []
     t0 = time.perf_counter()
     for step, turned in ((s, t) for s in snapshots for t in ((False, True) if args["turned_view"] else (False,))):
         if (task, name, seed, step, turned) in done:
             continue
-        tc = TrainConfig(
-            method=method, steps=step, batch_size=args["batch_size"], lr=args["lr"], seed=seed, snapshots=tuple(snapshots), position_sigma=sigma,
-            ema=args["ema"], turn_objects=args["turn_objects"],
-        )
+        tc = recipe.train_config(steps=step, seed=seed, snapshots=tuple(snapshots), turn_objects=args["turn_objects"], **given)
         # A snapshot already on disk is evaluated as it is (training may have gone past it).
         snapshot = run_dir / f"step-{step:06d}.pt"
-        ckpt = snapshot if snapshot.is_file() else train(train_dir, run_dir, cfg, tc, progress=False)
+        ckpt = snapshot if snapshot.is_file() else train(train_dir, run_dir, cfg, tc, progress=False, recipe=recipe.name, inference=recipe.inference)
         model, _ = load_checkpoint(ckpt)
-        result = evaluate(model, test_dir, dataclasses.replace(inference, turned_view=turned), progress=False)
+        result = evaluate(model, test_dir, recipe.inference_config(turned_view=turned), progress=False)
         write_results(result, run_dir / f"eval-{step:06d}{'-turned' if turned else ''}")
         rows.append({"task": task, "model": name, "seed": seed, "step": step, "turned_view": turned, **{k: result["summary"][k] for k in KEYS}})
         s = result["summary"]
@@ -154,14 +155,14 @@ def main() -> None:
     parser.add_argument("--snapshots", default="1000,2000,5000")
     parser.add_argument("--demos", type=int, default=10)
     parser.add_argument("--test", type=int, default=20)
-    parser.add_argument("--lr", type=float, default=1e-4)
-    parser.add_argument("--batch-size", type=int, default=1)
+    parser.add_argument("--lr", type=float, default=None, help="for every model (default: each model's recipe's)")
+    parser.add_argument("--batch-size", type=int, default=None, help="for every model (default: each model's recipe's)")
     parser.add_argument("--preset", default="cpu")
     parser.add_argument(
-        "--place-anchor", choices=("crop", "pick"), default="crop",
-        help="what the transport of every model but the baseline locates (ModelConfig.place_anchor; 'pick' for runs trained before it existed)",
+        "--place-anchor", choices=("crop", "pick"), default=None,
+        help="what the transport of every model but the baseline locates (default: the recipe's, crop; 'pick' for runs trained before it existed)",
     )
-    parser.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average, for every model (0: none)")
+    parser.add_argument("--ema", type=float, default=None, help="decay of the weights' moving average, for every model (default: each model's recipe's)")
     parser.add_argument("--turn-objects", action="store_true", help="turn picked objects in place as augmentation, for every model")
     parser.add_argument("--turned-view", action="store_true", help="evaluate every snapshot a second time with the turned view added")
     parser.add_argument(

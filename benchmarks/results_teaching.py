@@ -7,9 +7,8 @@ sub-pixel refinement); the wall time of each, beside the paper's real-robot succ
 Resumable: each model's teaching session resumes (`p3 teach` directories under --out), and a finished
 evaluation is not redone. Run it again with the same arguments to continue.
 
-    python benchmarks/results_teaching.py --out runs/teaching                  # all five models
-    python benchmarks/results_teaching.py --out runs/teaching --models ic-qr   # one of them
-    python benchmarks/results_teaching.py --lr 1e-3 --ema 0.999 --out runs/teaching-ema  # RESULTS.md's recipe
+    python benchmarks/results_teaching.py --lr 1e-3 --ema 0.999 --out runs/teaching-ema  # Table III as RESULTS.md reports it
+    python benchmarks/results_teaching.py --out runs/teaching --models ic-qr   # one model, its recipe's settings
     python benchmarks/results_teaching.py --lr 1e-3 --ema 0.999 --workers 2 --out runs/teaching-ema  # two at a time
 
 With `--workers 2` two models are taught side by side (one core each); a model's row lands when it has
@@ -26,17 +25,19 @@ from pathlib import Path
 import torch
 from _common import check_models_and_workers, machine, side_by_side
 
-from p3.config import InferenceConfig, ModelConfig, TrainConfig
+from p3 import recipes
 from p3.files import atomic_write
 from p3.teach import SimRobot, SimulatedOperator, TeachConfig, evaluate_teaching, read_session, teach
 
-# name -> (attention, transport, training method, soft position labels (pixels), inference)
+# name -> (recipe, model settings over it): every other setting is the recipe's (p3.recipes) unless
+# given on the command line. Table III's inference is the recipe's without the turned view (the
+# paper's protocol has none) unless --turned-view.
 MODELS = {
-    "baseline": ("ic", "cr", "discrete", 0.0, InferenceConfig.discrete(subpixel=False)),
-    "ic-cr": ("ic", "cr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
-    "fc-cr": ("fc", "cr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
-    "ic-qr": ("ic", "qr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
-    "fc-qr": ("fc", "qr", "exact", 0.5, InferenceConfig.iterative(4, 4)),
+    "baseline": ("baseline", {}),
+    "ic-cr": ("p3", {"transport": "cr"}),
+    "fc-cr": ("p3", {"attention": "fc", "transport": "cr"}),
+    "ic-qr": ("p3", {}),
+    "fc-qr": ("p3", {"attention": "fc"}),
 }
 PAPER = {"baseline": 60, "ic-cr": 70, "fc-cr": 40, "ic-qr": 80, "fc-qr": 95}  # Table III, real UR10e, 20 trials
 
@@ -66,11 +67,14 @@ def _where(row: dict) -> str:
 
 def teach_and_evaluate(name: str, args: dict, root: str) -> dict:
     """One model's teaching session (resumed where it stopped) and its evaluation: its row of the table."""
-    attention, transport, method, sigma, inference = MODELS[name]
-    anchor = "pick" if name == "baseline" else args["place_anchor"]  # the baseline reads the place as Transporter Networks do
+    recipe_name, model_settings = MODELS[name]
+    recipe = recipes.get(recipe_name)
+    if args["place_anchor"] and name != "baseline":  # the baseline reads the place as Transporter Networks do
+        model_settings = {**model_settings, "place_anchor": args["place_anchor"]}
     out = Path(root) / name
-    model = ModelConfig.preset(args["preset"], attention=attention, transport=transport, place_anchor=anchor)
-    train = TrainConfig(method=method, batch_size=args["batch_size"], lr=args["lr"], seed=args["seed"], position_sigma=sigma, ema=args["ema"])
+    model = recipe.model_config(args["preset"], **model_settings)
+    train = recipe.train_config(seed=args["seed"], **{k: args[k] for k in ("batch_size", "lr", "ema") if args[k] is not None})
+    inference = recipe.inference_config(turned_view=args["turned_view"])
     robot = SimRobot(args["task"], render=args["render"])
     operator = SimulatedOperator(lambda: robot.scene, noise_mm=args["noise_mm"], noise_deg=args["noise_deg"], seed=args["seed"])
     teach(args["task"], robot, operator, out, model, train, TeachConfig(args["demos"], args["steps_per_demo"]), inference)
@@ -82,7 +86,7 @@ def teach_and_evaluate(name: str, args: dict, root: str) -> dict:
     return {
         "model": name, **{k: s[k] for k in ("success_rate", "execution_mm", "execution_deg")}, "corrections": result["corrections"], "teach_minutes": teach_s / 60,
         "threads": torch.get_num_threads(), "noise_mm": args["noise_mm"], "noise_deg": args["noise_deg"], "steps": args["demos"] * args["steps_per_demo"],
-        "preset": args["preset"], "lr": args["lr"], "ema": args["ema"], "seed": args["seed"], "precision": precision, "machine": machine(),
+        "preset": args["preset"], "lr": train.lr, "ema": train.ema, "seed": args["seed"], "recipe": recipe.name, "precision": precision, "machine": machine(),
     }
 
 
@@ -97,13 +101,14 @@ def main() -> None:
     parser.add_argument("--noise-deg", type=float, default=0.5)
     parser.add_argument("--preset", default="cpu")
     parser.add_argument("--render", default="cameras")
-    parser.add_argument("--lr", type=float, default=1e-4)
-    parser.add_argument("--batch-size", type=int, default=1)
+    parser.add_argument("--lr", type=float, default=None, help="for every model (default: each model's recipe's; Table III: 1e-3 for all)")
+    parser.add_argument("--batch-size", type=int, default=None, help="for every model (default: each model's recipe's)")
     parser.add_argument(
-        "--place-anchor", choices=("crop", "pick"), default="crop",
-        help="what the transport of every model but the baseline locates (ModelConfig.place_anchor; 'pick' for runs trained before it existed)",
+        "--place-anchor", choices=("crop", "pick"), default=None,
+        help="what the transport of every model but the baseline locates (default: the recipe's, crop; 'pick' for runs trained before it existed)",
     )
-    parser.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average (RESULTS.md: 0.999 with lr 1e-3)")
+    parser.add_argument("--ema", type=float, default=None, help="decay of the weights' moving average, for every model (default: each model's recipe's; Table III: 0.999 for all)")
+    parser.add_argument("--turned-view", action="store_true", help="propose and test with the turned view (the recipe's inference; Table III has none)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1, help="models taught side by side, the cores split between them")
     parser.add_argument("--out", default="runs/teaching")

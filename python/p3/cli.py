@@ -6,7 +6,35 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-PRESETS = ("cpu", "paper", "fast", "tiny")  # p3.config.ModelConfig.preset; not imported to keep `p3 --help` fast
+from p3 import recipes
+from p3.config import PRESETS, InferenceConfig
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Shows every option's default: the value, or for the recipe's settings what each recipe sets."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text or action.default in (None, argparse.SUPPRESS) or isinstance(action, argparse._StoreTrueAction):
+            return text
+        return f"{text} (default: {action.default})"
+
+
+# The options that set a recipe's settings: flag -> the ModelConfig / TrainConfig field it overrides.
+MODEL_FLAGS = {"preset": "preset", "attention": "attention", "transport": "transport", "place_anchor": "place_anchor"}
+TRAIN_FLAGS = {
+    "method": "method", "batch_size": "batch_size", "lr": "lr", "augment": "augment", "turn_objects": "turn_objects",
+    "symmetric_labels": "symmetric_labels", "position_sigma": "position_sigma", "ema": "ema",
+    "average_check_every": "average_check_every", "seed": "seed", "steps": "steps",
+}
+
+
+def _recipe_default(field: str) -> str:
+    """What each recipe sets `field` to, for --help: one value where they agree."""
+    values = {name: r.settings()[field] for name, r in recipes.RECIPES.items()}
+    if len(set(map(repr, values.values()))) == 1:
+        return f"default: {next(iter(values.values()))}"
+    return "default: " + ", ".join(f"{v} ({name})" for name, v in values.items())
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -52,52 +80,85 @@ def _snapshots(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"expected comma-separated step numbers, got {text!r}") from None
 
 
-def _train_configs(args: argparse.Namespace, steps: int):
-    from p3.config import ModelConfig, TrainConfig
-
-    model = ModelConfig.preset(args.preset, attention=args.attention, transport=args.transport, place_anchor=args.place_anchor)
-    cfg = TrainConfig(
-        method=args.method,
-        steps=steps,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        augment=not args.no_augment,
-        turn_objects=args.turn_objects,
-        symmetric_labels=args.symmetric_labels,
-        position_sigma=args.position_sigma,
-        ema=args.ema,
-        average_check_every=args.average_check_every,
-        snapshots=getattr(args, "snapshots", ()),
-        seed=args.seed,
-    )
-    return model, cfg
+def _train_configs(args: argparse.Namespace, steps: int | None = None):
+    """The recipe named by --recipe with the explicitly given options over it: (recipe, model config,
+    train config). `steps` replaces the recipe's length (p3 teach trains per demonstration)."""
+    recipe = recipes.get(args.recipe)
+    model = {field: getattr(args, flag) for flag, field in MODEL_FLAGS.items() if field != "preset" and getattr(args, flag) is not None}
+    train = {field: getattr(args, flag) for flag, field in TRAIN_FLAGS.items() if getattr(args, flag, None) is not None}
+    if steps is not None:
+        train["steps"] = steps
+    if getattr(args, "snapshots", ()):
+        train["snapshots"] = args.snapshots
+    return recipe, recipe.model_config(args.preset, **model), recipe.train_config(**train)
 
 
 def _train(args: argparse.Namespace) -> int:
     from p3.training import train
 
-    model, cfg = _train_configs(args, args.steps)
-    path = train(args.data, args.out, model, cfg, episodes=args.episodes, device=args.device, precision=args.precision, progress=not args.quiet)
+    recipe, model, cfg = _train_configs(args)
+    inference = _inference(args, recipe.inference)
+    path = train(
+        args.data, args.out, model, cfg, episodes=args.episodes, device=args.device, precision=args.precision, progress=not args.quiet,
+        recipe=recipe.name, inference=inference,
+    )
     print(f"checkpoint: {path}")
     return 0
 
 
-def _inference(args: argparse.Namespace):
-    from p3.config import InferenceConfig
+def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConfig:
+    """`base` (a recipe's or a checkpoint's inference) with the explicitly given inference options over
+    it; --inference switches the method, starting from that method's defaults (18 / 36 bins; 3 x 6 and
+    3 x 12 with step scaling 4)."""
+    import dataclasses
 
-    subpixel = not args.no_subpixel
-    if args.inference == "discrete":
-        return InferenceConfig.discrete(args.pick_n or 18, args.place_n or 36, subpixel, args.turned_view)
-    return InferenceConfig.iterative(args.pick_scale, args.place_scale, args.iterations, args.pick_n or 6, args.place_n or 12, subpixel, args.turned_view)
+    method = args.inference or base.pick.method
+    if method != base.pick.method or method != base.place.method:
+        fresh = InferenceConfig.discrete() if method == "discrete" else InferenceConfig.iterative()
+        base = dataclasses.replace(fresh, subpixel=base.subpixel, turned_view=base.turned_view)
+    if method == "discrete":
+        given = [f"--{name.replace('_', '-')}" for name in ("iterations", "pick_scale", "place_scale") if getattr(args, name) is not None]
+        if given:
+            raise SystemExit(f"p3 {args.command}: error: {', '.join(given)} apply to iterative inference only")
+    pick, place = base.pick, base.place
+    if args.pick_n is not None:
+        pick = dataclasses.replace(pick, n=args.pick_n)
+    if args.place_n is not None:
+        place = dataclasses.replace(place, n=args.place_n)
+    if args.iterations is not None:
+        pick, place = dataclasses.replace(pick, iterations=args.iterations), dataclasses.replace(place, iterations=args.iterations)
+    if args.pick_scale is not None:
+        pick = dataclasses.replace(pick, scale=args.pick_scale)
+    if args.place_scale is not None:
+        place = dataclasses.replace(place, scale=args.place_scale)
+    subpixel = base.subpixel if args.subpixel is None else args.subpixel
+    turned_view = base.turned_view if args.turned_view is None else args.turned_view
+    return InferenceConfig(pick, place, subpixel, turned_view)
+
+
+def _describe(inference: InferenceConfig) -> str:
+    def search(r) -> str:
+        return f"{r.n} bins" if r.method == "discrete" else f"{r.iterations} x {r.n}, s={r.scale:g}"
+
+    extras = [name for name, on in (("sub-pixel", inference.subpixel), ("turned view", inference.turned_view)) if on]
+    return f"{inference.pick.method}: pick {search(inference.pick)}, place {search(inference.place)}" + "".join(f", {e}" for e in extras)
 
 
 def _eval(args: argparse.Namespace) -> int:
     from p3.evaluation import evaluate, format_table, write_results
-    from p3.model import load_checkpoint
+    from p3.model import load_checkpoint, training_device
 
-    model, _ = load_checkpoint(args.model, device=args.device or "cpu", averaged=args.weights == "averaged")
-    result = evaluate(model, args.data, _inference(args), episodes=args.episodes, progress=not args.quiet)
-    result["weights"] = args.weights
+    model, ckpt = load_checkpoint(args.model, device=str(training_device(args.device)), averaged=args.weights == "averaged")
+    # The inference the model was trained for (its recipe's, as `p3 train` recorded it), then the options.
+    stored = ckpt.get("inference")
+    recipe = recipes.get(ckpt.get("recipe") or args.recipe)
+    base = InferenceConfig.from_dict(stored) if stored else recipe.inference
+    inference = _inference(args, base)
+    if not args.quiet:
+        print(f"inference: {_describe(inference)}", file=sys.stderr)
+    result = evaluate(model, args.data, inference, episodes=args.episodes, progress=not args.quiet)
+    result["weights"] = args.weights if "attention_ema" in ckpt else "last"  # a model without an average has only its last iterate
+    result["model"] = {"path": str(args.model), "step": ckpt.get("step"), "recipe": ckpt.get("recipe")}
     print(format_table({f"{result['task']}: {args.model}": result}))
     if args.out:
         for path in write_results(result, args.out):
@@ -106,11 +167,11 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _teach(args: argparse.Namespace) -> int:
-    from p3.teach import SimRobot, SimulatedOperator, TeachConfig, evaluate_teaching, format_corrections, teach, training_status
+    from p3.teach import SimRobot, SimulatedOperator, TeachConfig, evaluate_teaching, format_corrections, session_inference, teach, training_status
 
-    inference = _inference(args)
     if not args.evaluate:
-        model, cfg = _train_configs(args, args.demos * args.steps_per_demo)
+        recipe, model, cfg = _train_configs(args, args.demos * args.steps_per_demo)
+        inference = _inference(args, recipe.inference)
         robot = SimRobot(args.task, render=args.render)
         if args.operator == "browser":
             from p3.teach.web import BrowserOperator
@@ -119,7 +180,7 @@ def _teach(args: argparse.Namespace) -> int:
             print(f"p3 teach: open {operator.url} in a browser to correct the proposals", flush=True)
         else:
             operator = SimulatedOperator(
-                lambda: robot.scene, args.tolerance_mm, args.tolerance_deg, args.noise_mm, args.noise_deg, seed=args.seed
+                lambda: robot.scene, args.tolerance_mm, args.tolerance_deg, args.noise_mm, args.noise_deg, seed=args.seed or 0
             )
         config = TeachConfig(demos=args.demos, steps_per_demo=args.steps_per_demo, wait=not args.no_wait)
         try:
@@ -129,6 +190,8 @@ def _teach(args: argparse.Namespace) -> int:
                 operator.close()
         print(f"checkpoint: {last}")
     if args.test:
+        # The session's own inference, with what was given explicitly over it.
+        inference = _inference(args, session_inference(args.out))
         result = evaluate_teaching(args.out, episodes=args.test, inference=inference, progress=not args.quiet)
         s = result["summary"]
         print(format_corrections(result["corrections"]))
@@ -142,7 +205,7 @@ def _teach(args: argparse.Namespace) -> int:
 def _quickstart(args: argparse.Namespace) -> int:
     from p3.quickstart import run
 
-    run(out=args.out, demos=args.demos, steps=args.steps, baseline_steps=args.baseline_steps, preset=args.preset, lr=args.lr, test=args.test, ema=args.ema)
+    run(out=args.out, demos=args.demos, steps=args.steps, baseline_steps=args.baseline_steps, preset=args.preset, test=args.test)
     return 0
 
 
@@ -203,50 +266,80 @@ def _tables(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_model_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", choices=PRESETS, default="cpu", help="resolution and width (README: Presets)")
-    p.add_argument("--attention", choices=("ic", "fc"), default="ic", help="input crop or feature crop")
-    p.add_argument("--transport", choices=("cr", "qr"), default="cr", help="crop rotated or query rotated")
+def _add_model_options(p: argparse.ArgumentParser, steps: bool = True) -> None:
+    """--recipe and the options that override single settings of it (every default is the recipe's)."""
+    names = ", ".join(recipes.RECIPES)
     p.add_argument(
-        "--place-anchor", choices=("crop", "pick"), default="crop",
+        "--recipe", choices=tuple(recipes.RECIPES), default=recipes.DEFAULT,
+        help=f"named set of every setting below ({names}; README: Recipes): "
+        + "; ".join(f"{r.name}: {r.summary}" for r in recipes.RECIPES.values()),
+    )
+    d = _recipe_default
+    p.add_argument("--preset", choices=tuple(PRESETS), default=None, help=f"resolution and width (README: Presets; {d('preset')})")
+    p.add_argument("--attention", choices=("ic", "fc"), default=None, help=f"input crop or feature crop ({d('attention')})")
+    p.add_argument("--transport", choices=("cr", "qr"), default=None, help=f"crop rotated or query rotated ({d('transport')})")
+    p.add_argument(
+        "--place-anchor", choices=("crop", "pick"), default=None,
         help="what the transport locates: where the query crop's centre goes, the gripper following from the pick's offset (crop; exact for "
-        "picks between pixel centres), or the gripper's place directly (pick; Transporter Networks)",
+        f"picks between pixel centres), or the gripper's place directly (pick; Transporter Networks) ({d('place_anchor')})",
     )
-    p.add_argument("--method", choices=("discrete", "exact"), default="discrete", help="training method")
-    p.add_argument("--batch-size", type=int, default=4)
-    p.add_argument("--lr", type=float, default=1e-4)
-    p.add_argument("--no-augment", action="store_true", help="no SE(2) data augmentation")
-    p.add_argument("--turn-objects", action="store_true", help="also turn the picked object in place by random angles (new object-to-slot arrangements)")
-    p.add_argument("--symmetric-labels", action="store_true", help="places equivalent under the object's symmetry are correct, not negatives")
-    p.add_argument("--position-sigma", type=float, default=0.0, help="soft position labels of this many pixels, for positions between pixel centres (0: one-hot, as in the paper)")
-    p.add_argument("--ema", type=float, default=0.0, help="decay of a moving average of the weights, which the trained model uses (e.g. 0.999; 0: none)")
+    p.add_argument("--method", choices=("discrete", "exact"), default=None, help=f"training method ({d('method')})")
+    if steps:
+        p.add_argument("--steps", type=int, default=None, help=f"training steps ({d('steps')})")
+    p.add_argument("--batch-size", type=int, default=None, help=f"samples per step ({d('batch_size')})")
+    p.add_argument("--lr", type=float, default=None, help=f"Adam's learning rate ({d('lr')})")
+    p.add_argument("--augment", action=argparse.BooleanOptionalAction, default=None, help=f"SE(2) data augmentation ({d('augment')})")
     p.add_argument(
-        "--average-check-every", type=int, default=500, metavar="N",
-        help="with --ema: every N steps, restart a module's average where it does much worse than the last iterate on the training demonstrations (0: never)",
+        "--turn-objects", action=argparse.BooleanOptionalAction, default=None,
+        help=f"also turn the picked object in place by random angles (new object-to-slot arrangements) ({d('turn_objects')})",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--symmetric-labels", action=argparse.BooleanOptionalAction, default=None,
+        help=f"places equivalent under the object's symmetry are correct, not negatives ({d('symmetric_labels')})",
+    )
+    p.add_argument(
+        "--position-sigma", type=float, default=None,
+        help=f"soft position labels of this many pixels, for positions between pixel centres (0: one-hot, as in the paper; {d('position_sigma')})",
+    )
+    p.add_argument("--ema", type=float, default=None, help=f"decay of a moving average of the weights, which the trained model uses (0: none; {d('ema')})")
+    p.add_argument(
+        "--average-check-every", type=int, default=None, metavar="N",
+        help="with --ema: every N steps, restart a module's average where it does much worse than the last iterate on the training "
+        f"demonstrations (0: never; {d('average_check_every')})",
+    )
+    p.add_argument("--seed", type=int, default=None, help=f"training seed ({d('seed')})")
     p.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto", help="bf16 autocast where supported natively (auto), or force one")
 
 
-def _add_inference_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--inference", choices=("discrete", "iterative"), default="iterative")
-    p.add_argument("--iterations", type=int, default=3)
-    p.add_argument("--pick-n", type=int, default=None, help="rotations per round for picking (18 discrete, 6 iterative)")
-    p.add_argument("--place-n", type=int, default=None, help="rotations per round for placing (36 discrete, 12 iterative)")
-    p.add_argument("--pick-scale", type=float, default=4.0, help="step scaling of iterative picking")
-    p.add_argument("--place-scale", type=float, default=4.0, help="step scaling of iterative placing")
-    p.add_argument("--no-subpixel", action="store_true", help="plain argmax positions (pixel centres), as in the paper")
-    p.add_argument("--turned-view", action="store_true", help="add the logits of the scene turned by 180 degrees (twice the cost; not in the paper)")
+def _add_inference_options(p: argparse.ArgumentParser, default: str) -> None:
+    """Options over a base inference: `default` says which (the recipe's or the checkpoint's)."""
+    p.add_argument("--inference", choices=("discrete", "iterative"), default=None, help=f"rotation search (default: {default})")
+    p.add_argument("--iterations", type=int, default=None, help="iterative: rounds per search (default: 3)")
+    p.add_argument("--pick-n", type=int, default=None, help="rotations per round for picking (default: 18 discrete, 6 iterative)")
+    p.add_argument("--place-n", type=int, default=None, help="rotations per round for placing (default: 36 discrete, 12 iterative)")
+    p.add_argument("--pick-scale", type=float, default=None, help="iterative: step scaling of picking (default: 4)")
+    p.add_argument("--place-scale", type=float, default=None, help="iterative: step scaling of placing (default: 4)")
+    p.add_argument(
+        "--subpixel", action=argparse.BooleanOptionalAction, default=None,
+        help=f"refine positions between pixel centres; --no-subpixel: the paper's plain argmax (default: {default})",
+    )
+    p.add_argument(
+        "--turned-view", action=argparse.BooleanOptionalAction, default=None,
+        help=f"add the logits of the scene turned by 180 degrees (twice the cost; not in the paper) (default: {default})",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="p3",
         description="Precise planar pick-and-place with Transporter Networks.",
+        formatter_class=_HelpFormatter,
     )
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_parser = sub.add_parser
+    sub.add_parser = lambda *a, **k: _add_parser(*a, formatter_class=_HelpFormatter, **k)  # every default in --help
     info = sub.add_parser("info", help="show the version, the default workspace and cameras")
     info.set_defaults(func=_info)
     shapes = sub.add_parser("shapes", help="print the object library as a markdown table (sizes in mm)")
@@ -254,9 +347,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     sweep = sub.add_parser("sweep", help="run a grid of module trainings and evaluations (resumable)")
     sweep.add_argument("grid", help="grid file (TOML; see examples/grids/)")
-    sweep.add_argument("--out", help="sweep directory: demonstrations, units, results.sqlite")
+    sweep.add_argument("--out", help="sweep directory: demonstrations, units, results.sqlite (required unless --dry-run)")
     sweep.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
-    sweep.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the units as Ray tasks (on the cluster at ADDRESS, else a local Ray)")
+    sweep.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the units as Ray tasks (on the cluster at ADDRESS, else a local Ray; default: the local pool)")
     sweep.add_argument("--dry-run", action="store_true", help="print the units and an estimate of their compute")
     sweep.add_argument("--quiet", action="store_true", help="no progress line")
     sweep.set_defaults(func=_sweep)
@@ -265,15 +358,15 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("results", help="sweep directory, its results.sqlite, or a CSV with the same columns")
     an.add_argument("--metric", required=True, help="attention_mm, attention_deg, attention_hit_rate, transport_mm, transport_deg, transport_hit_rate")
     an.add_argument("--features", help="comma-separated hyperparameters (default: task, demos, seed, variant, method, steps, inference)")
-    an.add_argument("--json", help="write the importances and the selection to this JSON file")
-    an.add_argument("--plots", help="directory for importance and error-against-steps PNGs")
+    an.add_argument("--json", help="write the importances and the selection to this JSON file (default: print only)")
+    an.add_argument("--plots", help="directory for importance and error-against-steps PNGs (default: none)")
     an.add_argument("--seed", type=int, default=0, help="random seed of the forest and the permutations")
     an.set_defaults(func=_analyze)
 
     tb = sub.add_parser("tables", help="the paper's Tables I and II from a sweep (Markdown and LaTeX)")
     tb.add_argument("results", help="sweep directory, its results.sqlite, or a CSV with the same columns")
-    tb.add_argument("--markdown", help="write the table as Markdown to this file")
-    tb.add_argument("--latex", help="write the table as LaTeX (booktabs) to this file")
+    tb.add_argument("--markdown", help="write the table as Markdown to this file (default: print only)")
+    tb.add_argument("--latex", help="write the table as LaTeX (booktabs) to this file (default: none)")
     tb.set_defaults(func=_tables)
 
     demos = sub.add_parser("demos", help="write oracle demonstrations of a task to a directory")
@@ -298,23 +391,27 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--data", required=True, help="demonstration directory (p3 demos)")
     tr.add_argument("--out", required=True, help="checkpoint directory (resumes from its newest checkpoint)")
     _add_model_options(tr)
-    tr.add_argument("--steps", type=int, default=1000)
-    tr.add_argument("--snapshots", type=_snapshots, default=(), help="steps to keep checkpoints at, e.g. 1000,5000")
-    tr.add_argument("--episodes", type=int, default=None, help="use only the first N demonstrations")
+    _add_inference_options(tr, "the recipe's; recorded in the checkpoint as what `p3 eval` uses")
+    tr.add_argument("--snapshots", type=_snapshots, default=(), help="steps to keep checkpoints at besides the last, e.g. 1000,3000")
+    tr.add_argument("--episodes", type=int, default=None, help="use only the first N demonstrations (default: all)")
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=_train)
 
     ev = sub.add_parser("eval", help="evaluate a checkpoint on test demonstrations in the simulator")
     ev.add_argument("--model", required=True, help="checkpoint file (p3 train)")
     ev.add_argument("--data", required=True, help="test demonstration directory (its seeds and task)")
-    _add_inference_options(ev)
-    ev.add_argument("--episodes", type=int, default=None)
+    _add_inference_options(ev, "what the checkpoint was trained for, its recipe's")
+    ev.add_argument(
+        "--recipe", choices=tuple(recipes.RECIPES), default=recipes.DEFAULT,
+        help="for a checkpoint that records no inference (written before recipes existed): whose inference to use",
+    )
+    ev.add_argument("--episodes", type=int, default=None, help="evaluate only the first N test episodes (default: all)")
     ev.add_argument(
         "--weights", choices=("averaged", "last"), default="averaged",
         help="a model trained with --ema: its averaged weights, or the last iterate (RESULTS.md: the average can break)",
     )
-    ev.add_argument("--out", default=None, help="write OUT.json and OUT.csv")
-    ev.add_argument("--device", default=None)
+    ev.add_argument("--out", default=None, help="write OUT.json and OUT.csv (default: print the table only)")
+    ev.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=_eval)
 
@@ -334,20 +431,18 @@ def build_parser() -> argparse.ArgumentParser:
     te.add_argument("--port", type=int, default=8765, help="browser operator: port (0: any free one)")
     te.add_argument("--test", type=int, default=20, help="test set-ups to evaluate on at the end (0: none)")
     te.add_argument("--evaluate", action="store_true", help="only evaluate the session's newest model")
-    _add_model_options(te)
-    _add_inference_options(te)
+    _add_model_options(te, steps=False)
+    _add_inference_options(te, "the recipe's; with --evaluate, the session's")
     te.add_argument("--quiet", action="store_true")
     te.set_defaults(func=_teach)
 
     qs = sub.add_parser("quickstart", help="demos, training of the baseline and the paper's method, evaluation, comparison")
     qs.add_argument("--out", default="p3-quickstart")
     qs.add_argument("--demos", type=int, default=10)
-    qs.add_argument("--steps", type=int, default=1000, help="training steps of the paper's method")
+    qs.add_argument("--steps", type=int, default=1000, help="training steps of the p3 recipe")
     qs.add_argument("--baseline-steps", type=int, default=300, help="training steps of the baseline")
     qs.add_argument("--test", type=int, default=20, help="test episodes")
-    qs.add_argument("--preset", choices=PRESETS, default="cpu")
-    qs.add_argument("--lr", type=float, default=1e-3)
-    qs.add_argument("--ema", type=float, default=0.999, help="decay of the weights' moving average (0: none)")
+    qs.add_argument("--preset", choices=tuple(PRESETS), default="cpu", help="resolution and width of both models")
     qs.set_defaults(func=_quickstart)
     return parser
 

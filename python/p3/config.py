@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 
 from ._core import InvalidParameterError, Workspace
 
-__all__ = ["ATTENTION_VARIANTS", "InferenceConfig", "ModelConfig", "TRANSPORT_VARIANTS", "TrainConfig"]
+__all__ = ["ATTENTION_VARIANTS", "PRESETS", "InferenceConfig", "ModelConfig", "TRANSPORT_VARIANTS", "TrainConfig"]
 
 ATTENTION_VARIANTS = ("ic", "fc")  # input crop / feature crop
 TRANSPORT_VARIANTS = ("cr", "qr")  # crop rotated / query rotated
@@ -26,6 +26,14 @@ PLACE_ANCHORS = ("crop", "pick")
 TRAINING_METHODS = ("discrete", "exact")
 MODULES = ("attention", "transport")
 INFERENCE_METHODS = ("discrete", "iterative")
+
+# Resolution and width by name (the module docstring says what each is for); `cpu` first, the default.
+PRESETS = {
+    "cpu": dict(downsample=1, crop_size=65, width=0.25),
+    "paper": dict(downsample=1, crop_size=65, width=1.0),
+    "fast": dict(downsample=4, crop_size=17, width=0.125),
+    "tiny": dict(downsample=5, crop_size=13, width=0.0625),
+}
 
 # The demonstrations' grid (the core's default workspace): 3.125 mm pixels, 320 x 160.
 BASE_WORKSPACE = Workspace()
@@ -109,15 +117,9 @@ class ModelConfig:
 
     @staticmethod
     def preset(name: str, **overrides) -> ModelConfig:
-        presets = {
-            "paper": dict(downsample=1, crop_size=65, width=1.0),
-            "cpu": dict(downsample=1, crop_size=65, width=0.25),
-            "fast": dict(downsample=4, crop_size=17, width=0.125),
-            "tiny": dict(downsample=5, crop_size=13, width=0.0625),
-        }
-        if name not in presets:
-            _fail("preset", " or ".join(repr(p) for p in presets), name)
-        return ModelConfig(**{**presets[name], **overrides})
+        if name not in PRESETS:
+            _fail("preset", " or ".join(repr(p) for p in PRESETS), name)
+        return ModelConfig(**{**PRESETS[name], **overrides})
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -119,26 +119,27 @@ def evaluate_module(
             obs = result.observation
             if result.done:
                 break
-    n = max(len(rows), 1)
     summary = {
-        f"{module}_mm": sum(r[f"{module}_mm"] for r in rows) / n,
-        f"{module}_deg": sum(r[f"{module}_deg"] for r in rows) / n,
-        "hit_rate": sum(r["hit"] for r in rows) / n,
+        f"{module}_mm": _finite_mean(rows, f"{module}_mm"),
+        f"{module}_deg": _finite_mean(rows, f"{module}_deg"),
+        "hit_rate": _finite_mean(rows, "hit"),
         "steps": len(rows),
     }
     return {"task": demos.task, "module": module, "inference": inference.to_dict(), "steps": rows, "summary": summary}
 
 
+def _finite_mean(rows: list[dict], key: str) -> float:
+    """The mean of `key` over the rows where it is finite (an attempt that never got to execute has no
+    execution error); NaN where none is."""
+    values = np.array([r[key] for r in rows], float)
+    values = values[np.isfinite(values)]
+    return float(values.mean()) if len(values) else float("nan")
+
+
 def summarize(rows: list[dict], episodes: list[dict]) -> dict:
     """Mean errors over the steps (attempts) and the success rate over the episodes."""
-
-    def mean(key: str) -> float:
-        values = np.array([r[key] for r in rows], float)
-        values = values[np.isfinite(values)]
-        return float(values.mean()) if len(values) else float("nan")
-
     keys = ("attention_mm", "attention_deg", "transport_mm", "transport_deg", "execution_mm", "execution_deg")
-    out = {k: mean(k) for k in keys}
+    out = {k: _finite_mean(rows, k) for k in keys}
     out["success_rate"] = float(np.mean([e["success"] for e in episodes])) if episodes else float("nan")
     out["steps"] = len(rows)
     out["episodes"] = len(episodes)
@@ -177,10 +178,14 @@ def format_table(results: dict[str, dict]) -> str:
 
 
 def write_results(result: dict, out: str | os.PathLike) -> tuple[Path, Path]:
-    """Writes `out.json` (everything) and `out.csv` (per-step rows), atomically."""
+    """Writes `out.json` (everything) and `out.csv` (per-step rows), atomically. `out` is a path
+    without the extension; dots in it stay (`runs/m.v2` writes `runs/m.v2.json`), a given `.json` or
+    `.csv` is dropped."""
     base = Path(out)
+    if base.suffix in (".json", ".csv"):
+        base = base.with_suffix("")
     base.parent.mkdir(parents=True, exist_ok=True)
-    json_path, csv_path = base.with_suffix(".json"), base.with_suffix(".csv")
+    json_path, csv_path = base.with_name(base.name + ".json"), base.with_name(base.name + ".csv")
     atomic_write(json_path, lambda p: p.write_text(json.dumps(result, indent=2)))
     buf = io.StringIO()
     if result["steps"]:

@@ -15,12 +15,19 @@ from ._core import P3Error, Workspace
 from .config import ModelConfig
 from .networks import Attention, Transport
 
-__all__ = ["CheckpointError", "Transporter", "load_checkpoint", "prepare_observations"]
+__all__ = ["CheckpointError", "Transporter", "load_checkpoint", "prepare_observations", "training_device"]
 
 CHECKPOINT_FORMAT = "p3-transporter-checkpoint-1"
 # What a checkpoint written before a ModelConfig setting existed was trained with: no skip connections,
 # the place read as the gripper's.
 SETTINGS_BEFORE_THEY_EXISTED = {"skips": False, "place_anchor": "pick"}
+
+
+def training_device(name: str | None = None) -> torch.device:
+    """The device called `name`; None: CUDA where present, else the CPU (what train and eval default to)."""
+    if name is None:
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
 
 
 class CheckpointError(P3Error):

@@ -1,9 +1,9 @@
 """`p3 quickstart`: the whole pipeline in about ten minutes on a 2-core CPU. Demonstrations of cube
 insertion, a short training at the `cpu` preset (3.125 mm pixels, the paper's resolution) of the
-baseline (ic-cr, discrete training and inference, plain argmax; 300 steps) and of the paper's method
-(ic-qr, exact training, iterative inference with step scaling 4, sub-pixel refinement; 1000 steps),
-both with a moving average of their weights, the evaluation of both in the
-simulator (the paper's method also with p3's turned view), the comparison table and a picture of the
+baseline (the `baseline` recipe: ic-cr, discrete training and inference, plain argmax; 300 steps) and
+of the `p3` recipe (the paper's method, ic-qr with exact training and iterative inference, with p3's
+additions; 1000 steps), both with a moving average of their weights, the evaluation of both in the
+simulator (the p3 recipe without and with its turned view), the comparison table and a picture of the
 pick and place heatmaps. RESULTS.md has what it reaches and what longer training reaches."""
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .config import InferenceConfig, ModelConfig, TrainConfig
+from . import recipes
+from .config import InferenceConfig
 from .data import Demonstrations, generate
 from .files import atomic_write
 from .evaluation import evaluate, format_table, write_results
@@ -127,37 +128,34 @@ def run(
     steps: int = 1000,
     baseline_steps: int = 300,
     preset: str = "cpu",
-    lr: float = 1e-3,
     test: int = 20,
-    ema: float = 0.999,
 ) -> dict:
-    """`steps` trains the paper's method, `baseline_steps` the baseline: with averaged weights the
-    baseline stays at 15-25% from 1000 to 4000 steps (RESULTS.md), the paper's method reaches about 50%
-    after 1000 steps, and both do not fit ten minutes at 1000 steps each."""
+    """The `p3` recipe for `steps` and the `baseline` recipe for `baseline_steps` (`p3.recipes`). The
+    baseline's short run takes the p3 recipe's learning rate and weight average (at the paper's 1e-4
+    it gets nowhere in a few hundred steps; with them it stays at 15-25% from 1000 to 4000 steps,
+    RESULTS.md); the p3 recipe reaches about 50% after 1000 steps. Both at 1000 steps do not fit ten
+    minutes."""
     root = Path(out)
     t0 = time.perf_counter()
     _log(
         f"p3 quickstart: {TASK}, {demos} demonstrations, {baseline_steps} training steps for the baseline and {steps} for the "
-        f"paper's method, preset {preset!r}, writing to {root}/"
+        f"p3 recipe, preset {preset!r}, writing to {root}/"
     )
     train_dir = generate(TASK, demos, "train", root / "demos-train", render="cameras", progress=False)
     test_dir = generate(TASK, test, "test", root / "demos-test", render="cameras", progress=False)
     _log(f"  demonstrations written ({time.perf_counter() - t0:.0f} s)")
-    # name -> (transport, training method, soft position labels (pixels), inference). A short run needs
-    # a larger step than the paper's 1e-4 to get anywhere in a few hundred steps (RESULTS.md).
-    # Both keep a moving average of their weights and are evaluated with it (RESULTS.md: the last iterate
-    # of batch-1 Adam swings by tens of points between nearby steps).
-    # The baseline reads its place as the gripper's, as Transporter Networks do; the paper's method as
-    # where the crop's centre goes (exact for picks between pixel centres; ModelConfig.place_anchor).
+    ours, baseline = recipes.get("p3"), recipes.get("baseline")
+    short = {"lr": ours.train_config().lr, "ema": ours.train_config().ema}
+    # name -> (recipe, training overrides, inference, directory); the p3 recipe is evaluated without
+    # and then with its turned view, to show what the second look adds.
     runs = {
-        f"baseline (ic-cr, discrete training and inference), {baseline_steps} steps": ("cr", "pick", "discrete", 0.0, baseline_steps, InferenceConfig.discrete(subpixel=False)),
-        f"paper's method (ic-qr, exact training, iterative inference s=4), {steps} steps": ("qr", "crop", "exact", 0.5, steps, InferenceConfig.iterative(4, 4)),
+        f"baseline (ic-cr, discrete training and inference), {baseline_steps} steps": (baseline, {**short, "steps": baseline_steps}, baseline.inference, "discrete"),
+        f"p3 recipe (ic-qr, exact training, iterative inference s=4), {steps} steps": (ours, {"steps": steps}, ours.inference_config(turned_view=False), "exact"),
     }
     results = {}
-    for name, (transport, anchor, method, sigma, n, inference) in runs.items():
-        model_cfg = ModelConfig.preset(preset, attention="ic", transport=transport, place_anchor=anchor)
-        train_cfg = TrainConfig(method=method, steps=n, batch_size=1, lr=lr, position_sigma=sigma, ema=ema)
-        ckpt = train(train_dir, root / f"model-{method}", model_cfg, train_cfg, progress=sys.stderr.isatty())
+    for name, (recipe, overrides, inference, method) in runs.items():
+        model_cfg, train_cfg = recipe.model_config(preset), recipe.train_config(**overrides)
+        ckpt = train(train_dir, root / f"model-{method}", model_cfg, train_cfg, progress=sys.stderr.isatty(), recipe=recipe.name, inference=inference)
         model, _ = load_checkpoint(ckpt)
         _log(f"  trained {name} ({time.perf_counter() - t0:.0f} s)")
         result = evaluate(model, test_dir, inference, progress=False)

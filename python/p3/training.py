@@ -25,10 +25,10 @@ import torch
 from torch.nn import functional as F
 
 from ._core import InvalidParameterError, shape_info
-from .config import ModelConfig, TrainConfig
+from .config import InferenceConfig, ModelConfig, TrainConfig
 from .data import Demonstrations
 from .files import atomic_write
-from .model import CHECKPOINT_FORMAT, CheckpointError, Transporter, load_checkpoint, prepare_observations
+from .model import CHECKPOINT_FORMAT, CheckpointError, Transporter, load_checkpoint, prepare_observations, training_device
 from .networks import pixels_of
 
 __all__ = [
@@ -482,13 +482,15 @@ def autocast(precision: str, device: torch.device) -> AbstractContextManager:
     return nullcontext()
 
 
-def _device(name: str | None) -> torch.device:
-    if name is None:
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
-
-
 RESUME_FILE = "resume.pt"
+
+
+def data_fingerprint(demos: Demonstrations, episodes: int | None = None) -> dict:
+    """What a checkpoint records of the demonstrations it was trained on: their directory, task and the
+    episode files used (a resumed run must see the same task and at least those files; the directory
+    may move)."""
+    chosen = demos.paths[: episodes if episodes is not None else len(demos)]
+    return {"path": str(demos.root.resolve()), "task": demos.task, "episodes": [p.name for p in chosen]}
 
 
 def latest_checkpoint(out: str | os.PathLike) -> Path | None:
@@ -550,11 +552,19 @@ class TrainingState:
                 avg.copy_(now)
 
     @staticmethod
-    def resume(path: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, device: torch.device) -> TrainingState:
-        """The state of a checkpoint, which must have been written with the same settings."""
+    def resume(path: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, device: torch.device, data: dict | None = None) -> TrainingState:
+        """The state of a checkpoint, which must have been written with the same settings and, where
+        both say (`data_fingerprint`), on demonstrations that `data` still holds (more may have come)."""
         model, ckpt = load_checkpoint(path, device=str(device), averaged=False)
         if model.cfg.to_dict() != model_cfg.to_dict() or _comparable(ckpt["train"]) != _comparable(train_cfg.to_dict()):
             raise CheckpointError(f"{path}: trained with other settings; use another output directory")
+        before = ckpt.get("data")
+        # The demonstrations may grow (p3 teach adds one after another), not change.
+        if data is not None and before is not None and (before["task"] != data["task"] or not set(before["episodes"]) <= set(data["episodes"])):
+            raise CheckpointError(
+                f"{path}: trained on other demonstrations ({before['task']}, {len(before['episodes'])} episodes from {before['path']}) than "
+                f"{data['path']} ({data['task']}, {len(data['episodes'])} episodes); use another output directory"
+            )
         state = TrainingState.new(model, train_cfg)
         state.opt_attention.load_state_dict(ckpt["opt_attention"])
         state.opt_transport.load_state_dict(ckpt["opt_transport"])
@@ -567,8 +577,11 @@ class TrainingState:
             state.averaged.transport.load_state_dict(ckpt["transport_ema"])
         return state
 
-    def save(self, path: Path, model_cfg: ModelConfig, train_cfg: TrainConfig) -> Path:
+    def save(self, path: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, extra: dict | None = None) -> Path:
+        """Writes the state; `extra` holds what `train` records beside it (the recipe, the inference
+        the model is meant for, the demonstrations' fingerprint)."""
         state = {
+            **(extra or {}),
             "format": CHECKPOINT_FORMAT,
             "step": self.step,
             "model": model_cfg.to_dict(),
@@ -671,6 +684,8 @@ def train(
     progress: bool = True,
     resume_every: int | None = 250,
     on_step: Callable[[int, int, float, float], None] | None = None,
+    recipe: str | None = None,
+    inference: InferenceConfig | None = None,
 ) -> Path:
     """Trains attention and transport on `data` for `train_cfg.steps` steps, writing `step-NNNNNN.pt`
     checkpoints at the snapshot steps and the last step into `out`, and every `resume_every` steps the
@@ -678,18 +693,30 @@ def train(
     newest state in `out` (whose settings must match): resumed and uninterrupted runs give the same
     weights. `precision` is "auto" (bf16 autocast where the device supports it natively), "fp32" or
     "bf16". `on_step(step, steps, attention_loss, transport_loss)` is called after every step (the
-    background training of `p3 teach` reports its progress through it). Returns the last checkpoint's
-    path."""
+    background training of `p3 teach` reports its progress through it). `recipe` (its name) and
+    `inference` (what the model is meant to be used with; `p3 eval`'s default) are recorded in every
+    checkpoint. Returns the checkpoint of step `train_cfg.steps`; asking for fewer steps than `out`
+    already holds, where no snapshot of that step exists, is an error."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    dev = _device(device)
+    dev = training_device(device)
     precision = resolve_precision(precision, dev)
+    fingerprint = data_fingerprint(demos, episodes)
+    extra = {"recipe": recipe, "inference": None if inference is None else inference.to_dict(), "data": fingerprint}
     latest = latest_checkpoint(out)
     if latest is not None:
-        state = TrainingState.resume(latest, model_cfg, train_cfg, dev)
-        if state.step >= train_cfg.steps:
+        state = TrainingState.resume(latest, model_cfg, train_cfg, dev, fingerprint)
+        if state.step == train_cfg.steps:
             return latest
+        if state.step > train_cfg.steps:
+            snapshot = out / f"step-{train_cfg.steps:06d}.pt"
+            if snapshot.is_file():
+                return snapshot
+            raise CheckpointError(
+                f"{out}: already trained to step {state.step}, past the {train_cfg.steps} steps asked for, with no snapshot at step "
+                f"{train_cfg.steps}; ask for {state.step} steps or more, or use another output directory"
+            )
     else:
         torch.manual_seed(train_cfg.seed)
         state = TrainingState.new(Transporter.new(model_cfg).to(dev), train_cfg)
@@ -700,7 +727,7 @@ def train(
         if state.averaged is not None:
             state.averaged.to_channels_last()
     steps = StepData(demos, model_cfg, episodes)
-    run = {"model": model_cfg.to_dict(), "train": train_cfg.to_dict(), "data": str(demos.root), "episodes": steps.episodes, "device": str(dev), "precision": precision}
+    run = {**extra, "model": model_cfg.to_dict(), "train": train_cfg.to_dict(), "device": str(dev), "precision": precision}
     atomic_write(out / "config.json", lambda p: p.write_text(json.dumps(run, indent=2)))
     snapshots = set(train_cfg.snapshots) | {train_cfg.steps}
     state.model.attention.train()
@@ -715,9 +742,9 @@ def train(
         if state.averaged is not None and train_cfg.average_check_every and state.step % train_cfg.average_check_every == 0:
             _record_average_check(out, check_average(state, demos, episodes))
         if state.step in snapshots:
-            latest = state.save(out / f"step-{state.step:06d}.pt", model_cfg, train_cfg)
+            latest = state.save(out / f"step-{state.step:06d}.pt", model_cfg, train_cfg, extra)
         elif resume_every and state.step % resume_every == 0:
-            state.save(out / RESUME_FILE, model_cfg, train_cfg)
+            state.save(out / RESUME_FILE, model_cfg, train_cfg, extra)
     (out / RESUME_FILE).unlink(missing_ok=True)  # the last snapshot holds the final state
     return latest
 

@@ -7,7 +7,7 @@ corrected sample is stored and the model retrains in the background.
 - `Robot`: what the loop needs from a robot; `SimRobot` implements it with p3's simulator.
 """
 
-from .loop import TeachConfig, TeachError, corrections_summary, evaluate_teaching, format_corrections, read_log, read_session, teach, training_status
+from .loop import TeachConfig, TeachError, corrections_summary, evaluate_teaching, format_corrections, read_log, read_session, session_inference, teach, training_status
 from .operators import Correction, Operator, Proposal, SimulatedOperator, correction_size
 from .robot import Heightmap, Outcome, Robot, SetUp, SimRobot
 
@@ -29,6 +29,7 @@ __all__ = [
     "format_corrections",
     "read_log",
     "read_session",
+    "session_inference",
     "teach",
     "training_status",
 ]

@@ -54,6 +54,7 @@ __all__ = [
     "format_corrections",
     "read_log",
     "read_session",
+    "session_inference",
     "teach",
     "training_status",
 ]
@@ -296,7 +297,7 @@ def teach(
     model_cfg: ModelConfig,
     train_cfg: TrainConfig,
     config: TeachConfig = TeachConfig(),
-    inference: InferenceConfig = InferenceConfig.iterative(4, 4),
+    inference: InferenceConfig | None = None,
     device: str | None = None,
     precision: str = "auto",
     max_steps: int | None = None,
@@ -306,7 +307,11 @@ def teach(
     trains `config.steps_per_demo` steps after each (so `train_cfg.steps` is not used); resumes a
     stopped session in `out`. Set-up `k` is scene seed `split_seed("train", k)`. A step whose grasp
     holds nothing is logged but not stored, and the step is proposed again (at most `max_steps`
-    attempts per set-up; default: the robot's `max_steps`, else 10). Returns the last checkpoint."""
+    attempts per set-up; default: the robot's `max_steps`, else 10). `inference` proposes (default: the
+    default recipe's). Returns the last checkpoint."""
+    from ..recipes import get as recipe
+
+    inference = recipe().inference if inference is None else inference
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     max_steps = max_steps if max_steps is not None else int(getattr(robot, "max_steps", 10))
@@ -486,15 +491,25 @@ def format_corrections(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _settings(out: Path) -> dict:
+    settings = _read_json(out / SETTINGS_FILE, "teaching settings") if (out / SETTINGS_FILE).exists() else None
+    if not isinstance(settings, dict):
+        raise TeachError(f"{out}: not a teaching directory (no {SETTINGS_FILE})")
+    return settings
+
+
+def session_inference(out: str | os.PathLike) -> InferenceConfig:
+    """The inference a teaching session proposes with (its `teach.json`)."""
+    return InferenceConfig.from_dict(_settings(Path(out))["inference"])
+
+
 def evaluate_teaching(out: str | os.PathLike, episodes: int = 20, inference: InferenceConfig | None = None, render: str | None = None, progress: bool = True) -> dict:
     """Evaluates a teaching session's newest model on `episodes` test set-ups in the simulator (odd
     seeds, never taught) and writes `eval.json`/`eval.csv` with the corrections' summary. Returns the
     evaluation with `corrections` added."""
     out = Path(out)
     int_at_least(episodes, "episodes", 1)
-    settings = _read_json(out / SETTINGS_FILE, "teaching settings") if (out / SETTINGS_FILE).exists() else None
-    if not isinstance(settings, dict):
-        raise TeachError(f"{out}: not a teaching directory (no {SETTINGS_FILE})")
+    settings = _settings(out)
     last = latest_checkpoint(out / "model")
     if last is None:
         raise TeachError(f"{out}: nothing trained yet")

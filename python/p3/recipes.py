@@ -1,0 +1,110 @@
+"""Named sets of every model, training and inference setting: what `p3 train`, `p3 eval`, `p3 teach`,
+the quickstart, the sweeps and the results scripts start from. Defined here once.
+
+- `p3` (the default): what measured best. The paper's method (ic-qr, exact training, iterative
+  inference) with p3's additions: lr 1e-3 at batch 1, soft position labels (sigma 0.5 px), a moving
+  average of the weights (0.999), the crop anchor, sub-pixel peaks and the turned view. The cube from
+  10 demonstrations: 70 +- 18% plain and 87 +- 2% with the turned view after 5000 steps over three
+  training seeds, 60% and 78% on 60 fresh test episodes (RESULTS.md). The turned view is on because
+  it helped on every test set measured (also 45% -> 70% on 40 fresh episodes of a 1000-step model);
+  it doubles the inference.
+- `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
+  picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
+  one-hot labels, no average, plain argmax, the place read as the gripper's.
+- `baseline`: the paper's baseline, Transporter Networks as the paper compares against: ic-cr,
+  discrete training (18 / 36 bins) and inference, lr 1e-4, batch 1, one-hot labels, plain argmax, the
+  paper's pick anchor.
+
+Explicit settings override single entries: `get("p3").train_config(steps=1000)`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+from ._core import InvalidParameterError
+from .config import PRESETS, InferenceConfig, ModelConfig, TrainConfig
+
+__all__ = ["DEFAULT", "RECIPES", "Recipe", "get"]
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A preset, the `ModelConfig` and `TrainConfig` fields set over their dataclass defaults, and the
+    inference the trained model is meant to be used with."""
+
+    name: str
+    summary: str
+    preset: str
+    model: Mapping = field(default_factory=dict)
+    train: Mapping = field(default_factory=dict)
+    inference: InferenceConfig = field(default_factory=InferenceConfig)
+
+    def __post_init__(self) -> None:
+        if self.preset not in PRESETS:
+            raise InvalidParameterError(f"recipe {self.name!r}: unknown preset {self.preset!r}")
+        for what, cls, settings in (("model", ModelConfig, self.model), ("train", TrainConfig, self.train)):
+            unknown = set(settings) - {f.name for f in dataclasses.fields(cls)}
+            if unknown:
+                raise InvalidParameterError(f"recipe {self.name!r}: unknown {what} settings {sorted(unknown)}")
+        object.__setattr__(self, "model", MappingProxyType(dict(self.model)))
+        object.__setattr__(self, "train", MappingProxyType(dict(self.train)))
+
+    def model_config(self, preset: str | None = None, **overrides) -> ModelConfig:
+        """The recipe's architecture at `preset` (default: the recipe's), single fields overridden."""
+        return ModelConfig.preset(preset or self.preset, **{**self.model, **overrides})
+
+    def train_config(self, **overrides) -> TrainConfig:
+        return TrainConfig(**{**self.train, **overrides})
+
+    def inference_config(self, **overrides) -> InferenceConfig:
+        return dataclasses.replace(self.inference, **overrides)
+
+    def settings(self) -> dict:
+        """Every resolved setting, flat: the preset, the model's and the training's fields, and the
+        inference as a dict."""
+        return {"preset": self.preset, **self.model_config().to_dict(), **self.train_config().to_dict(), "inference": self.inference.to_dict()}
+
+
+def _recipes(*recipes: Recipe) -> Mapping[str, Recipe]:
+    return MappingProxyType({r.name: r for r in recipes})
+
+
+RECIPES: Mapping[str, Recipe] = _recipes(
+    Recipe(
+        "p3",
+        "what measured best: ic-qr, exact, lr 1e-3, batch 1, soft labels, weight average, turned view",
+        preset="cpu",
+        model=dict(attention="ic", transport="qr", place_anchor="crop"),
+        train=dict(method="exact", steps=5000, batch_size=1, lr=1e-3, position_sigma=0.5, ema=0.999),
+        inference=InferenceConfig.iterative(4, 4, turned_view=True),
+    ),
+    Recipe(
+        "paper",
+        "the paper's method as published: ic-qr, exact training, iterative inference, lr 1e-4",
+        preset="cpu",
+        model=dict(attention="ic", transport="qr", place_anchor="pick"),
+        train=dict(method="exact", steps=5000, batch_size=1, lr=1e-4, position_sigma=0.0, ema=0.0),
+        inference=InferenceConfig.iterative(4, 4, subpixel=False),
+    ),
+    Recipe(
+        "baseline",
+        "the paper's baseline: ic-cr, discrete training and inference, lr 1e-4, the pick anchor",
+        preset="cpu",
+        model=dict(attention="ic", transport="cr", place_anchor="pick"),
+        train=dict(method="discrete", steps=5000, batch_size=1, lr=1e-4, position_sigma=0.0, ema=0.0),
+        inference=InferenceConfig.discrete(subpixel=False),
+    ),
+)
+DEFAULT = "p3"
+
+
+def get(name: str | None = None) -> Recipe:
+    """The recipe called `name` (None: the default, `p3`)."""
+    name = DEFAULT if name is None else name
+    if name not in RECIPES:
+        raise InvalidParameterError(f"unknown recipe {name!r}: expected one of {', '.join(map(repr, RECIPES))}")
+    return RECIPES[name]

@@ -1,0 +1,160 @@
+"""The recipes are the defaults: `p3 train` and `p3 eval` without flags use the `p3` recipe, flags
+override single settings, checkpoints record what they were trained with, and `p3 eval` uses it."""
+
+import json
+import subprocess
+import sys
+
+import argparse
+
+import pytest
+
+from p3 import recipes
+from p3.cli import _inference, _train_configs, build_parser
+from p3.config import InferenceConfig
+from p3.data import generate
+from p3.evaluation import write_results
+from p3.model import CheckpointError, load_checkpoint
+from p3.training import train
+
+
+def p3(*args):
+    return subprocess.run([sys.executable, "-m", "p3.cli", *args], capture_output=True, text=True)
+
+
+def resolved(*argv):
+    args = build_parser().parse_args(["train", "--data", "d", "--out", "o", *argv])
+    recipe, model, cfg = _train_configs(args)
+    return recipe, model, cfg, _inference(args, recipe.inference)
+
+
+def test_no_flags_train_the_p3_recipe():
+    recipe, model, cfg, inference = resolved()
+    assert recipe.name == "p3"
+    assert (model.attention, model.transport, model.place_anchor, model.width, model.downsample) == ("ic", "qr", "crop", 0.25, 1)
+    assert (cfg.method, cfg.batch_size, cfg.lr, cfg.position_sigma, cfg.ema, cfg.steps) == ("exact", 1, 1e-3, 0.5, 0.999, 5000)
+    assert inference.pick.method == inference.place.method == "iterative" and inference.turned_view and inference.subpixel
+
+
+def test_baseline_recipe_is_the_papers_baseline_with_its_pick_anchor():
+    _, model, cfg, inference = resolved("--recipe", "baseline")
+    assert (model.attention, model.transport, model.place_anchor) == ("ic", "cr", "pick")
+    assert (cfg.method, cfg.lr, cfg.position_sigma, cfg.ema) == ("discrete", 1e-4, 0.0, 0.0)
+    assert inference == InferenceConfig.discrete(subpixel=False)
+
+
+def test_a_flag_overrides_one_setting_and_keeps_the_rest():
+    _, model, cfg, inference = resolved("--recipe", "paper", "--lr", "3e-4", "--no-augment", "--turned-view", "--place-n", "8")
+    paper = recipes.get("paper")
+    assert cfg.lr == 3e-4 and cfg.augment is False
+    assert cfg.method == paper.train_config().method and model == paper.model_config()
+    assert inference.turned_view and inference.place.n == 8 and inference.pick == paper.inference.pick
+
+
+def test_switching_the_search_method_starts_from_its_defaults():
+    _, _, _, inference = resolved("--inference", "discrete")
+    assert inference.pick == InferenceConfig.discrete().pick and inference.place.n == 36
+    assert inference.turned_view  # the recipe's view stays
+    with pytest.raises(SystemExit):
+        resolved("--inference", "discrete", "--pick-scale", "3")
+
+
+def test_unknown_recipe_is_refused():
+    with pytest.raises(recipes.InvalidParameterError, match="unknown recipe 'fast'"):
+        recipes.get("fast")
+    r = p3("train", "--data", "d", "--out", "o", "--recipe", "fast")
+    assert r.returncode == 2 and "invalid choice: 'fast'" in r.stderr
+
+
+@pytest.mark.parametrize("command", ["train", "eval", "teach", "quickstart", "demos", "sweep"])
+def test_help_shows_every_default(command):
+    sub = next(a for a in build_parser()._actions if a.dest == "command").choices[command]
+    formatter = sub._get_formatter()
+    for action in sub._actions:
+        if action.required or not action.option_strings or isinstance(action, (argparse._HelpAction, argparse._StoreTrueAction)):
+            continue
+        shown = formatter._get_help_string(action)
+        assert "default" in shown or "required" in shown, f"--help of p3 {command} shows no default for {action.option_strings}"
+    if command == "train":
+        assert "0.001 (p3), 0.0001 (paper), 0.0001 (baseline)" in " ".join(sub.format_help().split())
+
+
+@pytest.fixture(scope="module")
+def cube(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cube")
+    return generate("block-insertion-cube", 2, "train", root / "train", render="ortho", progress=False), generate(
+        "block-insertion-cube", 1, "test", root / "test", render="ortho", progress=False
+    )
+
+
+def test_checkpoint_records_the_recipe_and_eval_uses_its_inference(cube, tmp_path):
+    train_dir, test_dir = cube
+    r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "m"), "--preset", "tiny", "--steps", "2", "--quiet")
+    assert r.returncode == 0, r.stderr
+    model, ckpt = load_checkpoint(tmp_path / "m" / "step-000002.pt")
+    p3_recipe = recipes.get("p3")
+    assert ckpt["recipe"] == "p3" and ckpt["inference"] == p3_recipe.inference.to_dict()
+    assert ckpt["train"] == p3_recipe.train_config(steps=2).to_dict()
+    assert ckpt["model"] == p3_recipe.model_config("tiny").to_dict()
+    assert ckpt["data"]["task"] == "block-insertion-cube" and ckpt["data"]["episodes"] == ["episode_000000.npz", "episode_000002.npz"]
+    # No inference flags: the recorded inference (the recipe's turned view); a flag overrides it.
+    r = p3("eval", "--model", str(tmp_path / "m" / "step-000002.pt"), "--data", str(test_dir), "--out", str(tmp_path / "e.v2"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    result = json.loads((tmp_path / "e.v2.json").read_text())  # a dot in --out is kept, not taken as a suffix
+    assert result["inference"] == p3_recipe.inference.to_dict() and result["weights"] == "averaged"
+    assert result["model"]["recipe"] == "p3" and result["model"]["step"] == 2
+    r = p3("eval", "--model", str(tmp_path / "m" / "step-000002.pt"), "--data", str(test_dir), "--no-turned-view", "--out", str(tmp_path / "plain"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "plain.json").read_text())["inference"]["turned_view"] is False
+
+
+def test_eval_of_a_model_without_average_says_last(cube, tmp_path):
+    train_dir, test_dir = cube
+    r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "b"), "--recipe", "baseline", "--preset", "tiny", "--steps", "1", "--quiet")
+    assert r.returncode == 0, r.stderr
+    r = p3("eval", "--model", str(tmp_path / "b" / "step-000001.pt"), "--data", str(test_dir), "--out", str(tmp_path / "e"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    result = json.loads((tmp_path / "e.json").read_text())
+    assert result["weights"] == "last"  # it has no average to use
+    assert result["inference"] == recipes.get("baseline").inference.to_dict()
+
+
+def test_fewer_steps_than_trained_is_an_error_unless_a_snapshot_has_them(cube, tmp_path):
+    train_dir, _ = cube
+    recipe = recipes.get("baseline")
+    model = recipe.model_config("tiny")
+    train(train_dir, tmp_path / "m", model, recipe.train_config(steps=3, snapshots=(1,)), progress=False)
+    assert train(train_dir, tmp_path / "m", model, recipe.train_config(steps=1, snapshots=(1,)), progress=False).name == "step-000001.pt"
+    with pytest.raises(CheckpointError, match="already trained to step 3, past the 2 steps"):
+        train(train_dir, tmp_path / "m", model, recipe.train_config(steps=2, snapshots=(1,)), progress=False)
+
+
+def test_resuming_on_other_demonstrations_is_refused(cube, tmp_path):
+    train_dir, test_dir = cube
+    recipe = recipes.get("baseline")
+    model = recipe.model_config("tiny")
+    train(train_dir, tmp_path / "m", model, recipe.train_config(steps=1), progress=False)
+    with pytest.raises(CheckpointError, match="trained on other demonstrations"):
+        train(test_dir, tmp_path / "m", model, recipe.train_config(steps=2), progress=False)
+    with pytest.raises(CheckpointError, match="trained on other demonstrations"):
+        train(train_dir, tmp_path / "m", model, recipe.train_config(steps=2), episodes=1, progress=False)  # one of them gone
+    # The same demonstrations elsewhere resume; so do more of them (p3 teach adds one at a time).
+    moved = tmp_path / "moved"
+    train_dir.rename(moved)
+    try:
+        assert train(moved, tmp_path / "m", model, recipe.train_config(steps=2), progress=False).name == "step-000002.pt"
+    finally:
+        moved.rename(train_dir)
+    train(train_dir, tmp_path / "grow", model, recipe.train_config(steps=1), episodes=1, progress=False)
+    assert train(train_dir, tmp_path / "grow", model, recipe.train_config(steps=2), progress=False).name == "step-000002.pt"
+
+
+def test_write_results_keeps_dots_and_drops_a_given_extension(tmp_path):
+    result = {"steps": [{"seed": 1, "step": 0}]}
+    assert [p.name for p in write_results(result, tmp_path / "m.v2")] == ["m.v2.json", "m.v2.csv"]
+    assert [p.name for p in write_results(result, tmp_path / "n.json")] == ["n.json", "n.csv"]
+
+
+def test_recipes_reject_unknown_settings():
+    with pytest.raises(recipes.InvalidParameterError, match="unknown train settings"):
+        recipes.Recipe("x", "", "cpu", train={"learning_rate": 1})
