@@ -38,11 +38,45 @@ def test_the_planted_effect_ranks_first_and_keeps_its_best_value():
     assert "seed" not in [s["feature"] for s in result["selection"]]
 
 
-def test_the_selection_log_states_the_stopping_rule():
+def test_the_selection_log_says_why_it_stopped_and_what_it_dropped():
     lines = []
-    analyze(planted(1), "transport_deg", log=lines.append)
+    result = analyze(planted(1), "transport_deg", log=lines.append)
     text = "\n".join(lines)
-    assert "permutation importance is at least" in text and "stop:" in text
+    # Each drop is logged as it happens, then the reason the selection stopped (steps' 0.5-degree effect
+    # is below the threshold once variant and method are fixed), which the result carries too.
+    assert "drop variant = 'cr'" in text and "drop method = 'discrete'" in text
+    assert result["stopped"] and f"stop: {result['stopped']}" in text
+    assert result["stopped"].startswith("no hyperparameter matters")
+    assert result["nothing_selected_because"] is None and result["undecided"] == ["steps"]
+
+
+def null_table(seed: int) -> pd.DataFrame:
+    """The planted table's rows with an error that no hyperparameter affects."""
+    frame = planted(seed)
+    frame["error_deg"] = 10.0 + np.random.default_rng(100 + seed).normal(0, 1.0, len(frame))
+    return frame
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_a_table_without_effects_selects_nothing_and_says_why(seed):
+    from p3.analysis import MIN_IMPORTANCE
+
+    lines = []
+    result = analyze(null_table(seed), "transport_deg", seed=seed, log=lines.append)
+    assert all(r["permutation"] < MIN_IMPORTANCE for r in result["importance"]), result["importance"]
+    assert result["selection"] == [] and result["selected"] == {}
+    assert result["nothing_selected_because"].startswith("no hyperparameter matters")
+    assert f"selected: nothing ({result['nothing_selected_because']})" in lines
+
+
+def test_importance_is_measured_on_held_out_rows():
+    # A forest scored on the rows it was fitted on finds importance in pure noise (it memorised them);
+    # held out, the same noise is worth nothing.
+    from p3.analysis import _importances
+
+    frame = null_table(0)
+    importance = _importances(frame, ["variant", "method", "seed"], frame["error_deg"].to_numpy(), seed=0)
+    assert max(r["permutation"] for r in importance) < 0.01
 
 
 def test_bad_requests_name_the_problem():
@@ -146,3 +180,24 @@ def test_conditions_are_ranked_but_never_dropped():
     assert result["importance"][0]["feature"] == "task"
     assert "task" not in [s["feature"] for s in result["selection"]] and "task" not in result["selected"]
     assert result["selection"][0] == {"feature": "variant", "dropped": "cr"}
+
+
+def test_table_one_chooses_on_validation_and_reports_on_test():
+    # On the validation episodes qr / exact / discrete looks best; on the test episodes it is no better
+    # than the baseline. The table must name it and report its test errors: choosing on the test rows
+    # (qr / exact / iterative there) would flatter the improvement.
+    from p3.tables import table_one, to_markdown
+
+    test = table_frame().assign(split="test")
+    validation = test.copy().assign(split="validation")
+    pick = (validation["variant"] == "qr") & (validation["method"] == "exact") & (validation["inference"] == "discrete")
+    validation.loc[pick, "error_deg"] = 0.5
+    frame = pd.concat([test, validation], ignore_index=True)
+    rows = table_one(frame)
+    transport = [r for r in rows if r["module"] == "transport"]
+    for r in transport:
+        assert r["best"] == "qr / exact / discrete"
+        assert r["best_deg"] == 6.0 and r["improvement_deg"] == pytest.approx(0.0)  # its test error, the baseline's
+    assert "chosen on the validation episodes" in to_markdown(rows)
+    # A store without validation rows is chosen on its test rows, and the caption says so.
+    assert "biased upwards" in to_markdown(table_one(test))

@@ -30,14 +30,14 @@ METRICS = {
     "transport_hit_rate": ("transport", "hit_rate", False),
 }
 # Hyperparameters the analysis may use; those with a single value in the rows are left out.
-FEATURES = ("task", "demos", "seed", "variant", "method", "steps", "inference")
+FEATURES = ("task", "demos", "seed", "variant", "method", "steps", "inference", "place_anchor")
 NUMERIC = ("demos", "seed", "steps")
 # Conditions, not choices: they explain part of the metric (and so are ranked), but the selection never
 # drops one of their values (a task or a number of demonstrations is given, not chosen).
 CONDITIONS = ("task", "demos", "seed")
 # The stopping rule: the hyperparameters matter while a forest predicts the metric from them out of
-# sample (cross-validated R^2 at least MIN_CV_R2), and the most influential one while permuting it costs
-# at least MIN_IMPORTANCE of the forest's R^2.
+# sample (cross-validated R^2 at least MIN_CV_R2), and the most influential one while shuffling it costs
+# at least MIN_IMPORTANCE of the out-of-fold R^2 (1% of the metric's variance).
 MIN_CV_R2 = 0.2
 MIN_IMPORTANCE = 0.01
 MIN_ROWS = 8
@@ -85,24 +85,38 @@ def _encode(frame, features: list[str]) -> _Encoded:
 
 
 def _importances(frame, features: list[str], y: np.ndarray, seed: int, repeats: int = 5) -> list[dict]:
-    """GINI and permutation importance per hyperparameter (one-hot columns of a feature summed, and
-    permuted together), most important first (by permutation)."""
+    """GINI importance (of a forest fitted on every row) and held-out permutation importance per
+    hyperparameter, most important first (by permutation). Held out: each row is predicted by a forest
+    fitted on the other folds (5-fold), and a hyperparameter's importance is how much the R^2 of those
+    out-of-fold predictions drops when its columns (its one-hot columns together) are shuffled among
+    the rows of each fold before predicting; the mean over `repeats` shuffles, at most that R^2 itself.
+    Where the out-of-fold predictions explain nothing (R^2 <= 0), every importance is 0: such forests
+    rely on noise. (On the
+    rows a forest was fitted on, shuffling anything costs R^2, since the forest has memorised them.)"""
     from sklearn.ensemble import RandomForestRegressor
     from sklearn.metrics import r2_score
+    from sklearn.model_selection import KFold
 
     enc = _encode(frame, features)
-    forest = RandomForestRegressor(n_estimators=200, random_state=seed, n_jobs=1).fit(enc.x, y)
-    base = r2_score(y, forest.predict(enc.x))
     rng = np.random.default_rng(seed)
-    out = []
-    for f in features:
-        cols = enc.groups[f]
-        drops = []
-        for _ in range(repeats):
-            x = enc.x.copy()
-            x[:, cols] = x[rng.permutation(len(x))][:, cols]
-            drops.append(base - r2_score(y, forest.predict(x)))
-        out.append({"feature": f, "gini": float(forest.feature_importances_[cols].sum()), "permutation": float(np.mean(drops))})
+    folds = list(KFold(n_splits=min(5, len(y) // 2), shuffle=True, random_state=seed).split(enc.x))
+    forests = [RandomForestRegressor(n_estimators=100, min_samples_leaf=2, random_state=seed, n_jobs=1).fit(enc.x[fit], y[fit]) for fit, _ in folds]
+
+    def out_of_fold(shuffled: list[int] | None) -> np.ndarray:
+        pred = np.empty_like(y)
+        for forest, (_, held) in zip(forests, folds):
+            x = enc.x[held].copy()
+            if shuffled is not None:
+                x[:, shuffled] = x[rng.permutation(len(held))][:, shuffled]
+            pred[held] = forest.predict(x)
+        return pred
+
+    base = r2_score(y, out_of_fold(None))
+    # No hyperparameter explains more than the forest does out of fold (shuffling can make the
+    # predictions worse than the mean's, which a weak forest's R^2 drop would otherwise count).
+    permutation = {f: float(min(base, np.mean([base - r2_score(y, out_of_fold(enc.groups[f])) for _ in range(repeats)]))) if base > 0 else 0.0 for f in features}
+    whole = RandomForestRegressor(n_estimators=200, random_state=seed, n_jobs=1).fit(enc.x, y)
+    out = [{"feature": f, "gini": float(whole.feature_importances_[enc.groups[f]].sum()), "permutation": permutation[f]} for f in features]
     return sorted(out, key=lambda r: -r["permutation"])
 
 
@@ -120,7 +134,11 @@ def _cv_r2(frame, features: list[str], y: np.ndarray, seed: int) -> float:
 
 def analyze(frame, metric: str, features: list[str] | None = None, seed: int = 0, log=print) -> dict:
     """Importance of each hyperparameter for `metric` and the paper's iterative selection; returns
-    `{"metric", "importance", "selection", "selected"}` and logs every step through `log`."""
+    `{"metric", "importance", "selection", "selected", "undecided", "stopped", "nothing_selected_because"}`
+    and logs every step through `log`. `selected` holds the hyperparameters the selection narrowed to
+    one value; it is empty, with the reason in `nothing_selected_because`, when the stopping rule fires
+    before anything is dropped. Rows of a `split` column's validation episodes are analysed where the
+    table has them (choices are made there; `p3 tables` reports on the test episodes)."""
     if metric not in METRICS:
         raise AnalysisError(f"unknown metric {metric!r}; known: {', '.join(METRICS)}")
     module, column, lower_better = METRICS[metric]
@@ -128,6 +146,8 @@ def analyze(frame, metric: str, features: list[str] | None = None, seed: int = 0
     if missing:
         raise AnalysisError(f"the table lacks column(s) {sorted(missing)}")
     rows = frame[frame["module"] == module].copy()
+    if "split" in rows.columns and rows["split"].nunique() > 1:
+        rows = rows[rows["split"] == ("validation" if (rows["split"] == "validation").any() else "test")]
     if len(rows) < MIN_ROWS:
         raise AnalysisError(f"{metric}: {len(rows)} {module} rows; the analysis needs at least {MIN_ROWS}")
     asked = features if features is not None else [f for f in FEATURES if f in rows.columns]
@@ -148,35 +168,45 @@ def analyze(frame, metric: str, features: list[str] | None = None, seed: int = 0
     )
     selection = []
     current = rows
+    stop = ""
     while True:
         live = [f for f in varying if current[f].nunique() > 1]
         if not live or len(current) < MIN_ROWS:
-            log(f"  stop: {'one configuration remains' if not live else 'too few rows remain'}")
+            stop = "one configuration remains" if not live else "too few rows remain"
+            log(f"  stop: {stop}")
             break
         y = current[column].to_numpy(dtype=float)
         r2 = _cv_r2(current, live, y, seed)
         if r2 < MIN_CV_R2:
-            log(f"  stop: no hyperparameter matters (cross-validated R^2 {r2:.2f} over {', '.join(live)})")
+            stop = f"no hyperparameter matters (cross-validated R^2 {r2:.2f} over {', '.join(live)}, below {MIN_CV_R2})"
+            log(f"  stop: {stop}")
             break
         ranked = [r for r in _importances(current, live, y, seed) if r["feature"] not in CONDITIONS]
         if not ranked:
-            log(f"  stop: only conditions ({', '.join(live)}) still vary")
+            stop = f"only conditions ({', '.join(live)}) still vary"
+            log(f"  stop: {stop}")
             break
         top = ranked[0]
         if top["permutation"] < MIN_IMPORTANCE:
-            log(f"  stop: no hyperparameter matters (the largest permutation importance is {top['permutation']:.3f}, {top['feature']})")
+            stop = f"no hyperparameter matters (the largest held-out permutation importance is {top['permutation']:.3f}, {top['feature']}, below {MIN_IMPORTANCE})"
+            log(f"  stop: {stop}")
             break
         means = current.groupby(current[top["feature"]])[column].mean()
         worst = means.idxmax() if lower_better else means.idxmin()
         selection.append({"feature": top["feature"], "dropped": _plain(worst)})
         log(f"  {top['feature']} matters most ({top['permutation']:.3f}): drop {top['feature']} = {_plain(worst)!r} (mean {means[worst]:.3f}); {len(current) - int((current[top['feature']] == worst).sum())} rows remain")
         current = current[current[top["feature"]] != worst]
-    selected = {}
-    for f in (f for f in varying if f not in CONDITIONS):
-        means = current.groupby(current[f])[column].mean()
-        selected[f] = _plain(means.idxmin() if lower_better else means.idxmax())
-    log(f"selected: {selected}")
-    return {"metric": metric, "importance": importance, "selection": selection, "selected": selected}
+    # Selected: the hyperparameters the selection narrowed to one value. Those still varying showed no
+    # effect: none of their values is chosen over another (picking the lowest mean would pick noise).
+    choices = [f for f in varying if f not in CONDITIONS]
+    selected = {f: _plain(current[f].iloc[0]) for f in choices if selection and current[f].nunique() == 1}
+    undecided = [f for f in choices if f not in selected]
+    reason = stop if not selection else None
+    if reason:
+        log(f"selected: nothing ({reason})")
+    else:
+        log(f"selected: {selected}" + (f"; no effect found for {', '.join(undecided)}" if undecided else ""))
+    return {"metric": metric, "importance": importance, "selection": selection, "selected": selected, "undecided": undecided, "stopped": stop, "nothing_selected_because": reason}
 
 
 def _plain(value):

@@ -4,10 +4,11 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
 - `p3` (the default): what measured best. The paper's method (ic-qr, exact training, iterative
   inference) with p3's additions: lr 1e-3 at batch 1, soft position labels (sigma 0.5 px), a moving
   average of the weights (0.999), the crop anchor, sub-pixel peaks and the turned view. The cube from
-  10 demonstrations: 70 +- 18% plain and 87 +- 2% with the turned view after 5000 steps over three
-  training seeds, 60% and 78% on 60 fresh test episodes (RESULTS.md). The turned view is on because
-  it helped on every test set measured (also 45% -> 70% on 40 fresh episodes of a 1000-step model);
-  it doubles the inference.
+  10 demonstrations after 5000 steps: 70 +- 22% plain and 87 +- 3% with the turned view (mean and
+  sample standard deviation over three training seeds, 20 test episodes; RESULTS.md). The turned view
+  is on because it helped wherever it was measured, also on fresh test episodes (a 1000-step model:
+  45% plain, 70% turned on 40 new episodes), though by less than on the 20 usual ones; it doubles the
+  inference.
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.

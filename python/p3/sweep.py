@@ -13,6 +13,7 @@ trains on the first n episodes of the task's training set.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import multiprocessing
@@ -27,8 +28,20 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from . import recipes
 from ._core import P3Error
-from .config import ATTENTION_VARIANTS, MODULES, TRAINING_METHODS, TRANSPORT_VARIANTS, InferenceConfig, ModelConfig, RotationSearch, TrainConfig
+from .config import (
+    ATTENTION_VARIANTS,
+    MODULES,
+    PLACE_ANCHORS,
+    PRESETS,
+    TRAINING_METHODS,
+    TRANSPORT_VARIANTS,
+    InferenceConfig,
+    ModelConfig,
+    RotationSearch,
+    TrainConfig,
+)
 
 __all__ = ["Grid", "GridError", "Unit", "load_grid", "run_sweep", "read_results"]
 
@@ -61,16 +74,31 @@ KEYS = {
     "transport": f"a non-empty list of transport variants {TRANSPORT_VARIANTS}",
     "methods": f"a non-empty list of training methods {TRAINING_METHODS}",
     "test_episodes": "an integer >= 1",
+    "validation_episodes": "an integer >= 1 (held-out training-stream seeds on which p3 tables chooses the best configuration)",
+    "recipe": "a recipe name (p3, paper, baseline): the settings every unit starts from",
     "batch_size": "an integer >= 1",
     "lr": "a positive number",
+    "position_sigma": "a number >= 0 (pixels)",
+    "ema": "a decay in [0, 1)",
+    "average_check_every": "an integer >= 0",
+    "place_anchor": "'crop' or 'pick' (the baseline units always take the pick anchor)",
+    "augment": "true or false",
+    "turn_objects": "true or false",
+    "symmetric_labels": "true or false",
     "render": "'ortho' or 'cameras'",
     "precision": "'auto', 'fp32' or 'bf16'",
     "inference": "a table with lists 'attention' and 'transport' of rotation searches",
     "combined": "a list of combined models such as 'ic-cr', 'fc-qr' (both modules trained together, evaluated closed loop)",
 }
 COMBINED = tuple(f"{a}-{t}" for a in ATTENTION_VARIANTS for t in TRANSPORT_VARIANTS)
-# Closed-loop settings of combined models: the paper's discrete bins, and its iterative search.
-COMBINED_INFERENCE = {"discrete": InferenceConfig.discrete(), "iterative": InferenceConfig.iterative(4, 8)}
+# Closed-loop settings of combined models, as `p3 eval` runs the recipes: the baseline's discrete bins
+# (plain argmax) and the p3 recipe's iterative search without its turned view (the paper has none).
+COMBINED_INFERENCE = {
+    "discrete": recipes.get("baseline").inference,
+    "iterative": recipes.get("p3").inference_config(turned_view=False),
+}
+# The TrainConfig settings a grid may set over its recipe (variant and method come from the units).
+TRAIN_KEYS = ("batch_size", "lr", "position_sigma", "ema", "average_check_every", "augment", "turn_objects", "symmetric_labels")
 
 
 @dataclass(frozen=True)
@@ -87,12 +115,28 @@ class Grid:
     transport: tuple[str, ...] = TRANSPORT_VARIANTS
     methods: tuple[str, ...] = TRAINING_METHODS
     test_episodes: int = 10
-    batch_size: int = 1
-    lr: float = 1e-4
+    validation_episodes: int = 10
+    recipe: str = "paper"
+    batch_size: int | None = None  # None: the recipe's (so for every TRAIN_KEYS entry and place_anchor)
+    lr: float | None = None
+    position_sigma: float | None = None
+    ema: float | None = None
+    average_check_every: int | None = None
+    place_anchor: str | None = None
+    augment: bool | None = None
+    turn_objects: bool | None = None
+    symmetric_labels: bool | None = None
     render: str = "ortho"
     precision: str = "auto"
     inference: dict = field(default_factory=lambda: PAPER_INFERENCE)
     combined: tuple[str, ...] = ()
+
+    def train_config(self, unit: Unit, modules: tuple[str, ...]) -> TrainConfig:
+        """The unit's training: the grid's recipe, the grid's settings over it, the unit's method and seed."""
+        given = {k: getattr(self, k) for k in TRAIN_KEYS if getattr(self, k) is not None}
+        return recipes.get(self.recipe).train_config(
+            **given, method=unit.method, steps=max(self.snapshots), snapshots=self.snapshots, seed=unit.seed, modules=modules
+        )
 
     def units(self) -> list[Unit]:
         """Every module training of the grid, then every combined model's, in a fixed order."""
@@ -119,6 +163,12 @@ class Unit:
     @property
     def key(self) -> str:
         return f"{self.task}-n{self.demos}-s{self.seed}-{self.module}-{self.variant}-{self.method}"
+
+    @property
+    def is_baseline(self) -> bool:
+        """The paper's baseline: discrete training of the input-crop attention, the crop-rotated
+        transport, or both together."""
+        return self.method == "discrete" and self.variant == {"attention": "ic", "transport": "cr", "combined": "ic-cr"}[self.module]
 
 
 def _fail(path: Path, key: str, expected: str, value: object) -> None:
@@ -182,17 +232,29 @@ def load_grid(path: str | os.PathLike) -> Grid:
     for key, options in (("modules", MODULES), ("attention", ATTENTION_VARIANTS), ("transport", TRANSPORT_VARIANTS), ("methods", TRAINING_METHODS), ("combined", COMBINED)):
         if key in raw and key not in kw:
             kw[key] = _choices(path, key, raw[key], options)
-    for key in ("test_episodes", "batch_size"):
+    for key, low in (("test_episodes", 1), ("validation_episodes", 1), ("batch_size", 1), ("average_check_every", 0)):
         if key in raw:
             v = raw[key]
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 _fail(path, key, KEYS[key], v)
             kw[key] = v
-    if "lr" in raw:
-        if isinstance(raw["lr"], bool) or not isinstance(raw["lr"], (int, float)) or not raw["lr"] > 0:
-            _fail(path, "lr", KEYS["lr"], raw["lr"])
-        kw["lr"] = float(raw["lr"])
-    for key, options in (("render", ("ortho", "cameras")), ("precision", ("auto", "fp32", "bf16")), ("preset", ("tiny", "fast", "cpu", "paper"))):
+    for key, ok in (("lr", lambda v: v > 0), ("position_sigma", lambda v: v >= 0), ("ema", lambda v: 0 <= v < 1)):
+        if key in raw:
+            if isinstance(raw[key], bool) or not isinstance(raw[key], (int, float)) or not ok(raw[key]):
+                _fail(path, key, KEYS[key], raw[key])
+            kw[key] = float(raw[key])
+    for key in ("augment", "turn_objects", "symmetric_labels"):
+        if key in raw:
+            if not isinstance(raw[key], bool):
+                _fail(path, key, KEYS[key], raw[key])
+            kw[key] = raw[key]
+    for key, options in (
+        ("render", ("ortho", "cameras")),
+        ("precision", ("auto", "fp32", "bf16")),
+        ("preset", tuple(PRESETS)),
+        ("recipe", tuple(recipes.RECIPES)),
+        ("place_anchor", PLACE_ANCHORS),
+    ):
         if key in raw:
             if raw[key] not in options:
                 _fail(path, key, KEYS[key], raw[key])
@@ -224,11 +286,15 @@ CREATE TABLE IF NOT EXISTS units (
 );
 CREATE TABLE IF NOT EXISTS results (
     unit TEXT NOT NULL, task TEXT, demos INTEGER, seed INTEGER, module TEXT, variant TEXT, method TEXT,
-    preset TEXT, steps INTEGER, inference TEXT, inference_method TEXT, inference_n INTEGER,
-    inference_iterations INTEGER, inference_scale REAL, error_mm REAL, error_deg REAL, hit_rate REAL,
-    success REAL, eval_steps INTEGER, PRIMARY KEY (unit, steps, inference)
+    preset TEXT, place_anchor TEXT, steps INTEGER, split TEXT NOT NULL, inference TEXT, inference_method TEXT,
+    inference_n INTEGER, inference_iterations INTEGER, inference_scale REAL, inference_config TEXT,
+    error_mm REAL, error_deg REAL, hit_rate REAL, success REAL, eval_steps INTEGER,
+    PRIMARY KEY (unit, steps, inference, split)
 );
 """
+# Evaluation splits: `validation` episodes are training-stream seeds no unit trained on (where p3 tables
+# chooses), `test` episodes the odd seeds it reports on.
+SPLITS = ("validation", "test")
 
 
 def _connect(path: Path) -> sqlite3.Connection:
@@ -247,23 +313,31 @@ def read_results(path: str | os.PathLike):
     if not path.is_file():
         raise P3Error(f"{path}: no results store (run p3 sweep first)")
     with sqlite3.connect(path) as db:
-        return pd.read_sql_query("SELECT * FROM results ORDER BY unit, steps, inference", db)
+        frame = pd.read_sql_query("SELECT * FROM results ORDER BY unit, steps, inference", db)
+    if "split" not in frame.columns:  # a store written before validation splits: every row is a test row
+        frame["split"] = "test"
+    return frame
 
 
 # ----------------------------------------------------------------------------------------------------
 # Running units
 
 
-def _data_dirs(grid: Grid, out: Path, task: str) -> tuple[Path, Path]:
-    return out / "data" / f"{task}-train", out / "data" / f"{task}-test"
+def _data_dirs(grid: Grid, out: Path, task: str) -> dict[str, Path]:
+    """The task's training demonstrations and its two evaluation sets."""
+    return {"train": out / "data" / f"{task}-train", "validation": out / "data" / f"{task}-validation", "test": out / "data" / f"{task}-test"}
 
 
 def _model_config(grid: Grid, unit: Unit) -> tuple[ModelConfig, tuple[str, ...]]:
-    """The unit's model and the modules it trains (both for a combined model)."""
+    """The unit's model and the modules it trains (both for a combined model). The baseline units read
+    the place as the baseline recipe does (the gripper's, Transporter Networks' pick anchor); the
+    others as the grid or its recipe says."""
+    recipe = recipes.get(grid.recipe)
+    anchor = recipes.get("baseline").model_config().place_anchor if unit.is_baseline else grid.place_anchor or recipe.model_config().place_anchor
     if unit.module == "combined":
         attention, transport = unit.variant.split("-")
-        return ModelConfig.preset(grid.preset, attention=attention, transport=transport), MODULES
-    return ModelConfig.preset(grid.preset, **{unit.module: unit.variant}), (unit.module,)
+        return recipe.model_config(grid.preset, attention=attention, transport=transport, place_anchor=anchor), MODULES
+    return recipe.model_config(grid.preset, **{unit.module: unit.variant, "place_anchor": anchor}), (unit.module,)
 
 
 def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> list[dict]:
@@ -279,19 +353,10 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> li
     grid = Grid(**{k: tuple(v) if isinstance(v, list) else v for k, v in grid_dict.items()})
     unit = Unit(**unit_dict)
     root = Path(out)
-    train_dir, test_dir = _data_dirs(grid, root, unit.task)
+    data = _data_dirs(grid, root, unit.task)
     model_cfg, modules = _model_config(grid, unit)
-    train_cfg = TrainConfig(
-        method=unit.method,
-        steps=max(grid.snapshots),
-        batch_size=grid.batch_size,
-        lr=grid.lr,
-        snapshots=grid.snapshots,
-        seed=unit.seed,
-        modules=modules,
-    )
     run_dir = root / "units" / unit.key
-    train(train_dir, run_dir, model_cfg, train_cfg, episodes=unit.demos, precision=grid.precision, progress=False)
+    train(data["train"], run_dir, model_cfg, grid.train_config(unit, modules), episodes=unit.demos, precision=grid.precision, progress=False)
     rows = []
     for steps in grid.snapshots:
         model, _ = load_checkpoint(run_dir / f"step-{steps:06d}.pt")
@@ -299,24 +364,28 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> li
             settings = [(name, cfg, {"method": name, "n": cfg.pick.n, "iterations": cfg.pick.iterations, "scale": cfg.pick.scale}) for name, cfg in COMBINED_INFERENCE.items()]
         else:
             settings = [(*_inference(unit.module, search), search) for search in grid.inference[unit.module]]
-        for name, inference, search in settings:
+        for (name, inference, search), split in itertools.product(settings, SPLITS):
+            episodes = grid.test_episodes if split == "test" else grid.validation_episodes
             if unit.module == "combined":
-                s = evaluate(model, test_dir, inference, episodes=grid.test_episodes, progress=False)["summary"]
+                s = evaluate(model, data[split], inference, episodes=episodes, progress=False)["summary"]
                 errors = (s["execution_mm"], s["execution_deg"], float("nan"), s["success_rate"], s["steps"])
             else:
-                s = evaluate_module(model, test_dir, unit.module, inference, episodes=grid.test_episodes)["summary"]
+                s = evaluate_module(model, data[split], unit.module, inference, episodes=episodes)["summary"]
                 errors = (s[f"{unit.module}_mm"], s[f"{unit.module}_deg"], s["hit_rate"], float("nan"), s["steps"])
             rows.append(
                 {
                     "unit": unit.key,
                     **asdict(unit),
                     "preset": grid.preset,
+                    "place_anchor": model_cfg.place_anchor,
                     "steps": steps,
+                    "split": split,
                     "inference": name,
                     "inference_method": search["method"],
                     "inference_n": search["n"],
                     "inference_iterations": search.get("iterations", 1),
                     "inference_scale": float(search.get("scale", 1.0)),
+                    "inference_config": json.dumps(inference.to_dict()),  # both searches, sub-pixel, turned view
                     **dict(zip(("error_mm", "error_deg", "hit_rate", "success", "eval_steps"), errors)),
                 }
             )
@@ -362,9 +431,11 @@ def prepare_data(grid: Grid, out: Path, progress: bool = True) -> None:
     from .data import generate
 
     for task in grid.tasks:
-        train_dir, test_dir = _data_dirs(grid, out, task)
-        generate(task, max(grid.demos), "train", train_dir, render=grid.render, progress=progress)
-        generate(task, grid.test_episodes, "test", test_dir, render=grid.render, progress=progress)
+        dirs = _data_dirs(grid, out, task)
+        generate(task, max(grid.demos), "train", dirs["train"], render=grid.render, progress=progress)
+        # Validation: the training stream's next seeds, which no unit trains on (units take the first n).
+        generate(task, grid.validation_episodes, "train", dirs["validation"], render=grid.render, progress=progress, seed_start=2 * max(grid.demos))
+        generate(task, grid.test_episodes, "test", dirs["test"], render=grid.render, progress=progress)
 
 
 def run_sweep(grid: Grid, out: str | os.PathLike, workers: int | None = None, ray_address: str | None = None, progress: bool = True, use_ray: bool = False) -> Path:
@@ -467,7 +538,7 @@ def estimate(grid: Grid, repeats: int = 3) -> list[tuple[Unit, float]]:
             if key in per_step:
                 continue
             model_cfg, modules = _model_config(grid, u)
-            cfg = TrainConfig(method=u.method, steps=repeats + 2, batch_size=grid.batch_size, modules=modules)
+            cfg = dataclasses.replace(grid.train_config(u, modules), steps=repeats + 2, snapshots=())
             state = TrainingState.new(Transporter.new(model_cfg), cfg)
             if precision == "bf16":
                 state.model.to_channels_last()

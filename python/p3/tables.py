@@ -7,10 +7,12 @@ discrete training and inference) and ic-cr, fc-cr, ic-qr, fc-qr with exact train
 inference (the lowest translation and the lowest rotation of a row in bold).
 
 The baseline is Transporter Networks as the paper runs it: discrete training and discrete inference, the
-input-crop attention (`ic`) and the crop-rotated transport (`cr`). The best configuration of a module is
-the (variant, training method, inference setting) with the lowest mean rotation error over the group's
-tasks, every row at the largest snapshot of the sweep. Means run over tasks, demonstration counts and
-seeds alike.
+input-crop attention (`ic`) and the crop-rotated transport (`cr`), its place read as the gripper's (the
+sweep gives the baseline units the pick anchor). The best configuration of a module is the (variant,
+training method, inference setting) with the lowest mean rotation error over the group's tasks on the
+validation episodes (held-out training-stream seeds), every row at the largest snapshot of the sweep;
+both it and the baseline are then reported on the test episodes, so that the choice does not flatter
+the improvement. Means run over tasks, demonstration counts and seeds alike.
 
     p3 tables runs/sweep-cpu --markdown table1.md --latex table1.tex
 """
@@ -32,8 +34,23 @@ def task_group(task: str) -> str:
     return "kits" if task.startswith("assembling-kits") else "insertion"
 
 
+def _splits(frame) -> tuple[object, object, str]:
+    """The rows to choose on and the rows to report, and a caption saying which they are. A store
+    written before validation splits has test rows only: it is chosen on them, and the caption says so."""
+    split = frame["split"] if "split" in frame.columns else None
+    if split is None or not (split == "validation").any():
+        test = frame if split is None else frame[split == "test"]
+        return test, test, "best configuration chosen on the test episodes it reports (no validation rows): the improvement is biased upwards"
+    validation, test = frame[split == "validation"], frame[split == "test"]
+    if test.empty:
+        raise AnalysisError("validation rows but no test rows in these results")
+    return validation, test, "best configuration chosen on the validation episodes (held-out training-stream seeds), errors reported on the test episodes (odd seeds)"
+
+
 def table_one(frame) -> list[dict]:
-    """One row per (task group, module): baseline and best errors (mm, degrees), improvement (%)."""
+    """One row per (task group, module): baseline and best errors (mm, degrees) on the test episodes,
+    improvement (%), the best configuration chosen on the validation episodes (`_splits`); each row
+    has a `caption` saying where it chose."""
     needed = {"module", "task", "variant", "method", "inference_method", "inference", "steps", "error_mm", "error_deg"}
     missing = needed - set(frame.columns)
     if missing:
@@ -41,14 +58,16 @@ def table_one(frame) -> list[dict]:
     modules = frame[frame["module"].isin(tuple(BASELINE))]
     last = modules[modules["steps"] == modules["steps"].max()].copy()
     last["group"] = last["task"].map(task_group)
+    choose, report, caption = _splits(last)
+    config = ["variant", "method", "inference"]
     out = []
-    for (group, module), rows in sorted(last.groupby(["group", "module"]), key=lambda kv: (kv[0][0] != "insertion", kv[0])):
+    for (group, module), rows in sorted(report.groupby(["group", "module"]), key=lambda kv: (kv[0][0] != "insertion", kv[0])):
         base = rows[(rows["variant"] == BASELINE[module]) & (rows["method"] == "discrete") & (rows["inference_method"] == "discrete")]
         if base.empty:
             raise AnalysisError(f"{group} {module}: no baseline rows ({BASELINE[module]}, discrete training, discrete inference)")
-        configs = rows.groupby(["variant", "method", "inference"])[["error_mm", "error_deg"]].mean()
-        best_key = configs["error_deg"].idxmin()
-        best = configs.loc[best_key]
+        candidates = choose[(choose["group"] == group) & (choose["module"] == module)]
+        best_key = candidates.groupby(config)["error_deg"].mean().idxmin()
+        best = rows.set_index(config).loc[[best_key]][["error_mm", "error_deg"]].mean()
         b_mm, b_deg = float(base["error_mm"].mean()), float(base["error_deg"].mean())
         out.append(
             {
@@ -62,6 +81,7 @@ def table_one(frame) -> list[dict]:
                 "improvement_mm": 100.0 * (b_mm - float(best["error_mm"])) / b_mm if b_mm else 0.0,
                 "improvement_deg": 100.0 * (b_deg - float(best["error_deg"])) / b_deg if b_deg else 0.0,
                 "steps": int(rows["steps"].iloc[0]),
+                "caption": f"{caption}; {len(rows['seed'].unique())} seed(s), step {int(rows['steps'].iloc[0])}",
             }
         )
     return out
@@ -83,7 +103,8 @@ def to_markdown(rows: list[dict]) -> str:
         bm, om = _pair(r["baseline_mm"], r["best_mm"], bold)
         bd, od = _pair(r["baseline_deg"], r["best_deg"], bold)
         lines.append(f"| {r['group']} | {r['module']} | {bm} | {om} | {r['improvement_mm']:+.0f}% | {bd} | {od} | {r['improvement_deg']:+.0f}% | {r['best']} |")
-    return "\n".join(lines) + "\n"
+    captions = sorted({r["caption"] for r in rows})
+    return "\n".join(lines) + "\n" + "".join(f"\n{c}.\n" for c in captions)
 
 
 def to_latex(rows: list[dict]) -> str:
@@ -99,7 +120,7 @@ def to_latex(rows: list[dict]) -> str:
         bm, om = _pair(r["baseline_mm"], r["best_mm"], bold)
         bd, od = _pair(r["baseline_deg"], r["best_deg"], bold)
         lines.append(f"{r['group']} & {r['module']} & {bm} & {om} & {r['improvement_mm']:+.0f}\\% & {bd} & {od} & {r['improvement_deg']:+.0f}\\% \\\\")
-    lines += ["\\bottomrule", "\\end{tabular}"]
+    lines += ["\\bottomrule", "\\end{tabular}"] + [f"% {c}." for c in sorted({r["caption"] for r in rows})]
     return "\n".join(lines) + "\n"
 
 
@@ -114,6 +135,8 @@ def table_two(frame) -> list[dict]:
     """One row per (task, demonstrations): execution mm and degrees (means over seeds, last snapshot)
     of the baseline and of each combined variant present."""
     rows = frame[frame["module"] == "combined"]
+    if "split" in rows.columns:
+        rows = rows[rows["split"] == "test"]  # nothing is chosen here: the validation rows are not needed
     if rows.empty:
         raise AnalysisError("no combined models in these results (the grid key 'combined' lists them)")
     last = rows[rows["steps"] == rows["steps"].max()]

@@ -1,0 +1,67 @@
+"""What a sweep's units train and evaluate with: the grid's recipe and settings, the baseline's pick
+anchor, the combined models' searches as `p3 eval` runs them; every example grid has its baseline."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from p3 import recipes
+from p3.sweep import COMBINED_INFERENCE, GridError, Unit, _model_config, load_grid
+
+ROOT = Path(__file__).resolve().parents[1]
+GRIDS = sorted((ROOT / "examples" / "grids").glob("*.toml"))
+
+
+def grid_file(tmp_path: Path, extra: str = "") -> Path:
+    path = tmp_path / "grid.toml"
+    path.write_text('tasks = ["block-insertion-cube"]\ndemos = [1]\nsnapshots = [2]\n' + extra)
+    return path
+
+
+@pytest.mark.parametrize("module, variant", [("transport", "cr"), ("combined", "ic-cr")])
+def test_baseline_units_read_the_place_as_the_gripper_whatever_the_grid_says(tmp_path, module, variant):
+    grid = load_grid(grid_file(tmp_path, 'place_anchor = "crop"\n'))
+    baseline = Unit("block-insertion-cube", 1, 0, module, variant, "discrete")
+    ours = Unit("block-insertion-cube", 1, 0, module, variant, "exact")
+    assert baseline.is_baseline and not ours.is_baseline
+    assert _model_config(grid, baseline)[0].place_anchor == "pick"
+    assert _model_config(grid, ours)[0].place_anchor == "crop"
+
+
+def test_units_start_from_the_grids_recipe_and_take_its_settings(tmp_path):
+    unit = Unit("block-insertion-cube", 1, 3, "transport", "qr", "exact")
+    paper = load_grid(grid_file(tmp_path))  # the default recipe of a sweep: the paper's
+    assert paper.train_config(unit, ("transport",)) == recipes.get("paper").train_config(
+        method="exact", steps=2, snapshots=(2,), seed=3, modules=("transport",)
+    )
+    assert _model_config(paper, unit)[0].place_anchor == "pick"
+    grid = load_grid(grid_file(tmp_path, 'recipe = "p3"\nema = 0.99\nposition_sigma = 1.0\nturn_objects = true\nlr = 5e-4\n'))
+    cfg = grid.train_config(unit, ("transport",))
+    assert (cfg.ema, cfg.position_sigma, cfg.turn_objects, cfg.lr, cfg.batch_size) == (0.99, 1.0, True, 5e-4, 1)
+    assert _model_config(grid, unit)[0].place_anchor == "crop"  # the p3 recipe's
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [('recipe = "fast"\n', "key 'recipe'"), ("ema = 1.0\n", "key 'ema'"), ('place_anchor = "centre"\n', "key 'place_anchor'"), ('augment = "yes"\n', "key 'augment'"), ("validation_episodes = 0\n", "key 'validation_episodes'")],
+)
+def test_bad_recipe_settings_name_the_key(tmp_path, extra, match):
+    with pytest.raises(GridError, match=match):
+        load_grid(grid_file(tmp_path, extra))
+
+
+def test_combined_models_are_searched_as_p3_eval_searches_the_recipes():
+    assert COMBINED_INFERENCE["discrete"] == recipes.get("baseline").inference
+    assert COMBINED_INFERENCE["iterative"] == recipes.get("p3").inference_config(turned_view=False)
+    assert json.loads(json.dumps(COMBINED_INFERENCE["iterative"].to_dict()))["place"]["scale"] == 4
+
+
+@pytest.mark.parametrize("path", GRIDS, ids=lambda p: p.stem)
+def test_every_example_grid_has_its_baseline(path):
+    grid = load_grid(path)
+    units = grid.units()
+    for module in {u.module for u in units}:
+        assert any(u.is_baseline for u in units if u.module == module), f"{path.name}: no baseline {module} unit, p3 tables would fail"
