@@ -20,10 +20,10 @@ from _common import side_by_side as run_side_by_side
 from p3.config import ModelConfig, TrainConfig
 from p3.data import Demonstrations, generate
 from p3.model import Transporter
-from p3.training import StepData, TrainingState, bf16_supported, train_step
+from p3.training import LabelledSteps, TrainingState, bf16_supported, train_step
 
 
-def seconds_per_step(data: StepData, cfg: ModelConfig, train_cfg: TrainConfig, precision: str, repeats: int) -> float:
+def seconds_per_step(data: LabelledSteps, cfg: ModelConfig, train_cfg: TrainConfig, precision: str, repeats: int) -> float:
     torch.manual_seed(0)
     model = Transporter.new(cfg)
     if precision == "bf16":
@@ -43,7 +43,7 @@ def _ic_qr_seconds_per_step(root: str, repeats: int) -> float:
     """ic-qr exact with the weight average, bf16 where supported."""
     cfg = ModelConfig.preset("cpu", attention="ic", transport="qr")
     precision = "bf16" if bf16_supported(torch.device("cpu")) else "fp32"
-    return seconds_per_step(StepData(Demonstrations(root), cfg), cfg, TrainConfig(method="exact", batch_size=1, ema=0.999), precision, repeats)
+    return seconds_per_step(LabelledSteps(Demonstrations(root), cfg), cfg, TrainConfig(method="exact", batch_size=1, ema=0.999), precision, repeats)
 
 
 def side_by_side(root: str, repeats: int) -> None:
@@ -80,7 +80,7 @@ def main() -> None:
         print(f"preset {args.preset}, batch {args.batch_size}, {torch.get_num_threads()} threads; seconds per training step (both modules)")
         if args.regularisers:
             cfg = ModelConfig.preset(args.preset, attention="ic", transport="qr")
-            data = StepData(demos, cfg)
+            data = LabelledSteps(demos, cfg)
             print("| ic-qr exact, " + precisions[-1] + " | s per step | against none |")
             print("|---|---|---|")
             base = None
@@ -93,7 +93,7 @@ def main() -> None:
         print("|---|---|" + "---|" * len(precisions) + "---|---|")
         for attention, transport in (("ic", "cr"), ("ic", "qr"), ("fc", "cr"), ("fc", "qr")):
             cfg = ModelConfig.preset(args.preset, attention=attention, transport=transport)
-            data = StepData(demos, cfg)
+            data = LabelledSteps(demos, cfg)
             for method in args.methods.split(","):
                 train_cfg = TrainConfig(method=method, batch_size=args.batch_size)
                 times = [seconds_per_step(data, cfg, train_cfg, p, args.repeats) for p in precisions]

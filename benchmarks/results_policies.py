@@ -16,7 +16,6 @@ trains two runs side by side (one thread each); a run's rows land in `rows.json`
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import fcntl
 import json
 import time

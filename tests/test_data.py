@@ -90,7 +90,7 @@ def test_cli_demos_and_show(tmp_path):
         text=True,
     )
     assert r.returncode == 0, r.stderr
-    assert "1/1 episodes" in r.stderr
+    assert "1/1 [" in r.stderr and "episode/s" in r.stderr  # the progress bar reached the end
     d = Demonstrations(out)
     assert d[0].seed == 1 and d[0].steps == 5
     png = tmp_path / "show.png"

@@ -14,7 +14,7 @@ import p3
 from p3.config import ModelConfig, TrainConfig
 from p3.model import Transporter
 from p3.networks import rotated_crops
-from p3.training import Batch, StepData, augment, equivalent_places, transport_loss, turn_objects
+from p3.training import Batch, LabelledSteps, augment, equivalent_places, transport_loss, turn_objects
 
 CFG = ModelConfig(downsample=2, crop_size=33)  # 6.25 mm: an L block is 11 px across
 
@@ -35,7 +35,7 @@ def mismatch(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def test_augmentation_moves_the_object_with_its_label(l_demos):
-    data = StepData(l_demos, CFG)
+    data = LabelledSteps(l_demos, CFG)
     g = torch.Generator().manual_seed(0)
     index = torch.arange(len(data)).repeat(4)  # each demonstration under four random motions
     original = data.batch(index)
@@ -57,7 +57,7 @@ def test_augmentation_moves_the_object_with_its_label(l_demos):
 
 
 def test_turning_an_object_in_place_turns_its_pick_label_and_keeps_its_place(l_demos):
-    data = StepData(l_demos, CFG)
+    data = LabelledSteps(l_demos, CFG)
     g = torch.Generator().manual_seed(0)
     index = torch.arange(len(data)).repeat(4)
     original = data.batch(index)
@@ -84,7 +84,7 @@ def test_turning_an_object_in_place_turns_its_pick_label_and_keeps_its_place(l_d
 
 def test_the_object_disc_holds_the_whole_picked_object(l_demos):
     """Every raised pixel near the pick lies inside the disc that `turn_objects` turns."""
-    data = StepData(l_demos, CFG)
+    data = LabelledSteps(l_demos, CFG)
     b = data.batch(torch.arange(len(data)))
     rows, cols = torch.meshgrid(torch.arange(CFG.image_shape[0]) + 0.5, torch.arange(CFG.image_shape[1]) + 0.5, indexing="ij")
     pick = b.continuous("pick")
@@ -165,7 +165,7 @@ def test_the_crop_anchored_place_label_is_where_the_object_motion_takes_the_crop
     from p3.se2 import compose, inverse, transform_points
     from p3.training import crop_centre_offset
 
-    data = StepData(l_demos, CFG)
+    data = LabelledSteps(l_demos, CFG)
     batch = augment(data.batch(torch.arange(len(data)).repeat(8)), torch.Generator().manual_seed(3))
     ps = CFG.pixel_size
     (x0, _), (y0, _), _ = CFG.workspace.bounds

@@ -20,9 +20,11 @@ from p3.training import turn_objects
 from p3.synthetic import CROP, PLACE, batch, l_mask, place_rotation_error_deg
 
 
-def train_transport(skips: bool) -> tuple[float, float]:
+def train_transport(skips: bool, steps: int = 300) -> tuple[float, float]:
+    """The mean place rotation errors (degrees) on the 50 training scenes and on 50 new ones after
+    `steps` steps (0: the untrained model, the same initial weights)."""
     cfg = ModelConfig(transport="qr", downsample=4, crop_size=CROP, width=0.125, skips=skips)
-    _, train_deg, test_deg = synthetic.train_transport(cfg, steps=300, scenes=50)
+    _, train_deg, test_deg = synthetic.train_transport(cfg, steps=steps, scenes=50)
     return train_deg, test_deg
 
 
@@ -57,6 +59,7 @@ def test_the_scene_labels_are_consistent_with_the_transport_geometry(turned):
     assert place_rotation_error_deg(model, data) < 6.0
 
 
+@pytest.mark.slow
 def test_the_transport_learns_place_rotations_that_generalise():
     train_deg, test_deg = train_transport(skips=True)
     # Chance is 90 degrees for an object without symmetry; measured: about 2 on training, 7 on new scenes.
@@ -64,13 +67,20 @@ def test_the_transport_learns_place_rotations_that_generalise():
     assert test_deg < 25.0, test_deg
 
 
+@pytest.mark.slow
 def test_the_plain_hourglass_memorises_instead():
     """The diagnosis of RESULTS.md, pinned: without skips the same training fits its scenes and stays
-    near chance on new ones."""
+    near chance on new ones. Fitting is measured against the same model untrained, which is at chance
+    on its training scenes as well."""
+    untrained_deg, _ = train_transport(skips=False, steps=0)
     train_deg, test_deg = train_transport(skips=False)
+    # Measured: untrained 81 degrees on the training scenes; trained 14 on them and 74 on new ones.
+    assert untrained_deg > 60.0, untrained_deg
+    assert train_deg < 30.0 and train_deg < untrained_deg / 3, (train_deg, untrained_deg)
     assert test_deg > 45.0, test_deg
 
 
+@pytest.mark.slow
 def test_the_attention_learns_pick_rotations_that_generalise():
     cfg = ModelConfig(attention="ic", downsample=4, crop_size=CROP, width=0.125)
     _, train_deg, test_deg = synthetic.train_attention(cfg, steps=150)

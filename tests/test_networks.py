@@ -159,6 +159,7 @@ def one_demo(tmp_path_factory):
     return p3.data.generate("block-insertion-l", 1, "train", tmp_path_factory.mktemp("one"), render="ortho", progress=False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("attention", "transport", "method"),
     [("ic", "cr", "discrete"), ("ic", "qr", "exact"), ("fc", "cr", "exact"), ("fc", "qr", "discrete")],
@@ -227,13 +228,13 @@ def _weights(model: Transporter) -> list[torch.Tensor]:
 
 def test_the_weight_average_is_the_warmed_up_exponential_average_of_the_iterates(one_demo):
     """After each step t the average moves towards the new weights by 1 - min(ema, (1+t)/(10+t))."""
-    from p3.training import StepData, TrainingState, train_step
+    from p3.training import LabelledSteps, TrainingState, train_step
 
     cfg = TrainConfig(steps=4, batch_size=1, lr=1e-2, ema=0.3)
     torch.manual_seed(0)
     state = TrainingState.new(Transporter.new(CFG), cfg)
     expected = _weights(state.model)
-    data = StepData(p3.data.Demonstrations(one_demo), CFG)
+    data = LabelledSteps(p3.data.Demonstrations(one_demo), CFG)
     for t in range(1, 5):
         train_step(state, data, cfg, torch.device("cpu"))
         decay = min(0.3, (1 + t) / (10 + t))
@@ -262,6 +263,7 @@ def test_a_weight_average_is_what_the_checkpoint_loads_and_resumes_exactly(one_d
     with pytest.raises(p3.InvalidParameterError, match="ema"):
         TrainConfig(ema=1.0)
 
+@pytest.mark.slow
 def test_a_broken_average_restarts_from_the_last_iterate_and_a_healthy_one_is_kept(one_demo, tmp_path):
     """`check_average` compares both weight sets on the training demonstrations: an average that fits
     them as well as the last iterate stays; a module whose average does far worse (here: the transport's

@@ -71,34 +71,57 @@ def test_the_store_reads_as_a_table_with_every_hyperparameter(uninterrupted):
     assert modules == {"attention", "transport", "combined"}
 
 
+def files(root: Path) -> dict[str, tuple[int, int, int]]:
+    """Every file under `root`: its (inode, mtime in ns, size), which any rewrite changes."""
+    return {str(p.relative_to(root)): (p.stat().st_ino, p.stat().st_mtime_ns, p.stat().st_size) for p in sorted(root.rglob("*")) if p.is_file()}
+
+
 def test_a_finished_sweep_recomputes_nothing(grid, uninterrupted):
-    before = uninterrupted.stat().st_mtime_ns
+    out = uninterrupted.parent
+    before, store, grid_text = files(out), uninterrupted.read_bytes(), (out / "grid.json").read_text()
+    assert any(k.startswith("units/") and k.endswith(".pt") for k in before) and any(k.startswith("data/") for k in before)
     start = time.perf_counter()
-    run_sweep(grid, uninterrupted.parent, workers=2, progress=False)
+    run_sweep(grid, out, workers=2, progress=False)
     assert time.perf_counter() - start < 30  # data and units are found done; no training, no evaluation
-    assert rows(uninterrupted) and uninterrupted.stat().st_mtime_ns >= before
+    # Nothing generated, trained, evaluated or recorded: every file is the very same one, untouched (but
+    # grid.json, which each run writes anew with the same text), and the store holds the same bytes.
+    after = files(out)
+    assert (out / "grid.json").read_text() == grid_text
+    before.pop("grid.json"), after.pop("grid.json")
+    assert after == before
+    assert uninterrupted.read_bytes() == store
 
 
 def test_a_killed_sweep_resumes_to_the_same_results(grid, uninterrupted, tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "p3.cli", "sweep", str(TINY), "--out", str(out), "--workers", "2", "--quiet"]
+    total = len(grid.units())
     proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
     while time.time() < deadline:
         if (out / "results.sqlite").exists():
             try:
-                if 1 <= len(statuses(out / "results.sqlite")) < 12:
+                if 1 <= len(statuses(out / "results.sqlite")) < total:
                     break
             except sqlite3.OperationalError:
                 pass  # the store is being created
         if proc.poll() is not None:
             break
         time.sleep(0.05)
+    assert proc.poll() is None, f"the sweep ended (exit {proc.returncode}) before it could be killed mid-run"
     os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers, mid-run
     proc.wait()
-    interrupted_at = len(statuses(out / "results.sqlite"))
+    # Killed, not finished: the signal ended it, after some units and before the last.
+    assert proc.returncode == -signal.SIGKILL, proc.returncode
+    with sqlite3.connect(out / "results.sqlite") as db:
+        recorded = {unit: (status, seconds) for unit, status, seconds in db.execute("SELECT unit, status, seconds FROM units")}
+    assert 1 <= len(recorded) < total, (len(recorded), total)
     run_sweep(grid, out, workers=2, progress=False)
-    assert interrupted_at < 12 or proc.returncode == 0
+    finished = statuses(out / "results.sqlite")
+    assert len(finished) == total and set(finished.values()) == {"done"}
+    with sqlite3.connect(out / "results.sqlite") as db:
+        kept = {unit: (status, seconds) for unit, status, seconds in db.execute("SELECT unit, status, seconds FROM units")}
+    assert {u: kept[u] for u in recorded} == recorded  # the units done before the kill were not run again
     resumed, reference = rows(out / "results.sqlite"), rows(uninterrupted)
     assert [r[:3] for r in resumed] == [r[:3] for r in reference]
     for a, b in zip(resumed, reference):

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from p3 import recipes
-from p3.sweep import COMBINED_INFERENCE, GridError, Unit, _model_config, load_grid
+from p3.sweep import COMBINED_INFERENCE, GridError, Unit, load_grid
+from p3.sweep.grid import _model_config
 
 ROOT = Path(__file__).resolve().parents[1]
 GRIDS = sorted((ROOT / "examples" / "grids").glob("*.toml"))

@@ -32,7 +32,7 @@ from p3.teach import (
     read_session,
     teach,
 )
-from p3.training import StepData
+from p3.training import LabelledSteps
 
 TASK = "block-insertion-cube"
 MODEL = ModelConfig.preset("tiny", transport="qr")
@@ -103,7 +103,7 @@ def test_the_loop_stores_corrected_samples_that_training_reads_and_trains_on_the
         np.testing.assert_allclose(ep.pick, [s["pick"]["corrected"] for s in stored])
         np.testing.assert_allclose(ep.place, [s["place"]["corrected"] for s in stored])
         assert ep.seed == entry["seed"] and ep.height.shape[0] == ep.steps + 1 and list(ep.symmetry) == [4] * ep.steps
-    assert len(StepData(demos, MODEL)) == sum(d["stored"] for d in log)
+    assert len(LabelledSteps(demos, MODEL)) == sum(d["stored"] for d in log)
     summary = corrections_summary(log)
     assert summary["pick"]["proposals"] == sum(len(d["steps"]) for d in log)
     session = read_session(tmp_path)

@@ -335,11 +335,13 @@ def build_parser() -> argparse.ArgumentParser:
         prog="p3",
         description="Precise planar pick-and-place with Transporter Networks.",
         formatter_class=_HelpFormatter,
+        allow_abbrev=False,
     )
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _add_parser = sub.add_parser
-    sub.add_parser = lambda *a, **k: _add_parser(*a, formatter_class=_HelpFormatter, **k)  # every default in --help
+    # Every default in --help; whole flags only (`--snapshot` is not taken for `--snapshots`).
+    sub.add_parser = lambda *a, **k: _add_parser(*a, formatter_class=_HelpFormatter, allow_abbrev=False, **k)
     info = sub.add_parser("info", help="show the version, the default workspace and cameras")
     info.set_defaults(func=_info)
     shapes = sub.add_parser("shapes", help="print the object library as a markdown table (sizes in mm)")

@@ -13,8 +13,6 @@ import json
 import multiprocessing
 import os
 import re
-import sys
-import time
 import zipfile
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -27,6 +25,7 @@ from . import __version__
 from ._core import Gripper, Oracle, P3Error, shape_info
 from ._validate import int_at_least
 from .files import atomic_write
+from .progress import bar
 from .sim import make_env, split_seed
 
 __all__ = ["DataError", "Demonstrations", "Episode", "StepDataset", "demonstration_metadata", "generate", "observation_tensor", "write_episode"]
@@ -74,16 +73,6 @@ def demonstration_metadata(task: str, render: str, workspace, **extra: str) -> d
         "p3_version": __version__,
         **extra,
     }
-
-
-def _progress(done: int, total: int, start: float, stream=sys.stderr) -> None:
-    width = 30
-    filled = int(width * done / max(total, 1))
-    rate = done / max(time.perf_counter() - start, 1e-9)
-    stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} episodes, {rate:.1f}/s")
-    if done == total:
-        stream.write("\n")
-    stream.flush()
 
 
 def symmetry_order(shape: str) -> int:
@@ -199,26 +188,19 @@ def generate(
     seeds = [split_seed(split, first + i) for i in range(n)]
     todo = [(seed, str(root / f"episode_{seed:06d}.npz")) for seed in seeds]
     todo = [job for job in todo if not os.path.exists(job[1])]
-    start = time.perf_counter()
-    done = n - len(todo)
     # Starting a process costs about as much as a few dozen episodes: small jobs stay in this process.
     workers = min(workers, max(1, len(todo) // 32))
-    if workers == 1:
-        for seed, path in todo:
-            write_episode(path, record_episode(env, seed))
-            done += 1
-            if progress:
-                _progress(done, n, start)
-    else:
-        # Fresh interpreters ("spawn"), not forks: the parent may hold threads (rayon's, torch's).
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(task, render)) as pool:
-            for _ in pool.map(_record_and_write, todo, chunksize=max(1, min(16, len(todo) // (4 * workers)))):
-                done += 1
-                if progress:
-                    _progress(done, n, start)
-    if progress and not todo:
-        _progress(n, n, start)
+    with bar(n, f"{task} {split}", "episode", progress, initial=n - len(todo)) as shown:
+        if workers == 1:
+            for seed, path in todo:
+                write_episode(path, record_episode(env, seed))
+                shown.update(1)
+        else:
+            # Fresh interpreters ("spawn"), not forks: the parent may hold threads (rayon's, torch's).
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(task, render)) as pool:
+                for _ in pool.map(_record_and_write, todo, chunksize=max(1, min(16, len(todo) // (4 * workers)))):
+                    shown.update(1)
     return root
 
 
@@ -307,7 +289,8 @@ def observation_tensor(height: np.ndarray, color: np.ndarray) -> np.ndarray:
 
 
 class StepDataset:
-    """A torch-style dataset over every step of some demonstrations: item `k` is a dict with `obs`
+    """A torch-style dataset over every step of some demonstrations, for training loops of one's own
+    (p3's trainer uses `p3.training.LabelledSteps`, at the model's resolution with its labels): item `k` is a dict with `obs`
     (H, W, 4) float32, `pick` and `place` (3,) float32 tensors (x, y, theta). Episodes are loaded once
     and kept in memory (they are small)."""
 

@@ -1,7 +1,8 @@
 """Evaluation of a trained model on test episodes, closed loop in the simulator: at each step the
 attention error of the predicted pick, the transport error of the place predicted from the oracle's
 (true) pick, and the execution error after simulating the predicted pick and place; or one module
-alone along the demonstrations' own trajectories (`evaluate_module`, what sweeps record)."""
+alone along the demonstrations' own trajectories (`evaluate_module`, what sweeps record). The closed
+loop runs any `Policy` (`evaluate_policy`); `evaluate` runs a model's (`ModelPolicy`)."""
 
 from __future__ import annotations
 
@@ -9,47 +10,88 @@ import csv
 import io
 import json
 import os
-import sys
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
 from . import metrics
-from ._core import Oracle, P3Error
+from ._core import SE2, Observation, Oracle, P3Error, Scene
 from .config import InferenceConfig
 from .data import Demonstrations
 from .files import atomic_write
+from .progress import bar
 from .inference import predict_pick, predict_place
 from .model import Transporter, prepare_observations
 from .sim import make_env
 
-__all__ = ["evaluate", "evaluate_module", "format_table", "summarize", "summary_of", "write_results"]
+__all__ = ["ModelPolicy", "Policy", "evaluate", "evaluate_module", "evaluate_policy", "format_table", "summarize", "summary_of", "write_results"]
+
+
+class Policy(Protocol):
+    """What the closed loop asks at each step: a pick for the observation, and the place for a given
+    pick (the loop asks for the place of its own pick and of the oracle's true one). Both in the world
+    frame. The scene is the simulator's state, for policies that read it (an oracle); a learned policy
+    sees the observation only."""
+
+    def pick(self, obs: Observation, scene: Scene) -> SE2: ...
+
+    def place(self, obs: Observation, scene: Scene, pick: SE2) -> SE2: ...
+
+
+class ModelPolicy:
+    """A trained model's policy: `predict_pick` and `predict_place` under an inference setting, on the
+    model's device. The observation is prepared once per step, not once per question."""
+
+    def __init__(self, model: Transporter, inference: InferenceConfig) -> None:
+        self.model, self.inference = model.eval(), inference
+        self.device = next(model.attention.parameters()).device
+        self._obs: Observation | None = None
+        self._x = None
+
+    def _prepared(self, obs: Observation):
+        if obs is not self._obs:
+            self._obs, self._x = obs, prepare_observations(obs.height, obs.color, self.model.cfg.downsample).to(self.device)
+        return self._x
+
+    def pick(self, obs: Observation, scene: Scene) -> SE2:
+        inf = self.inference
+        return predict_pick(self.model, self._prepared(obs), inf.pick, inf.subpixel, inf.turned_view)[0]
+
+    def place(self, obs: Observation, scene: Scene, pick: SE2) -> SE2:
+        inf = self.inference
+        return predict_place(self.model, self._prepared(obs), pick, inf.place, inf.subpixel, inf.turned_view)[0]
 
 
 def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, inference: InferenceConfig, episodes: int | None = None, progress: bool = True) -> dict:
     """Per-step errors, per-episode outcomes and their summary over the seeds of a test directory:
     errors are means over the steps (every attempt), the success rate is over the episodes.
     Translations in mm, rotations in degrees."""
+    result = evaluate_policy(ModelPolicy(model, inference), data, episodes, progress)
+    return {"task": result["task"], "inference": inference.to_dict(), "steps": result["steps"], "episodes": result["episodes"], "summary": result["summary"]}
+
+
+def evaluate_policy(policy: Policy, data: str | os.PathLike | Demonstrations, episodes: int | None = None, progress: bool = True) -> dict:
+    """`evaluate` for any policy: the closed loop over the seeds of a test directory, with the task, the
+    per-step rows, the per-episode outcomes and their summary."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     env = make_env(demos.task, render=demos.metadata.get("render", "cameras"))
-    model.eval()
-    device = next(model.attention.parameters()).device
     rows, outcomes = [], []
     chosen = list(demos)[: episodes if episodes is not None else len(demos)]
-    for n, ep in enumerate(chosen):
+    shown = bar(len(chosen), "evaluation", "episode", progress)
+    for ep in chosen:
         obs = env.reset(ep.seed)
         steps_before = len(rows)
         for t in range(env.max_steps):
             scene = env.scene
             if not scene.grasp_segments():
                 break  # what is left cannot be grasped (e.g. pushed against a wall): nothing to measure
-            x = prepare_observations(obs.height, obs.color, model.cfg.downsample).to(device)
-            pick, _ = predict_pick(model, x, inference.pick, inference.subpixel, inference.turned_view)
+            pick = policy.pick(obs, scene)
             att = metrics.attention_error(scene, [pick.as_array()])
             i, true_pick = Oracle(scene, seed=ep.seed * 1000 + t).sample_pick()
-            place_true, _ = predict_place(model, x, true_pick, inference.place, inference.subpixel, inference.turned_view)
+            place_true = policy.place(obs, scene, true_pick)
             tr = metrics.transport_error(scene, i, true_pick, [place_true.as_array()])
-            place, _ = predict_place(model, x, pick, inference.place, inference.subpixel, inference.turned_view)
+            place = policy.place(obs, scene, pick)
             result = env.step(pick, place)
             ex = result.execution_error or (float("nan"), float("nan"))
             rows.append(
@@ -72,12 +114,10 @@ def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, infer
         # An episode succeeds when every object ends in its slot within the task's steps (a retry after
         # a failed attempt counts, as in the simulator's episode); its steps are attempts, not trials.
         outcomes.append({"seed": ep.seed, "steps": len(rows) - steps_before, "success": not env.scene.pending()})
-        if progress:
-            sys.stderr.write(f"\revaluated {n + 1}/{len(chosen)} episodes")
-            sys.stderr.flush()
-    if progress:
-        sys.stderr.write("\n")
-    return {"task": demos.task, "inference": inference.to_dict(), "steps": rows, "episodes": outcomes, "summary": summarize(rows, outcomes)}
+        shown.update(1)
+        shown.set_postfix_str(f"{sum(o['success'] for o in outcomes)} succeeded", refresh=False)
+    shown.close()
+    return {"task": demos.task, "steps": rows, "episodes": outcomes, "summary": summarize(rows, outcomes)}
 
 
 def evaluate_module(

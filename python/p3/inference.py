@@ -11,6 +11,7 @@ import torch
 
 from ._core import SE2
 from .config import InferenceConfig, RotationSearch
+from .grid import from_continuous, rotate
 from .model import Transporter
 from .networks import pixels_of
 from .networks.transport import correlate
@@ -53,9 +54,7 @@ def refine_peak(logits: torch.Tensor, row: int, col: int) -> tuple[float, float]
 
 def _world(model: Transporter, row: float, col: float) -> tuple[float, float]:
     """World (x, y) of a fractional network pixel (row, col); integer values are pixel corners."""
-    (x0, _), (y0, _), _ = model.workspace.bounds
-    ps = model.workspace.pixel_size
-    return x0 + col * ps, y0 + row * ps
+    return from_continuous(row, col, model.workspace.bounds, model.workspace.pixel_size)
 
 
 def _position(model: Transporter, logits: torch.Tensor, row: int, col: int, subpixel: bool) -> tuple[float, float]:
@@ -134,9 +133,8 @@ def predict_place(
     if model.cfg.place_anchor == "crop":
         # (x, y) is where the crop's centre goes; the gripper is the pick's offset from it, turned.
         cx, cy = _world(model, float(pick_px[0, 0]) + 0.5, float(pick_px[0, 1]) + 0.5)
-        dx, dy = pick.x - cx, pick.y - cy
-        c, s = math.cos(best), math.sin(best)
-        x, y = x + c * dx - s * dy, y + s * dx + c * dy
+        dx, dy = rotate(pick.x - cx, pick.y - cy, best)
+        x, y = x + float(dx), y + float(dy)
     return SE2(x, y, pick.theta + best), logits
 
 

@@ -20,6 +20,7 @@ from . import recipes
 from .config import InferenceConfig
 from .data import Demonstrations, generate
 from .files import atomic_write
+from .grid import to_continuous
 from .evaluation import evaluate, format_table, write_results
 from .inference import predict_pick, predict_place
 from .model import Transporter, load_checkpoint, prepare_observations
@@ -37,10 +38,8 @@ def _log(msg: str) -> None:
 def _draw_gripper(ax, pose, ws, colour: str, label: str) -> None:
     """A 2-jaw gripper at `pose` on an image of the workspace (x along columns, y along rows): the
     closing axis as a line between two jaw ticks, and its centre."""
-    (x0, _), (y0, _), _ = ws.bounds
-    ps = ws.pixel_size
-    col, row = (pose.x - x0) / ps - 0.5, (pose.y - y0) / ps - 0.5
-    half = 0.035 / ps  # half of a 70 mm opening, in pixels
+    row, col = (v - 0.5 for v in to_continuous(pose.x, pose.y, ws.bounds, ws.pixel_size))  # imshow: integers are centres
+    half = 0.035 / ws.pixel_size  # half of a 70 mm opening, in pixels
     dc, dr = half * np.cos(pose.theta), half * np.sin(pose.theta)
     ax.plot([col - dc, col + dc], [row - dr, row + dr], color=colour, lw=2, label=label)
     for sign in (-1, 1):
@@ -68,13 +67,13 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
     place, place_logits = predict_place(model, x, pick, inference.place, inference.subpixel, inference.turned_view)
     full = Workspace()
     rows, cols = full.shape
-    (x0, _), (y0, _), _ = full.bounds
 
     def probability(logits: torch.Tensor) -> np.ndarray:
         return torch.softmax(logits.reshape(-1).float(), 0).reshape(logits.shape).numpy()
 
     def centre(pose) -> tuple[float, float]:
-        return (pose.x - x0) / full.pixel_size - 0.5, (pose.y - y0) / full.pixel_size - 0.5  # (column, row)
+        row, col = to_continuous(pose.x, pose.y, full.bounds, full.pixel_size)
+        return col - 0.5, row - 0.5  # (column, row) of imshow, whose integers are pixel centres
 
     def observation(ax) -> None:
         ax.imshow(ep.color[0])

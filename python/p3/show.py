@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ._core import SE2, Oracle, Workspace
+from .grid import to_continuous
 from .sim import make_env
 
 __all__ = ["render_png", "save_png"]
@@ -19,8 +20,8 @@ SCALE = 3  # screen pixels per heightmap pixel
 
 def _to_px(ws: Workspace, x: float, y: float) -> tuple[float, float]:
     """World (x, y) to image (u, v): columns follow x, rows follow y; pixel centres at +0.5."""
-    (x0, _), (y0, _), _ = ws.bounds
-    return ((x - x0) / ws.pixel_size * SCALE, (y - y0) / ws.pixel_size * SCALE)
+    row, col = to_continuous(x, y, ws.bounds, ws.pixel_size)
+    return col * SCALE, row * SCALE
 
 
 def _height_image(height: np.ndarray) -> np.ndarray:

@@ -13,6 +13,8 @@ import math
 import torch
 from torch.nn import functional as F
 
+from ..grid import from_continuous, to_continuous
+
 
 def rotated_crops(x: torch.Tensor, centres: torch.Tensor, angles: torch.Tensor, size: int) -> torch.Tensor:
     """Crops of `x` (B, C, H, W) of side `size` (odd) centred on the integer pixels `centres` (B, 2) as
@@ -61,15 +63,11 @@ def rotate_maps(x: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
 
 def pixels_of(poses: torch.Tensor, bounds, pixel_size: float, shape: tuple[int, int]) -> torch.Tensor:
     """(B, 3) poses (x, y, theta) to (B, 2) integer (row, col), by floor, clamped to the image."""
-    (x0, _), (y0, _), _ = bounds
-    col = torch.floor((poses[:, 0] - x0) / pixel_size).clamp(0, shape[1] - 1)
-    row = torch.floor((poses[:, 1] - y0) / pixel_size).clamp(0, shape[0] - 1)
-    return torch.stack([row, col], dim=1).long()
+    row, col = to_continuous(poses[:, 0], poses[:, 1], bounds, pixel_size)
+    return torch.stack([torch.floor(row).clamp(0, shape[0] - 1), torch.floor(col).clamp(0, shape[1] - 1)], dim=1).long()
 
 
 def world_of(pixels: torch.Tensor, bounds, pixel_size: float) -> torch.Tensor:
     """(B, 2) (row, col) to (B, 2) world (x, y) of the pixel centres."""
-    (x0, _), (y0, _), _ = bounds
-    x = x0 + (pixels[:, 1].double() + 0.5) * pixel_size
-    y = y0 + (pixels[:, 0].double() + 0.5) * pixel_size
+    x, y = from_continuous(pixels[:, 0].double() + 0.5, pixels[:, 1].double() + 0.5, bounds, pixel_size)
     return torch.stack([x, y], dim=1)

@@ -19,55 +19,30 @@ Everything is written atomically; a stopped session resumes after its last finis
 
 from __future__ import annotations
 
-import dataclasses
 import json
-import multiprocessing
 import os
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from .._core import SE2, P3Error
+from .._core import SE2
 from .._validate import int_at_least
 from ..config import InferenceConfig, ModelConfig, TrainConfig
-from ..data import Demonstrations, demonstration_metadata, generate, write_episode
-from ..evaluation import evaluate, write_results
-from ..files import atomic_write
+from ..data import demonstration_metadata, write_episode
 from ..inference import predict_pick, predict_place
-from ..model import CheckpointError, Transporter, load_checkpoint, prepare_observations
+from ..model import prepare_observations
 from ..sim import split_seed
-from ..training import latest_checkpoint, train
+from .background import BackgroundTrainer, _Weights
 from .operators import Operator, Proposal, correction_size
 from .robot import Robot
+from ..training import latest_checkpoint
+from .session import LOG_FILE, SESSION_FILE, TeachError, _check_settings, _read_json, _write_json, read_log
 
-__all__ = [
-    "BackgroundTrainer",
-    "TeachConfig",
-    "TeachError",
-    "corrections_summary",
-    "evaluate_teaching",
-    "format_corrections",
-    "read_log",
-    "read_session",
-    "session_inference",
-    "teach",
-    "training_status",
-]
-
-SETTINGS_FILE = "teach.json"
-LOG_FILE = "log.json"
-STATUS_FILE = "training.json"
-SESSION_FILE = "session.json"
-TICK_S = 10.0  # how often the wall time is recorded while the training runs (what a kill can lose)
-
-
-class TeachError(P3Error):
-    """A teaching directory does not match the session's settings, or the background training failed."""
+__all__ = ["TeachConfig", "teach"]
 
 
 @dataclass(frozen=True)
@@ -86,207 +61,10 @@ class TeachConfig:
         int_at_least(self.steps_per_demo, "steps_per_demo", 1)
 
 
-def _write_json(path: Path, value: object) -> None:
-    atomic_write(path, lambda p: p.write_text(json.dumps(value, indent=2)))
-
-
-def _read_json(path: Path, what: str) -> object:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise TeachError(f"{path}: unreadable {what} ({type(e).__name__}: {e})") from None
-
-
-def read_log(out: str | os.PathLike) -> list[dict]:
-    """The finished demonstrations of a teaching directory, each with its steps' proposals and
-    corrections (empty when none is finished)."""
-    path = Path(out) / LOG_FILE
-    if not path.exists():
-        return []
-    log = _read_json(path, "teaching log")
-    if not isinstance(log, list):
-        raise TeachError(f"{path}: not a teaching log")
-    return log
-
-
-def read_session(out: str | os.PathLike) -> dict:
-    """`wall_s`: seconds spent teaching and training (over every resumed part), `finished`."""
-    path = Path(out) / SESSION_FILE
-    value = _read_json(path, "session record") if path.exists() else {"wall_s": 0.0, "finished": False}
-    if not isinstance(value, dict):
-        raise TeachError(f"{path}: not a session record")
-    return value
-
-
-def training_status(out: str | os.PathLike) -> dict:
-    """The background training's progress (`step`, `target`, `samples`, `running`, `s_per_step`) and
-    the dataset size, for progress displays."""
-    out = Path(out)
-    status = {"step": 0, "target": 0, "running": False}
-    path = out / STATUS_FILE
-    if path.exists():
-        try:
-            status.update(json.loads(path.read_text()))
-        except (OSError, json.JSONDecodeError):
-            pass  # being replaced right now: the next read sees it
-    samples = out / "samples"
-    status["dataset"] = sum(1 for p in samples.glob("episode_*.npz")) if samples.is_dir() else 0
-    return status
-
-
-def _train_in_background(samples: str, model_dir: str, status_path: str, model_cfg: ModelConfig, train_cfg: TrainConfig, device: str | None, precision: str) -> None:
-    """The body of the training process: train to `train_cfg.steps` on the samples there are now,
-    reporting progress into the status file (also an error, for the parent to raise)."""
-    n = len(Demonstrations(samples))
-    t0, first = time.perf_counter(), [None]
-
-    def status(step: int, running: bool, error: str | None = None) -> None:
-        done = step - (first[0] if first[0] is not None else step)
-        rate = (time.perf_counter() - t0) / done if done > 0 else None
-        value = {"step": step, "target": train_cfg.steps, "samples": n, "running": running, "s_per_step": rate, "error": error}
-        atomic_write(Path(status_path), lambda p: p.write_text(json.dumps(value)))
-
-    def on_step(step: int, steps: int, la: float, lt: float) -> None:
-        if first[0] is None:
-            first[0] = step - 1
-        if step % 10 == 0 or step == steps:
-            status(step, True)
-
-    try:
-        train(samples, model_dir, model_cfg, train_cfg, device=device, precision=precision, progress=False, resume_every=25, on_step=on_step)
-    except Exception as e:
-        status(first[0] or 0, False, f"{type(e).__name__}: {e}")
-        raise
-    status(train_cfg.steps, False)
-
-
-class BackgroundTrainer:
-    """One training process at a time, each continuing the model in `model_dir` to the latest
-    requested step on the samples that exist when it starts."""
-
-    def __init__(self, out: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, device: str | None, precision: str) -> None:
-        self.out = out
-        self.model_cfg, self.train_cfg = model_cfg, train_cfg
-        self.device, self.precision = device, precision
-        self._context = multiprocessing.get_context("spawn")  # the parent holds threads (torch's, the web server's)
-        self._process = None
-        self._running_target = 0
-        self.target = 0
-
-    def trained(self) -> int:
-        path = latest_checkpoint(self.out / "model")
-        if path is None:
-            return 0
-        if path.name.startswith("step-"):
-            return int(path.stem.split("-")[1])
-        try:
-            return int(torch.load(path, map_location="cpu", weights_only=True)["step"])
-        except Exception:  # replaced while reading: count what the status file says
-            return int(training_status(self.out).get("step", 0))
-
-    def request(self, target: int) -> None:
-        self.target = max(self.target, target)
-        self.poll()
-
-    def poll(self) -> None:
-        """Starts the next training when the last one has finished and more is requested."""
-        if self._process is not None:
-            if self._process.is_alive():
-                return
-            self._process.join()
-            code, self._process = self._process.exitcode, None
-            if code != 0:
-                error = training_status(self.out).get("error") or f"exit code {code}"
-                raise TeachError(f"the background training failed: {error}")
-        if self.target > self.trained():
-            cfg = dataclasses.replace(self.train_cfg, steps=self.target, snapshots=())
-            self._running_target = self.target
-            self._process = self._context.Process(
-                target=_train_in_background,
-                args=(str(self.out / "samples"), str(self.out / "model"), str(self.out / STATUS_FILE), self.model_cfg, cfg, self.device, self.precision),
-                daemon=True,
-            )
-            self._process.start()
-
-    def wait(self, progress: bool = False, tick: Callable[[], None] | None = None) -> None:
-        """Returns when the model has trained to the requested step, calling `tick` every
-        `TICK_S` seconds while it waits."""
-        shown = ""
-        last_tick = time.perf_counter()
-        while True:
-            self.poll()
-            if self._process is None:
-                return
-            if tick is not None and time.perf_counter() - last_tick >= TICK_S:
-                tick()
-                last_tick = time.perf_counter()
-            if progress:
-                s = training_status(self.out)
-                line = f"\rtraining in the background: step {s['step']}/{self.target} on {s['dataset']} samples "
-                if line != shown:
-                    sys.stderr.write(line)
-                    sys.stderr.flush()
-                    shown = line
-            self._process.join(timeout=1.0)
-
-    def stop(self) -> None:
-        """Ends a running training (its state of the last 25 steps stays on disk to resume from)."""
-        if self._process is not None and self._process.is_alive():
-            self._process.terminate()
-            self._process.join()
-        self._process = None
-
-
-class _Weights:
-    """The newest weights on disk, reloaded when they change; before any training, the model the
-    training starts from (same seed, same initialisation)."""
-
-    def __init__(self, model_dir: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, device: str) -> None:
-        self.model_dir, self.device = model_dir, device
-        torch.manual_seed(train_cfg.seed)
-        self.model = Transporter.new(model_cfg).to(device).eval()
-        self.step = 0
-        self._key: tuple | None = None
-
-    def newest(self) -> Transporter:
-        for _ in range(5):  # a file may be replaced between finding and reading it
-            path = latest_checkpoint(self.model_dir)
-            if path is None:
-                return self.model
-            key = (path, path.stat().st_mtime_ns) if path.exists() else None
-            if key is not None and key == self._key:
-                return self.model
-            try:
-                model, ckpt = load_checkpoint(path, device=self.device)
-            except CheckpointError:
-                time.sleep(0.05)
-                continue
-            self.model, self.step, self._key = model.eval(), int(ckpt["step"]), key
-            return self.model
-        return self.model
-
 
 def _pose_list(pose: SE2) -> list[float]:
     return [float(v) for v in pose.as_array()]
 
-
-def _check_settings(out: Path, settings: dict) -> None:
-    path = out / SETTINGS_FILE
-    if not path.exists():
-        _write_json(path, settings)
-        return
-    old = _read_json(path, "teaching settings")
-    if not isinstance(old, dict):
-        raise TeachError(f"{path}: not teaching settings")
-    if isinstance(old.get("train"), dict):
-        # Settings added to TrainConfig since the session began take their defaults.
-        defaults = json.loads(json.dumps(TrainConfig().to_dict()))
-        old["train"] = {**{k: v for k, v in defaults.items() if k in settings["train"]}, **old["train"]}
-    for key in ("task", "model", "train", "steps_per_demo"):
-        if old.get(key) != settings[key]:
-            raise TeachError(f"{path}: this session was started with {key} {old.get(key)!r}, not {settings[key]!r}: use another directory")
-    if old.get("demos") != settings["demos"]:
-        _write_json(path, settings)  # more (or fewer) demonstrations: the same session goes on
 
 
 def teach(
@@ -453,74 +231,3 @@ def _report(k: int, n: int, entry: dict) -> None:
     sys.stderr.write(f"demonstration {k + 1}/{n} (weights of step {entry['weights_step']}): {part('pick')}{rest}\n")
 
 
-def corrections_summary(log: list[dict]) -> dict:
-    """How many proposals the operator corrected and by how much, per demonstration and overall."""
-
-    def stats(entries: list[dict]) -> dict:
-        fixed = [e for e in entries if not e["accepted"]]
-        return {
-            "proposals": len(entries),
-            "corrected": len(fixed),
-            "mean_mm": float(np.mean([e["mm"] for e in fixed])) if fixed else 0.0,
-            "mean_deg": float(np.mean([e["deg"] for e in fixed])) if fixed else 0.0,
-        }
-
-    per_demo = []
-    for d in log:
-        row = {"demo": d["demo"], "seed": d["seed"], "stored": d["stored"], "seconds": d["seconds"]}
-        for kind in ("pick", "place"):
-            row[kind] = stats([s[kind] for s in d["steps"] if s[kind] is not None])
-        per_demo.append(row)
-    total = {kind: stats([s[kind] for d in log for s in d["steps"] if s[kind] is not None]) for kind in ("pick", "place")}
-    return {"demonstrations": len(log), "per_demo": per_demo, **total}
-
-
-def format_corrections(summary: dict) -> str:
-    """The corrections as a Markdown table, one row per demonstration."""
-    lines = [
-        "| demo | stored steps | pick corrected | pick mm | pick deg | place corrected | place mm | place deg |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-
-    def cells(s: dict) -> str:
-        return f"{s['corrected']}/{s['proposals']} | {s['mean_mm']:.2f} | {s['mean_deg']:.2f}"
-
-    for row in summary["per_demo"]:
-        lines.append(f"| {row['demo'] + 1} | {row['stored']} | {cells(row['pick'])} | {cells(row['place'])} |")
-    lines.append(f"| all | {sum(r['stored'] for r in summary['per_demo'])} | {cells(summary['pick'])} | {cells(summary['place'])} |")
-    return "\n".join(lines)
-
-
-def _settings(out: Path) -> dict:
-    settings = _read_json(out / SETTINGS_FILE, "teaching settings") if (out / SETTINGS_FILE).exists() else None
-    if not isinstance(settings, dict):
-        raise TeachError(f"{out}: not a teaching directory (no {SETTINGS_FILE})")
-    return settings
-
-
-def session_inference(out: str | os.PathLike) -> InferenceConfig:
-    """The inference a teaching session proposes with (its `teach.json`)."""
-    return InferenceConfig.from_dict(_settings(Path(out))["inference"])
-
-
-def evaluate_teaching(out: str | os.PathLike, episodes: int = 20, inference: InferenceConfig | None = None, render: str | None = None, progress: bool = True) -> dict:
-    """Evaluates a teaching session's newest model on `episodes` test set-ups in the simulator (odd
-    seeds, never taught) and writes `eval.json`/`eval.csv` with the corrections' summary. Returns the
-    evaluation with `corrections` added."""
-    out = Path(out)
-    int_at_least(episodes, "episodes", 1)
-    settings = _settings(out)
-    last = latest_checkpoint(out / "model")
-    if last is None:
-        raise TeachError(f"{out}: nothing trained yet")
-    model, ckpt = load_checkpoint(last)
-    if inference is None:
-        inference = InferenceConfig.from_dict(settings["inference"])
-    if render is None:
-        render = json.loads((out / "samples" / "metadata.json").read_text()).get("render", "cameras")
-    test = generate(settings["task"], episodes, "test", out / f"test-{episodes}", render=render, progress=False)
-    result = evaluate(model, test, inference, progress=progress)
-    result["checkpoint"] = {"path": str(last), "step": int(ckpt["step"])}
-    result["corrections"] = corrections_summary(read_log(out))
-    write_results(result, out / "eval")
-    return result

@@ -1,0 +1,55 @@
+"""Where units run: a local process pool (the default) or Ray tasks (`--ray`), both yielding
+(unit, `run(grid_dict, unit_dict, out, threads)`) as units finish."""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Callable
+import os
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict
+from pathlib import Path
+
+from .._core import P3Error
+from .grid import Unit
+
+
+def _run_pool(run: Callable, grid_dict: dict, todo: list[Unit], out: Path, workers: int):
+    """Yields (unit, result) as the units finish on a local process pool (threads split between them)."""
+    if not todo:
+        return
+    workers = min(workers, len(todo))
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    context = multiprocessing.get_context("spawn")  # fresh interpreters: the parent holds torch's threads
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        futures = {pool.submit(run, grid_dict, asdict(u), str(out), threads): u for u in todo}
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in finished:
+                yield futures[f], f.result()
+
+
+def _run_ray(run: Callable, grid_dict: dict, todo: list[Unit], out: Path, address: str | None):
+    """Yields (unit, result) as Ray tasks finish, each declaring the CPUs (or GPU) it needs."""
+    try:
+        import ray
+    except ImportError:
+        raise P3Error("--ray needs Ray: pip install 'p3[sweep]'") from None
+    if not todo:
+        return
+    ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+    try:
+        import torch
+
+        gpus = 1 if torch.cuda.is_available() else 0
+        task = ray.remote(num_cpus=1, num_gpus=gpus)(run)
+        refs = {task.remote(grid_dict, asdict(u), str(out.resolve()), 1): u for u in todo}
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for r in ready:
+                yield refs[r], ray.get(r)
+    finally:
+        ray.shutdown()
+

@@ -1,0 +1,132 @@
+"""Running a sweep: the shared demonstrations, one unit's training and evaluation (`run_unit`, the
+same function on the local pool and on Ray), and `run_sweep`, which runs what is not done yet."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import sys
+import time
+import traceback
+from dataclasses import asdict
+from pathlib import Path
+
+from ..progress import bar
+from .executors import _run_pool, _run_ray
+from .grid import COMBINED_INFERENCE, Grid, GridError, Unit, _inference, _model_config
+from .store import SPLITS, _connect, _record
+
+
+def _data_dirs(grid: Grid, out: Path, task: str) -> dict[str, Path]:
+    """The task's training demonstrations and its two evaluation sets."""
+    return {"train": out / "data" / f"{task}-train", "validation": out / "data" / f"{task}-validation", "test": out / "data" / f"{task}-test"}
+
+
+
+def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> list[dict]:
+    """Trains one unit (resuming what a killed sweep left) and evaluates every snapshot with every
+    inference setting; returns the result rows. Runs in a worker process or a Ray task."""
+    import torch
+
+    from ..evaluation import evaluate, evaluate_module
+    from ..model import load_checkpoint
+    from ..training import train
+
+    torch.set_num_threads(threads)
+    grid = Grid(**{k: tuple(v) if isinstance(v, list) else v for k, v in grid_dict.items()})
+    unit = Unit(**unit_dict)
+    root = Path(out)
+    data = _data_dirs(grid, root, unit.task)
+    model_cfg, modules = _model_config(grid, unit)
+    run_dir = root / "units" / unit.key
+    train(data["train"], run_dir, model_cfg, grid.train_config(unit, modules), episodes=unit.demos, precision=grid.precision, progress=False)
+    rows = []
+    for steps in grid.snapshots:
+        model, _ = load_checkpoint(run_dir / f"step-{steps:06d}.pt")
+        if unit.module == "combined":
+            settings = [(name, cfg, {"method": name, "n": cfg.pick.n, "iterations": cfg.pick.iterations, "scale": cfg.pick.scale}) for name, cfg in COMBINED_INFERENCE.items()]
+        else:
+            settings = [(*_inference(unit.module, search), search) for search in grid.inference[unit.module]]
+        for (name, inference, search), split in itertools.product(settings, SPLITS):
+            episodes = grid.test_episodes if split == "test" else grid.validation_episodes
+            if unit.module == "combined":
+                s = evaluate(model, data[split], inference, episodes=episodes, progress=False)["summary"]
+                errors = (s["execution_mm"], s["execution_deg"], float("nan"), s["success_rate"], s["steps"])
+            else:
+                s = evaluate_module(model, data[split], unit.module, inference, episodes=episodes)["summary"]
+                errors = (s[f"{unit.module}_mm"], s[f"{unit.module}_deg"], s["hit_rate"], float("nan"), s["steps"])
+            rows.append(
+                {
+                    "unit": unit.key,
+                    **asdict(unit),
+                    "preset": grid.preset,
+                    "place_anchor": model_cfg.place_anchor,
+                    "steps": steps,
+                    "split": split,
+                    "inference": name,
+                    "inference_method": search["method"],
+                    "inference_n": search["n"],
+                    "inference_iterations": search.get("iterations", 1),
+                    "inference_scale": float(search.get("scale", 1.0)),
+                    "inference_config": json.dumps(inference.to_dict()),  # both searches, sub-pixel, turned view
+                    **dict(zip(("error_mm", "error_deg", "hit_rate", "success", "eval_steps"), errors)),
+                }
+            )
+    return rows
+
+
+def _run_unit_safely(grid_dict: dict, unit_dict: dict, out: str, threads: int) -> tuple[list[dict], str | None, float]:
+    start = time.perf_counter()
+    try:
+        return run_unit(grid_dict, unit_dict, out, threads), None, time.perf_counter() - start
+    except Exception as e:  # a failing unit is recorded and does not stop the others
+        return [], f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}", time.perf_counter() - start
+
+
+def prepare_data(grid: Grid, out: Path, progress: bool = True) -> None:
+    """The demonstrations of every task, generated once and shared by the units."""
+    from ..data import generate
+
+    for task in grid.tasks:
+        dirs = _data_dirs(grid, out, task)
+        generate(task, max(grid.demos), "train", dirs["train"], render=grid.render, progress=progress)
+        # Validation: the training stream's next seeds, which no unit trains on (units take the first n).
+        generate(task, grid.validation_episodes, "train", dirs["validation"], render=grid.render, progress=progress, seed_start=2 * max(grid.demos))
+        generate(task, grid.test_episodes, "test", dirs["test"], render=grid.render, progress=progress)
+
+
+def run_sweep(grid: Grid, out: str | os.PathLike, workers: int | None = None, ray_address: str | None = None, progress: bool = True, use_ray: bool = False) -> Path:
+    """Runs every unit not yet done (failed ones are retried) and returns the results store's path."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    grid_file = out / "grid.json"
+    grid_dict = json.loads(json.dumps(asdict(grid)))
+    if grid_file.exists() and json.loads(grid_file.read_text()) != grid_dict:
+        raise GridError(f"{out}: holds a sweep of another grid ({grid_file}); use another directory")
+    from ..files import atomic_write
+
+    atomic_write(grid_file, lambda p: p.write_text(json.dumps(grid_dict, indent=2)))
+    prepare_data(grid, out, progress)
+    db_path = out / "results.sqlite"
+    db = _connect(db_path)
+    done_keys = {k for (k,) in db.execute("SELECT unit FROM units WHERE status = 'done'")}
+    units = grid.units()
+    todo = [u for u in units if u.key not in done_keys]
+    failed = 0
+    shown = bar(len(units), "sweep", "unit", progress, initial=len(units) - len(todo))
+    if use_ray:
+        results = _run_ray(_run_unit_safely, grid_dict, todo, out, ray_address)
+    else:
+        results = _run_pool(_run_unit_safely, grid_dict, todo, out, workers or os.cpu_count() or 1)
+    for unit, (rows, error, seconds) in results:
+        _record(db, unit, rows, error, seconds)
+        shown.update(1)
+        if error is not None:
+            failed += 1
+            shown.set_postfix_str(f"{failed} failed")
+            shown.write(f"unit {unit.key} failed: {error.splitlines()[0]}", file=sys.stderr)
+    shown.close()
+    db.close()
+    return db_path
+

@@ -1,0 +1,129 @@
+"""The two modules' losses: cross-entropy of the pick position and rotation (`attention_loss`) and of
+the place over (rotation, row, col) (`transport_loss`), for the discrete method (rotation bins) and
+the exact one (the label's exact rotation against random negatives); symmetric labels where the
+object's order is known.
+
+Every tensor a loss builds follows the device of the batch, so one code path trains on the CPU, on CUDA
+and on any other device torch has."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch.nn import functional as F
+
+from ..config import TrainConfig
+from ..model import Transporter
+from .labels import Batch, _floor_pixels, _pixel_targets, _place_label, crop_centre_offset, position_targets
+
+TAU = 2 * math.pi
+
+
+def _position_loss(logits: torch.Tensor, batch: Batch, which: str, sigma: float) -> torch.Tensor:
+    """Cross-entropy of position logits (B, H, W) against the label: one-hot at its pixel (sigma = 0,
+    as in Transporter Networks) or soft around its continuous position."""
+    b, h, w = logits.shape
+    flat = logits.reshape(b, h * w).float()
+    if sigma == 0:
+        px = batch.pick_px if which == "pick" else batch.place_px
+        return F.cross_entropy(flat, _pixel_targets(px, w))
+    return F.cross_entropy(flat, position_targets(batch.continuous(which), h, w, sigma))
+
+
+
+def attention_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
+    """Cross-entropy of the pick position over pixels plus that of the pick rotation: over `pick_bins`
+    bins spanning pi (discrete), or over the exactly rotated crop and `pick_negatives` random ones (exact)."""
+    logits, maps = model.attention.features(batch.obs)  # (B, H, W)
+    b, h, w = logits.shape
+    dev = logits.device
+    position = _position_loss(logits, batch, "pick", cfg.position_sigma)
+    theta = torch.remainder(batch.pick_theta, math.pi)  # the 2-jaw gripper: angles mod pi
+    if cfg.method == "discrete":
+        n = cfg.pick_bins
+        angles = (torch.arange(n, dtype=torch.float32, device=dev) * math.pi / n).expand(b, n)
+        target = torch.round(theta / (math.pi / n)).long() % n
+    else:
+        # The generator lives on the CPU; its draws follow the batch to its device.
+        negatives = torch.rand(b, cfg.pick_negatives, generator=generator).to(dev) * math.pi
+        angles = torch.cat([theta[:, None], negatives], dim=1)
+        target = torch.zeros(b, dtype=torch.long, device=dev)
+    scores = model.attention.rotation_logits(maps, batch.pick_px, angles).float()
+    return position + F.cross_entropy(scores, target)
+
+
+def transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
+    """Cross-entropy over (rotation, row, col) of the place: the rotations are `place_bins` bins spanning
+    2*pi (discrete), or the exact rotation from pick to place and `place_negatives` random ones (exact).
+    With `cfg.symmetric_labels` (and a batch that carries its equivalent places) see
+    `_symmetric_transport_loss`."""
+    if cfg.symmetric_labels and batch.equivalent_px is not None and batch.equivalent_px.shape[1] > 0:
+        return _symmetric_transport_loss(model, batch, cfg, generator)
+    b, _, h, w = batch.obs.shape
+    dev = batch.obs.device
+    delta = torch.remainder(batch.place_theta - batch.pick_theta, TAU)
+    if cfg.method == "discrete":
+        n = cfg.place_bins
+        rotations = (torch.arange(n, dtype=torch.float32, device=dev) * TAU / n).expand(b, n)
+        bins = torch.round(delta / (TAU / n)).long() % n
+    else:
+        negatives = torch.rand(b, cfg.place_negatives, generator=generator).to(dev) * TAU
+        rotations = torch.cat([delta[:, None], negatives], dim=1)
+        bins = torch.zeros(b, dtype=torch.long, device=dev)
+    logits = model.transport.logits(batch.obs, batch.pick_px, rotations).float()  # (B, R, H, W)
+    r = rotations.shape[1]
+    place_rc, place_px = _place_label(model, batch, delta)
+    if cfg.position_sigma == 0:
+        target = bins * h * w + _pixel_targets(place_px, w)
+        return F.cross_entropy(logits.reshape(b, r * h * w), target)
+    # The label's rotation, softly at the place: -sum q log p over that rotation's pixels.
+    log_p = torch.log_softmax(logits.reshape(b, r * h * w), dim=1).view(b, r, h * w)
+    at_rotation = log_p[torch.arange(b, device=dev), bins]  # (B, H * W)
+    q = position_targets(place_rc, h, w, cfg.position_sigma)
+    return -(q * at_rotation).sum(dim=1).mean()
+
+
+def _symmetric_transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
+    """The transport's cross-entropy when every place equivalent under the object's symmetry is a
+    correct answer: the probability of all of them together is maximised (-log of their sum). Discrete:
+    the bin of each equivalent rotation at its own place pixel. Exact: the J equivalent rotations join the
+    demonstrated one as positives, and the negatives (`place_negatives` - J of them, so the cost is
+    unchanged) are drawn at least 5 degrees from every positive."""
+    b, _, h, w = batch.obs.shape
+    dev = batch.obs.device
+    delta = torch.remainder(batch.place_theta - batch.pick_theta, TAU)
+    eq_rot = torch.remainder(delta[:, None] + batch.equivalent_rotations, TAU)  # (B, J)
+    j = eq_rot.shape[1]
+    positives_px = torch.cat([batch.place_px[:, None], batch.equivalent_px], dim=1)  # (B, 1 + J, 2)
+    if model.cfg.place_anchor == "crop":
+        # Each positive moved to where the crop's centre goes under its own turn (equivalent places are
+        # known to the pixel only, so the shift is added to their pixels' centres).
+        turns = torch.cat([delta[:, None], eq_rot], dim=1)  # (B, 1 + J)
+        rc = torch.cat([batch.continuous("place")[:, None], batch.equivalent_px.to(torch.float32) + 0.5], dim=1) + crop_centre_offset(batch, turns)
+        positives_px = _floor_pixels(rc, h, w)
+    valid = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=dev), batch.equivalent_valid], dim=1)
+    if cfg.method == "discrete":
+        n = cfg.place_bins
+        rotations = (torch.arange(n, dtype=torch.float32, device=dev) * TAU / n).expand(b, n)
+        bins = torch.round(torch.cat([delta[:, None], eq_rot], dim=1) / (TAU / n)).long() % n  # (B, 1 + J)
+    else:
+        margin = math.radians(5.0)
+        # Positives repeat with the period 2*pi / k (the first equivalent rotation; 2*pi for an object
+        # without symmetry); a negative is an offset in [margin, period - margin] from the demonstrated
+        # rotation plus a random whole number of periods.
+        period = torch.where(batch.equivalent_rotations[:, 0] > 0, batch.equivalent_rotations[:, 0], torch.full((b,), TAU, device=dev))
+        count = max(cfg.place_negatives - j, 1)
+        u = torch.rand(b, count, generator=generator).to(dev)
+        copies = torch.floor(torch.rand(b, count, generator=generator).to(dev) * torch.round(TAU / period)[:, None])
+        offset = margin + u * (period[:, None] - 2 * margin)
+        negatives = torch.remainder(delta[:, None] + offset + copies * period[:, None], TAU)
+        rotations = torch.cat([delta[:, None], eq_rot, negatives], dim=1)
+        bins = torch.arange(1 + j, device=dev).expand(b, 1 + j)
+    logits = model.transport.logits(batch.obs, batch.pick_px, rotations).float()  # (B, R, H, W)
+    r = rotations.shape[1]
+    log_p = torch.log_softmax(logits.reshape(b, r * h * w), dim=1)
+    targets = bins * h * w + _pixel_targets(positives_px.reshape(-1, 2), w).view(b, 1 + j)
+    picked = log_p.gather(1, targets).masked_fill(~valid, -math.inf)
+    return -torch.logsumexp(picked, dim=1).mean()
+

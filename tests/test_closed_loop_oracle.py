@@ -1,0 +1,68 @@
+"""A perfect policy closes the loop: the oracle's picks and places, run through `evaluate_policy` (the
+closed loop `evaluate` runs for a model), put every object into its slot with no error the metrics
+can see. This pins the frames the loop, the simulator and the metrics share: the same oracle reporting
+its poses in another frame (x and y swapped, y mirrored, or the yaw's sign flipped) fails. About a
+second in all."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import pytest
+
+from p3 import SE2, Oracle
+from p3.data import Demonstrations, generate
+from p3.evaluation import evaluate_policy
+
+EPISODES = 10
+
+
+class OraclePolicy:
+    """The oracle as a policy: its pick for the scene, and for a given pick the place of the object
+    that pick holds (the scene's nearest). `frame` maps a world pose to the pose the policy reports,
+    and the pick the loop hands back into the policy's own frame (each frame here is its own inverse)."""
+
+    def __init__(self, frame: Callable[[SE2], SE2] = lambda pose: pose, seed: int = 0) -> None:
+        self.frame, self.seed = frame, seed
+
+    def pick(self, obs, scene) -> SE2:
+        _, pick = Oracle(scene, self.seed).sample_pick()
+        return self.frame(pick)
+
+    def place(self, obs, scene, pick: SE2) -> SE2:
+        pick = self.frame(pick)
+        i, _ = scene.nearest_pick(pick)
+        return self.frame(Oracle(scene, self.seed).sample_place(i, pick))
+
+
+FRAMES = {
+    "x and y swapped": lambda p: SE2(p.y, p.x, p.theta),
+    "y mirrored": lambda p: SE2(p.x, -p.y, -p.theta),  # image rows taken for y growing the other way
+    "yaw flipped": lambda p: SE2(p.x, p.y, -p.theta),
+}
+
+
+@pytest.fixture(scope="module", params=["block-insertion-cube", "block-insertion-l"])
+def test_set(request, tmp_path_factory) -> Demonstrations:
+    return Demonstrations(generate(request.param, EPISODES, "test", tmp_path_factory.mktemp(request.param), render="ortho", progress=False))
+
+
+def test_the_oracle_policy_succeeds_in_every_episode_without_error(test_set):
+    result = evaluate_policy(OraclePolicy(), test_set, progress=False)
+    s = result["summary"]
+    assert result["task"] == test_set.task and s["episodes"] == EPISODES
+    assert s["success_rate"] >= 0.95, [e for e in result["episodes"] if not e["success"]]
+    # The oracle's pick is on a grasp segment and its place is a target pose: nothing to measure.
+    for key in ("attention_mm", "attention_deg", "transport_mm", "transport_deg"):
+        assert s[key] < 1e-6, (key, s[key])
+    # Executed, the object ends where it should, within what the simulated grasp moves it (measured:
+    # 0.001 mm and 0.001 degrees).
+    assert s["execution_mm"] < 0.05 and s["execution_deg"] < 0.05, s
+    assert all(math.isfinite(r["execution_mm"]) for r in result["steps"])
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_the_oracle_in_another_frame_fails(test_set, frame):
+    result = evaluate_policy(OraclePolicy(FRAMES[frame]), test_set, progress=False)
+    assert result["summary"]["success_rate"] <= 0.1, result["summary"]  # measured: 0

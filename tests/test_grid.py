@@ -1,0 +1,38 @@
+"""The continuous grid coordinates and rotations agree with the core's workspace and SE(2), for
+numbers, numpy arrays and tensors alike."""
+
+import math
+
+import numpy as np
+import torch
+from hypothesis import given
+from hypothesis import strategies as st
+
+import p3
+from p3.grid import from_continuous, rotate, to_continuous
+
+WS = p3.Workspace()
+xs = st.floats(0.25, 0.7499, allow_nan=False)
+ys = st.floats(-0.5, 0.4999, allow_nan=False)
+
+
+@given(xs, ys)
+def test_floor_of_continuous_is_the_cores_pixel_and_the_round_trip_is_exact(x, y):
+    row, col = to_continuous(x, y, WS.bounds, WS.pixel_size)
+    assert [math.floor(row), math.floor(col)] == WS.world_to_pixel([[x, y]])[0].tolist()
+    np.testing.assert_allclose(from_continuous(row, col, WS.bounds, WS.pixel_size), (x, y), atol=1e-12)
+
+
+def test_pixel_centres_are_the_cores_pixel_to_world():
+    rc = np.array([[0, 0], [319, 159], [160, 3]])
+    x, y = from_continuous(rc[:, 0] + 0.5, rc[:, 1] + 0.5, WS.bounds, WS.pixel_size)
+    np.testing.assert_allclose(np.stack([x, y], 1), WS.pixel_to_world(rc), atol=1e-12)
+
+
+@given(st.floats(-5, 5), st.floats(-1, 1), st.floats(-1, 1))
+def test_rotate_is_the_rotation_of_se2_on_numbers_arrays_and_tensors(angle, dx, dy):
+    expected = p3.se2.transform_points([0.0, 0.0, angle], [[dx, dy]])[0]
+    np.testing.assert_allclose(rotate(dx, dy, angle), expected, atol=1e-12)
+    np.testing.assert_allclose(np.stack(rotate(np.array([dx]), np.array([dy]), np.array([angle])), 1)[0], expected, atol=1e-12)
+    t = rotate(torch.tensor([dx], dtype=torch.float64), torch.tensor([dy], dtype=torch.float64), torch.tensor([angle], dtype=torch.float64))
+    np.testing.assert_allclose(torch.stack(t, 1)[0].numpy(), expected, atol=1e-12)
