@@ -1,7 +1,10 @@
 """Network speed on this machine, side by side in one run: training step time of each variant (ic vs
-fc, cr vs qr) at both presets, throughput at batch 1, 4 and 8, and iterative against discrete inference.
+fc, cr vs qr) at the presets asked for, throughput at batch 1, 4 and 8 at `fast`, and the latency of
+one pick-and-place with each recipe's model and inference (`p3.recipes`, the recipes' preset), the
+baseline recipe's first. Inference runs in fp32 (no autocast), with torch's threads.
 
-    python benchmarks/bench_networks.py            # add --skip-paper to leave out the full-size preset
+    python benchmarks/bench_networks.py                      # fast and cpu presets, the recipes' latency
+    python benchmarks/bench_networks.py --presets fast,cpu,paper
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ import time
 
 import torch
 
+from p3 import recipes
 from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.inference import predict
 from p3.model import Transporter
@@ -56,13 +60,14 @@ def inference_time(cfg: ModelConfig, inference: InferenceConfig, repeats: int) -
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--skip-paper", action="store_true")
+    parser.add_argument("--presets", default="fast,cpu", help="presets of the step-time table (fast, cpu, paper)")
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, fp32")
     print("| preset | variant | training | batch | attention step | transport step | samples/s (both) |")
     print("|---|---|---|---|---|---|---|")
-    presets = [("fast", 3)] + ([] if args.skip_paper else [("paper", 1)])
-    for preset, repeats in presets:
+    for preset in args.presets.split(","):
+        repeats = args.repeats if preset == "fast" else 1
         for att, tr in (("ic", "cr"), ("fc", "cr"), ("ic", "qr"), ("fc", "qr")):
             cfg = ModelConfig.preset(preset, attention=att, transport=tr)
             for method in ("discrete", "exact"):
@@ -70,13 +75,19 @@ def main() -> None:
                     ta, tt = step_time(cfg, method, b, repeats)
                     print(f"| {preset} | {att}-{tr} | {method} | {b} | {ta * 1e3:.0f} ms | {tt * 1e3:.0f} ms | {b / (ta + tt):.1f} |", flush=True)
     print()
-    print("| preset | variant | inference | latency per pick-and-place |")
-    print("|---|---|---|---|")
-    for preset, repeats in presets:
-        for att, tr in (("ic", "cr"), ("ic", "qr")):
-            cfg = ModelConfig.preset(preset, attention=att, transport=tr)
-            for name, inf in (("discrete 18 / 36", InferenceConfig.discrete()), ("iterative 3 x 6 / 3 x 12", InferenceConfig.iterative())):
-                print(f"| {preset} | {att}-{tr} | {name} | {inference_time(cfg, inf, repeats) * 1e3:.0f} ms |", flush=True)
+    print("| recipe | preset | model | inference | latency per pick-and-place | against the baseline recipe |")
+    print("|---|---|---|---|---|---|")
+    rows = [(name, r, r.inference) for name, r in sorted(recipes.RECIPES.items(), key=lambda kv: kv[0] != "baseline")]
+    p3 = recipes.get("p3")
+    rows.append(("p3 without the turned view", p3, p3.inference_config(turned_view=False)))
+    base = None
+    for name, recipe, inference in rows:
+        cfg = recipe.model_config()
+        seconds = inference_time(cfg, inference, args.repeats)
+        base = base or seconds
+        search = "discrete" if inference.pick.method == "discrete" else "iterative"
+        view = ", turned view" if inference.turned_view else ""
+        print(f"| {name} | {recipe.preset} | {cfg.attention}-{cfg.transport} | {search}{view} | {seconds * 1e3:.0f} ms | {seconds / base:.2f}x |", flush=True)
 
 
 if __name__ == "__main__":

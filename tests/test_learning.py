@@ -18,6 +18,7 @@ from p3.config import ModelConfig
 from p3.model import Transporter
 from p3.training import turn_objects
 from p3.synthetic import CROP, PLACE, batch, l_mask, place_rotation_error_deg
+from stand_ins import Channel
 
 
 def train_transport(skips: bool, steps: int = 300) -> tuple[float, float]:
@@ -33,14 +34,6 @@ def test_the_scene_labels_are_consistent_with_the_transport_geometry(turned):
     """With the raw block mask as query and the raw slot hole as key, the correlation already peaks at
     the labelled rotation: the labels follow the transport's rotation convention, also after the block
     was turned in place (`turn_objects`) with its label."""
-
-    class Channel(torch.nn.Module):
-        def __init__(self, channel: int) -> None:
-            super().__init__()
-            self.channel = channel
-
-        def forward(self, x: torch.Tensor) -> torch.Tensor:
-            return x[:, self.channel : self.channel + 1]
 
     rng = np.random.default_rng(1)
     yaws = rng.uniform(-math.pi, math.pi, (10, 2))

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import threading
 
 import numpy as np
@@ -18,9 +17,6 @@ import pytest
 if not os.environ.get("P3_REQUIRE_BROWSER"):
     pytest.importorskip("fastapi")
     pytest.importorskip("selenium")
-from selenium import webdriver  # noqa: E402
-
-from selenium.webdriver.chrome.service import Service  # noqa: E402
 from selenium.webdriver.common.action_chains import ActionChains  # noqa: E402
 from selenium.webdriver.common.actions.wheel_input import ScrollOrigin  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
@@ -31,24 +27,7 @@ from p3.data import Demonstrations  # noqa: E402
 from p3.teach import SimRobot, TeachConfig, read_log, teach, training_status  # noqa: E402
 from p3.teach.web import BrowserOperator  # noqa: E402
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMEDRIVER = shutil.which("chromedriver")
 SCALE = 3  # screen pixels per observation pixel, as the page draws them
-
-
-@pytest.fixture()
-def browser():
-    if not (CHROMIUM and CHROMEDRIVER):
-        if os.environ.get("P3_REQUIRE_BROWSER"):
-            pytest.fail("P3_REQUIRE_BROWSER is set but chromium or chromedriver is missing")
-        pytest.skip("needs Debian's chromium and chromium-driver")
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1100,1200"):
-        options.add_argument(flag)
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
-    yield driver
-    driver.quit()
 
 
 def shown_pose(driver) -> tuple[str, dict]:

@@ -16,6 +16,7 @@ from torch.utils._python_dispatch import TorchDispatchMode
 import p3
 from p3.config import InferenceConfig, ModelConfig, RotationSearch, TrainConfig
 from p3.inference import predict, predict_pick, predict_place, refine_peak
+from stand_ins import Channel
 from p3.model import Transporter
 from p3.training import Batch, LabelledSteps, TrainingState, attention_loss, bf16_supported, resolve_precision, train, train_step, transport_loss
 
@@ -176,17 +177,6 @@ def test_refinement_keeps_the_pixel_at_borders_and_on_plateaus():
     assert refine_peak(logits, 3, 3) == (0.0, 0.0)  # flat
     logits[0, 0] = 5.0
     assert refine_peak(logits, 0, 0) == (0.0, 0.0)  # no neighbour on one side
-
-
-class Channel(torch.nn.Module):
-    """A position network that outputs one channel of its input as the logits."""
-
-    def __init__(self, channel: int) -> None:
-        super().__init__()
-        self.channel = channel
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x[:, self.channel : self.channel + 1]
 
 
 def test_predictions_move_to_a_known_peak_between_pixel_centres_only_with_subpixel():

@@ -429,7 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     te.add_argument("--tolerance-deg", type=float, default=1.0)
     te.add_argument("--noise-mm", type=float, default=0.0, help="simulated operator: Gaussian servoing noise per axis")
     te.add_argument("--noise-deg", type=float, default=0.0)
-    te.add_argument("--host", default="127.0.0.1", help="browser operator: address to serve the page on")
+    te.add_argument("--host", default="127.0.0.1", help="browser operator: address to serve the page on (beyond loopback every request needs the token in the printed URL)")
     te.add_argument("--port", type=int, default=8765, help="browser operator: port (0: any free one)")
     te.add_argument("--test", type=int, default=20, help="test set-ups to evaluate on at the end (0: none)")
     te.add_argument("--evaluate", action="store_true", help="only evaluate the session's newest model")

@@ -12,13 +12,23 @@ The API the page uses (JSON):
 Malformed requests get a 4xx with a message (422: not the expected JSON; 400: a pose outside the
 workspace or not finite; 404: no such image; 409: not the proposal waiting for an answer); none of them
 reaches the dataset.
+
+A page on another site must not reach the app (its corrections move a real robot): every request whose
+`Host` is not an address the app serves is refused (421), and so is a POST whose `Origin` is another
+site's (403), so DNS rebinding finds nothing to talk to. Served on anything but a loopback address, the
+app also requires a token (printed in its URL, `?token=...`; the page keeps it in a same-site cookie,
+other clients send it as the `X-P3-Token` header) on every request (401 without it), and warns.
 """
 
 from __future__ import annotations
 
+import hmac
 import io
+import ipaddress
 import math
+import secrets
 import socket
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -41,6 +51,18 @@ except ImportError as e:  # the core install stays lean
     raise ImportError(f"the browser operator needs the teach extra: pip install 'p3[teach]' ({e})") from None
 
 MAX_ANGLE = 1000.0  # radians; larger values are certainly not a person's rotation
+TOKEN_COOKIE = "p3_teach_token"
+LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
+
+
+def is_loopback(host: str) -> bool:
+    """Whether `host` (an address or "localhost") is this machine only."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
 
 
 class CorrectionRequest(BaseModel):
@@ -106,6 +128,13 @@ class BrowserOperator:
             sock.close()
             raise P3Error(f"cannot serve the teaching page on {host}:{port} ({e}); choose another --port") from None
         self.host, self.port = host, sock.getsockname()[1]
+        # Served beyond this machine, anyone on the network could post corrections: a token is needed.
+        self.token = None if is_loopback(host) else secrets.token_urlsafe(16)
+        if self.token is not None:
+            sys.stderr.write(
+                f"p3 teach: warning: the teaching page is served on {host}, reachable from other machines; every request needs the token in "
+                f"{self.url}\n"
+            )
         self._server = uvicorn.Server(uvicorn.Config(self.app, log_level="warning", lifespan="off"))
         self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [sock]}, daemon=True)
         self._thread.start()
@@ -117,7 +146,23 @@ class BrowserOperator:
 
     @property
     def url(self) -> str:
-        return f"http://{self.host}:{self.port}/"
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}/" + (f"?token={self.token}" if self.token else "")
+
+    def allowed_hosts(self) -> set[str] | None:
+        """The `Host` headers the app answers: its own address and port (every loopback name when it
+        serves on one); None when it serves on every interface (the token guards it then)."""
+        if self.host in ("0.0.0.0", "::"):
+            return None
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        names = {host, *LOOPBACK_NAMES} if is_loopback(self.host) else {host}
+        return {f"{name}:{self.port}" for name in names}
+
+    def token_given(self, request: Request) -> bool:
+        if self.token is None:
+            return True
+        given = request.headers.get("x-p3-token") or request.cookies.get(TOKEN_COOKIE) or request.query_params.get("token") or ""
+        return hmac.compare_digest(given, self.token)
 
     def correct(self, proposal: Proposal) -> Correction:
         images = {"color": _png(np.ascontiguousarray(proposal.observation.color)), "height": _height_png(proposal.observation.height)}
@@ -198,6 +243,22 @@ def create_app(operator: BrowserOperator) -> FastAPI:
     """The FastAPI app of `operator` (served by the operator itself; exposed for tests)."""
     app = FastAPI(title="p3 teach", docs_url=None, redoc_url=None)
     page = resources.files("p3.teach").joinpath("static/teach.html").read_text()
+
+    @app.middleware("http")
+    async def guard(request: Request, call_next):
+        host = request.headers.get("host", "")
+        allowed = operator.allowed_hosts()
+        if allowed is not None and host not in allowed:
+            return JSONResponse({"detail": f"this app does not serve the host {host!r} (it serves {', '.join(sorted(allowed))})"}, status_code=421)
+        origin = request.headers.get("origin")
+        if request.method not in ("GET", "HEAD") and origin is not None and origin != f"http://{host}":
+            return JSONResponse({"detail": f"requests from {origin!r} are refused: only the teaching page itself may post"}, status_code=403)
+        if not operator.token_given(request):
+            return JSONResponse({"detail": "this teaching page needs its token: open the URL that p3 teach printed"}, status_code=401)
+        response = await call_next(request)
+        if operator.token is not None and request.query_params.get("token") == operator.token:
+            response.set_cookie(TOKEN_COOKIE, operator.token, httponly=True, samesite="strict")
+        return response
 
     @app.exception_handler(RequestValidationError)
     def invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
