@@ -2,7 +2,8 @@
 
 The geometry (SE(2), the workspace grid, RGB-D projection, the object library, grasp segments, the
 oracle and the error metrics) is computed in a Rust core, `p3._core`;
-this package wraps it with checked, documented Python functions.
+this package wraps it with checked, documented Python functions. `p3.Policy` is a trained model to
+deploy (`p3.policy`; loaded on first use, so that `import p3` does not load torch).
 """
 
 from . import cameras, metrics, projection, se2, shapes, sim
@@ -26,6 +27,8 @@ from ._core import (
 from .sim import make_env
 
 __all__ = [
+    "Action",
+    "Policy",
     "SE2",
     "Camera",
     "DTypeError",
@@ -49,3 +52,11 @@ __all__ = [
     "shapes",
     "sim",
 ]
+
+
+def __getattr__(name: str):
+    if name in ("Action", "Policy"):
+        from . import policy
+
+        return getattr(policy, name)
+    raise AttributeError(f"module 'p3' has no attribute {name!r}")

@@ -1,0 +1,117 @@
+"""A trained model as a deployable policy: `Policy.load(checkpoint)` and `policy.act(height, color)`
+give the pick and place for a top-down observation, with how sure the model is of each.
+
+    policy = p3.Policy.load("runs/cube/step-005000.pt")        # the recipe's inference, CUDA if present
+    action = policy.act(height, color)                          # (320, 160) float32 m, (320, 160, 3) uint8
+    robot.pick(action.pick); robot.place(action.place)          # p3.SE2 gripper poses, world frame
+
+Observations are checked before they meet the model: their shape must be the workspace grid the model
+works on (a clear `ShapeError` otherwise: a heightmap of another grid would put every pose at the wrong
+place), colours uint8, heights finite.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ._core import SE2, NonFiniteError, ShapeError, Workspace
+from ._validate import float_array, uint8_array
+from .config import BASE_WORKSPACE, InferenceConfig
+from .inference import predict_pick, predict_place
+from .model import Transporter, load_checkpoint, prepare_observations, training_device
+from .training.precision import autocast, resolve_precision
+
+__all__ = ["Action", "Policy"]
+
+
+@dataclass(frozen=True)
+class Action:
+    """One pick-and-place: gripper poses in the world frame (metres, radians), the softmax peak of each
+    module's logits (`pick_confidence` over pixels; `place_confidence` over the last round's rotations
+    and pixels), and where asked the logit maps (pick (H, W); place (R, H, W) of the last round)."""
+
+    pick: SE2
+    place: SE2
+    pick_confidence: float
+    place_confidence: float
+    pick_logits: np.ndarray | None = None
+    place_logits: np.ndarray | None = None
+
+
+def _peak(logits: torch.Tensor) -> float:
+    return float(torch.softmax(logits.reshape(-1).float(), 0).max())
+
+
+class Policy:
+    """A `Transporter` with the inference it acts with, on one device, in one precision."""
+
+    def __init__(self, model: Transporter, inference: InferenceConfig, device: str | torch.device | None = None, precision: str = "auto") -> None:
+        self.device = training_device(None if device is None else str(device))
+        self.precision = resolve_precision(precision, self.device)
+        self.model = model.to(self.device).eval()
+        if self.precision == "bf16":
+            self.model.to_channels_last()
+        self.inference = inference
+
+    @staticmethod
+    def load(checkpoint: str | os.PathLike, device: str | None = None, inference: InferenceConfig | None = None, precision: str = "auto") -> Policy:
+        """The policy of a checkpoint (its averaged weights where it has them). `inference`: default
+        the one recorded in the checkpoint (its recipe's), else the default recipe's; `device`: CUDA
+        where present; `precision`: bf16 where the device supports it natively."""
+        from . import recipes
+
+        model, ckpt = load_checkpoint(checkpoint)
+        if inference is None:
+            stored = ckpt.get("inference")
+            inference = InferenceConfig.from_dict(stored) if stored else recipes.get(ckpt.get("recipe")).inference
+        return Policy(model, inference, device, precision)
+
+    @property
+    def workspace(self) -> Workspace:
+        """The grid observations come on (`shape` rows x cols of `pixel_size`)."""
+        return BASE_WORKSPACE
+
+    def act(self, height: np.ndarray, color: np.ndarray, maps: bool = False) -> Action | list[Action]:
+        """The action for one observation, `height` (H, W) float metres above the table and `color`
+        (H, W, 3) uint8 on the workspace grid; for a batch, (N, H, W) and (N, H, W, 3), a list."""
+        rows, cols = self.workspace.shape
+        h = float_array(height, "height", dtype=np.float32)
+        batched = h.ndim == 3
+        if h.ndim not in (2, 3) or h.shape[-2:] != (rows, cols):
+            raise ShapeError(f"height: expected shape ({rows}, {cols}) or (N, {rows}, {cols}) on the policy's workspace grid, got {h.shape}")
+        c = uint8_array(color, "color", (*h.shape, 3))
+        if not np.isfinite(h).all():
+            raise NonFiniteError(f"height: {int((~np.isfinite(h)).sum())} values are not finite (empty cells must be 0, not NaN)")
+        h, c = (h, c) if batched else (h[None], c[None])
+        actions = [self._act_one(h[i : i + 1], c[i : i + 1], maps) for i in range(len(h))]
+        return actions if batched else actions[0]
+
+    def act_from_cameras(self, cameras, colors, depths, maps: bool = False) -> Action:
+        """The action for RGB-D images of calibrated cameras, fused into the workspace first
+        (`p3.projection.fuse`)."""
+        from .projection import fuse
+
+        height, color = fuse(cameras, colors, depths, self.workspace)
+        return self.act(height, color, maps)
+
+    @torch.no_grad()
+    def _act_one(self, height: np.ndarray, color: np.ndarray, maps: bool) -> Action:
+        x = prepare_observations(height, color, self.model.cfg.downsample).to(self.device)
+        if self.precision == "bf16":
+            x = x.contiguous(memory_format=torch.channels_last)
+        inf = self.inference
+        with autocast(self.precision, self.device):
+            pick, pick_logits = predict_pick(self.model, x, inf.pick, inf.subpixel, inf.turned_view)
+            place, place_logits = predict_place(self.model, x, pick, inf.place, inf.subpixel, inf.turned_view)
+        return Action(
+            pick,
+            place,
+            _peak(pick_logits),
+            _peak(place_logits),
+            pick_logits.float().cpu().numpy() if maps else None,
+            place_logits.float().cpu().numpy() if maps else None,
+        )
