@@ -180,6 +180,9 @@ def test_conditions_are_ranked_but_never_dropped():
     assert result["importance"][0]["feature"] == "task"
     assert "task" not in [s["feature"] for s in result["selection"]] and "task" not in result["selected"]
     assert result["selection"][0] == {"feature": "variant", "dropped": "cr"}
+    # The L's 50 degrees do not hide exact training's 2 (nor the steps' planted 0.5): the choices are
+    # ranked on what the task leaves.
+    assert result["selected"] == {"variant": "qr", "method": "exact", "steps": 2000}
 
 
 def test_table_one_chooses_on_validation_and_reports_on_test():
@@ -192,6 +195,7 @@ def test_table_one_chooses_on_validation_and_reports_on_test():
     validation = test.copy().assign(split="validation")
     pick = (validation["variant"] == "qr") & (validation["method"] == "exact") & (validation["inference"] == "discrete")
     validation.loc[pick, "error_deg"] = 0.5
+    validation["error_deg"] += 100.0 * ~pick  # the validation errors are not the reported ones, the baseline's neither
     frame = pd.concat([test, validation], ignore_index=True)
     rows = table_one(frame)
     transport = [r for r in rows if r["module"] == "transport"]

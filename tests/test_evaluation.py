@@ -49,3 +49,30 @@ def test_evaluate_records_one_outcome_per_episode(tmp_path):
         assert e["success"] == any(r["success"] for r in attempts)  # one object: success in some attempt
     assert result["summary"]["success_rate"] == sum(e["success"] for e in episodes) / len(episodes)
     assert result["summary"]["episodes"] == 2
+
+
+def test_evaluate_module_means_leave_out_non_finite_errors(tmp_path, monkeypatch):
+    # One step's transport error is NaN (as for a place the metric cannot rate): the means are those
+    # of the other steps, as `summarize` takes them, not NaN.
+    import numpy as np
+
+    from p3 import evaluation
+    from p3.evaluation import evaluate_module
+
+    demos = generate("block-insertion-cube", 3, "test", tmp_path / "t", render="ortho", progress=False)
+    model = Transporter.new(ModelConfig.preset("tiny"))
+    real, calls = evaluation.metrics.transport_error, []
+
+    def transport_error(*args):
+        mm, deg, hit = real(*args)
+        calls.append((float(mm[0]), float(deg[0])))
+        if len(calls) == 2:
+            return np.array([np.nan]), np.array([np.nan]), hit
+        return mm, deg, hit
+
+    monkeypatch.setattr(evaluation.metrics, "transport_error", transport_error)
+    summary = evaluate_module(model, demos, "transport", InferenceConfig.discrete(), episodes=3)["summary"]
+    kept = [c for i, c in enumerate(calls) if i != 1]
+    assert len(calls) == 3 and summary["steps"] == 3
+    assert summary["transport_mm"] == pytest.approx(np.mean([mm for mm, _ in kept]))
+    assert summary["transport_deg"] == pytest.approx(np.mean([deg for _, deg in kept]))

@@ -77,6 +77,6 @@ def test_the_plain_hourglass_memorises_instead():
 def test_the_attention_learns_pick_rotations_that_generalise():
     cfg = ModelConfig(attention="ic", downsample=4, crop_size=CROP, width=0.125)
     _, train_deg, test_deg = synthetic.train_attention(cfg, steps=150)
-    # Chance is 45 degrees (grasps repeat every 180); measured after 200 steps: 1.6 and 1.9.
+    # Chance is 45 degrees (grasps repeat every 180).
     assert train_deg < 10.0, train_deg
     assert test_deg < 12.0, test_deg

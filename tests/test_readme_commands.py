@@ -50,16 +50,8 @@ COMMANDS = readme_commands(README.read_text())
 
 
 def strict_parser() -> argparse.ArgumentParser:
-    """`p3.cli.build_parser()` with abbreviated flags refused, in every subcommand."""
-    parser = build_parser()
-    todo = [parser]
-    while todo:
-        p = todo.pop()
-        p.allow_abbrev = False
-        for action in p._actions:
-            if isinstance(action, argparse._SubParsersAction):
-                todo.extend(action.choices.values())
-    return parser
+    """The CLI's own parser, which refuses abbreviated flags itself."""
+    return build_parser()
 
 
 def test_the_readme_has_commands_of_every_kind_it_documents():

@@ -33,7 +33,7 @@ def test_no_flags_train_the_p3_recipe():
     assert recipe.name == "p3"
     assert (model.attention, model.transport, model.place_anchor, model.width, model.downsample) == ("ic", "qr", "crop", 0.25, 1)
     assert (cfg.method, cfg.batch_size, cfg.lr, cfg.position_sigma, cfg.ema, cfg.steps) == ("exact", 1, 1e-3, 0.5, 0.999, 5000)
-    assert inference.pick.method == inference.place.method == "iterative" and inference.turned_view and inference.subpixel
+    assert inference == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6, place_n=12, subpixel=True, turned_view=True)
 
 
 def test_baseline_recipe_is_the_papers_baseline_with_its_pick_anchor():
@@ -51,6 +51,13 @@ def test_a_flag_overrides_one_setting_and_keeps_the_rest():
     assert inference.turned_view and inference.place.n == 8 and inference.pick == paper.inference.pick
 
 
+def test_a_model_flag_overrides_one_model_setting():
+    _, model, _, _ = resolved("--attention", "fc")
+    assert (model.attention, model.transport, model.place_anchor) == ("fc", "qr", "crop")
+    _, model, _, _ = resolved("--recipe", "baseline", "--place-anchor", "crop", "--preset", "fast")
+    assert (model.attention, model.transport, model.place_anchor, model.downsample) == ("ic", "cr", "crop", 4)
+
+
 def test_switching_the_search_method_starts_from_its_defaults():
     _, _, _, inference = resolved("--inference", "discrete")
     assert inference.pick == InferenceConfig.discrete().pick and inference.place.n == 36
@@ -66,7 +73,7 @@ def test_unknown_recipe_is_refused():
     assert r.returncode == 2 and "invalid choice: 'fast'" in r.stderr
 
 
-@pytest.mark.parametrize("command", ["train", "eval", "teach", "quickstart", "demos", "sweep"])
+@pytest.mark.parametrize("command", sorted(next(a for a in build_parser()._actions if a.dest == "command").choices))
 def test_help_shows_every_default(command):
     sub = next(a for a in build_parser()._actions if a.dest == "command").choices[command]
     formatter = sub._get_formatter()
@@ -108,6 +115,37 @@ def test_checkpoint_records_the_recipe_and_eval_uses_its_inference(cube, tmp_pat
     assert json.loads((tmp_path / "plain.json").read_text())["inference"]["turned_view"] is False
 
 
+def test_eval_uses_the_inference_the_checkpoint_recorded_not_its_recipes(cube, tmp_path):
+    train_dir, test_dir = cube
+    r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "m"), "--preset", "tiny", "--steps", "1", "--place-n", "8", "--no-turned-view", "--quiet")
+    assert r.returncode == 0, r.stderr
+    r = p3("eval", "--model", str(tmp_path / "m" / "step-000001.pt"), "--data", str(test_dir), "--out", str(tmp_path / "e"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    inference = json.loads((tmp_path / "e.json").read_text())["inference"]
+    assert inference["place"]["n"] == 8 and inference["turned_view"] is False and inference["pick"]["n"] == 6
+
+
+def test_eval_and_training_default_to_cuda_where_present(monkeypatch):
+    import torch
+
+    from p3 import model as model_module
+    from p3.cli import main
+    from p3.model import training_device
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    assert training_device(None) == torch.device("cuda") and training_device("cpu") == torch.device("cpu")
+    asked = []
+
+    def load(path, device="cpu", averaged=True):
+        asked.append(device)
+        raise model_module.CheckpointError("stop here")
+
+    monkeypatch.setattr(model_module, "load_checkpoint", load)
+    assert main(["eval", "--model", "x.pt", "--data", "d"]) == 2
+    assert main(["eval", "--model", "x.pt", "--data", "d", "--device", "cpu"]) == 2
+    assert asked == ["cuda", "cpu"]
+
+
 def test_eval_of_a_model_without_average_says_last(cube, tmp_path):
     train_dir, test_dir = cube
     r = p3("train", "--data", str(train_dir), "--out", str(tmp_path / "b"), "--recipe", "baseline", "--preset", "tiny", "--steps", "1", "--quiet")
@@ -138,6 +176,10 @@ def test_resuming_on_other_demonstrations_is_refused(cube, tmp_path):
         train(test_dir, tmp_path / "m", model, recipe.train_config(steps=2), progress=False)
     with pytest.raises(CheckpointError, match="trained on other demonstrations"):
         train(train_dir, tmp_path / "m", model, recipe.train_config(steps=2), episodes=1, progress=False)  # one of them gone
+    # The same seeds rendered otherwise are other demonstrations.
+    cameras = generate("block-insertion-cube", 2, "train", tmp_path / "cameras", render="cameras", progress=False)
+    with pytest.raises(CheckpointError, match="cameras rendering"):
+        train(cameras, tmp_path / "m", model, recipe.train_config(steps=2), progress=False)
     # The same demonstrations elsewhere resume; so do more of them (p3 teach adds one at a time).
     moved = tmp_path / "moved"
     train_dir.rename(moved)

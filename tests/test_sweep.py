@@ -3,6 +3,7 @@ unit recorded, and bad grid files."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -14,7 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from p3.sweep import Grid, GridError, load_grid, run_sweep
+pytestmark = pytest.mark.slow  # four sweeps of the tiny grid, one of them killed and resumed
+
+from p3.sweep import COMBINED_INFERENCE, Grid, GridError, load_grid, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "examples" / "grids" / "tiny.toml"
@@ -22,7 +25,9 @@ TINY = ROOT / "examples" / "grids" / "tiny.toml"
 
 def rows(db_path: Path) -> list[tuple]:
     with sqlite3.connect(db_path) as db:
-        return db.execute("SELECT unit, steps, inference, error_mm, error_deg, hit_rate, eval_steps FROM results ORDER BY unit, steps, inference").fetchall()
+        return db.execute(
+            "SELECT unit, steps, inference || ' ' || split, error_mm, error_deg, hit_rate, eval_steps FROM results ORDER BY unit, steps, inference, split"
+        ).fetchall()
 
 
 def numbers(row: tuple) -> list[float]:
@@ -47,11 +52,24 @@ def uninterrupted(grid, tmp_path_factory) -> Path:
 
 def test_every_unit_gives_a_row_per_snapshot_and_inference_setting(grid, uninterrupted):
     units = grid.units()
-    # 2 demo counts x 2 methods x (1 attention + 1 transport variant + 1 combined model)
-    assert len(units) == 12 and sum(u.module == "combined" for u in units) == 4
+    # 2 demo counts x 2 methods x (1 attention + 2 transport variants + 2 combined models)
+    assert len(units) == 20 and sum(u.module == "combined" for u in units) == 8
     got = rows(uninterrupted)
     per_unit = {"attention": 2, "transport": 1, "combined": 2}  # inference settings: the grid's, and discrete + iterative
-    assert len(got) == sum(per_unit[u.module] * len(grid.snapshots) for u in units) == 40
+    # ... each on the validation and on the test episodes
+    assert len(got) == sum(per_unit[u.module] * len(grid.snapshots) * 2 for u in units) == 128
+    with sqlite3.connect(uninterrupted) as db:
+        splits = db.execute("SELECT split, COUNT(*), SUM(eval_steps) FROM results GROUP BY split ORDER BY split").fetchall()
+        combined = db.execute("SELECT inference, inference_config FROM results WHERE module = 'combined'").fetchall()
+    assert [(s, n) for s, n, _ in splits] == [("test", 64), ("validation", 64)]
+    # Each combined row records the whole search it ran: the recipes' as p3 eval runs them.
+    assert {name: json.loads(config) for name, config in combined} == {name: cfg.to_dict() for name, cfg in COMBINED_INFERENCE.items()}
+    # Validation episodes are seeds no unit trained on and no test episode has.
+    from p3.data import Demonstrations
+
+    seeds = {split: {ep.seed for ep in Demonstrations(uninterrupted.parent / "data" / f"block-insertion-cube-{split}")} for split in ("train", "validation", "test")}
+    assert len(seeds["validation"]) == grid.validation_episodes and len(seeds["train"]) == max(grid.demos)
+    assert not seeds["validation"] & seeds["train"] and not seeds["validation"] & seeds["test"] and not seeds["train"] & seeds["test"]
     assert set(statuses(uninterrupted).values()) == {"done"}
     for unit, steps, inference, mm, deg, hit, n in got:
         assert steps in grid.snapshots and n > 0
@@ -200,7 +218,7 @@ def test_pandas_reads_the_store(uninterrupted):
     from p3.sweep import read_results
 
     frame = read_results(uninterrupted.parent)
-    assert len(frame) == 40 and {"module", "variant", "method", "steps", "error_mm", "success"} <= set(frame.columns)
+    assert len(frame) == 128 and {"module", "variant", "method", "steps", "split", "error_mm", "success"} <= set(frame.columns)
     assert frame.groupby("module")["error_deg"].mean().notna().all()
 
 
@@ -209,5 +227,5 @@ def test_the_dry_run_lists_every_unit_with_an_estimate(capsys):
 
     assert main(["sweep", str(TINY), "--dry-run"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("12 units (2 snapshots each, 40 result rows):")
-    assert out.count("s of training (") == 12 and "CPU-process hours" in out
+    assert out.startswith("20 units (2 snapshots each, 128 result rows over the validation and test episodes):")
+    assert out.count("s of training (") == 20 and "CPU-process hours" in out

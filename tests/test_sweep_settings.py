@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from p3 import recipes
-from p3.sweep import COMBINED_INFERENCE, GridError, Unit, load_grid
+from p3.sweep import COMBINED_INFERENCE, TRAIN_KEYS, GridError, Unit, load_grid
 from p3.sweep.grid import _model_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,9 +55,31 @@ def test_bad_recipe_settings_name_the_key(tmp_path, extra, match):
 
 
 def test_combined_models_are_searched_as_p3_eval_searches_the_recipes():
-    assert COMBINED_INFERENCE["discrete"] == recipes.get("baseline").inference
-    assert COMBINED_INFERENCE["iterative"] == recipes.get("p3").inference_config(turned_view=False)
-    assert json.loads(json.dumps(COMBINED_INFERENCE["iterative"].to_dict()))["place"]["scale"] == 4
+    # The baseline recipe's plain discrete bins, and the p3 recipe's iterative search without its turned view.
+    assert COMBINED_INFERENCE["discrete"].to_dict() == {
+        "pick": {"method": "discrete", "n": 18, "iterations": 1, "scale": 1.0},
+        "place": {"method": "discrete", "n": 36, "iterations": 1, "scale": 1.0},
+        "subpixel": False,
+        "turned_view": False,
+    }
+    assert COMBINED_INFERENCE["iterative"].to_dict() == {
+        "pick": {"method": "iterative", "n": 6, "iterations": 3, "scale": 4},
+        "place": {"method": "iterative", "n": 12, "iterations": 3, "scale": 4},
+        "subpixel": True,
+        "turned_view": False,
+    }
+
+
+@pytest.mark.parametrize(
+    "key, text, value",
+    [("batch_size", "3", 3), ("lr", "5e-4", 5e-4), ("position_sigma", "1.0", 1.0), ("ema", "0.99", 0.99), ("average_check_every", "7", 7),
+     ("augment", "false", False), ("turn_objects", "true", True), ("symmetric_labels", "true", True)],
+)
+def test_every_training_setting_of_a_grid_reaches_the_units(tmp_path, key, text, value):
+    assert key in TRAIN_KEYS
+    grid = load_grid(grid_file(tmp_path, f"{key} = {text}\n"))
+    for unit in grid.units():
+        assert getattr(grid.train_config(unit, ("attention",)), key) == value
 
 
 @pytest.mark.parametrize("path", GRIDS, ids=lambda p: p.stem)
@@ -66,3 +88,5 @@ def test_every_example_grid_has_its_baseline(path):
     units = grid.units()
     for module in {u.module for u in units}:
         assert any(u.is_baseline for u in units if u.module == module), f"{path.name}: no baseline {module} unit, p3 tables would fail"
+        if module != "combined":  # Table I's baseline is evaluated with discrete inference
+            assert any(s["method"] == "discrete" for s in grid.inference[module]), f"{path.name}: no discrete {module} search"

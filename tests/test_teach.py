@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 import pytest
+import torch
 
 import p3
 from p3 import metrics
@@ -218,6 +219,17 @@ def test_p3_teach_runs_the_loop_and_evaluates(tmp_path, capsys):
     assert "checkpoint:" in printed and "success over 2 set-ups" in printed and "| all |" in printed
     result = json.loads((out / "eval.json").read_text())
     assert result["checkpoint"]["step"] == 2 and result["corrections"]["demonstrations"] == 1
+    session = result["inference"]
+    assert session["pick"] == {"method": "discrete", "n": 4, "iterations": 1, "scale": 1.0} and session["turned_view"] is True  # the recipe's view
+    # --evaluate alone tests with the session's inference, not the default recipe's; a flag overrides one setting.
+    assert main(["teach", "--task", TASK, "--out", str(out), "--evaluate", "--test", "1", "--quiet"]) == 0
+    assert json.loads((out / "eval.json").read_text())["inference"] == session
+    assert main(["teach", "--task", TASK, "--out", str(out), "--evaluate", "--test", "1", "--no-turned-view", "--quiet"]) == 0
+    assert json.loads((out / "eval.json").read_text())["inference"] == {**session, "turned_view": False}
+    # The checkpoints record the recipe and the session's inference (what p3 eval then uses).
+    ckpt = torch.load(out / "model" / "step-000002.pt", map_location="cpu", weights_only=True)
+    assert ckpt["recipe"] == "p3" and ckpt["inference"] == session
+    capsys.readouterr()
     assert main(["teach", "--task", "no-such-task", "--out", str(tmp_path / "x"), "--quiet"]) == 2
     assert "no-such-task" in capsys.readouterr().err
 

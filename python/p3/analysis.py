@@ -36,8 +36,9 @@ NUMERIC = ("demos", "seed", "steps")
 # drops one of their values (a task or a number of demonstrations is given, not chosen).
 CONDITIONS = ("task", "demos", "seed")
 # The stopping rule: the hyperparameters matter while a forest predicts the metric from them out of
-# sample (cross-validated R^2 at least MIN_CV_R2), and the most influential one while shuffling it costs
-# at least MIN_IMPORTANCE of the out-of-fold R^2 (1% of the metric's variance).
+# sample (cross-validated R^2 at least MIN_CV_R2), and the most influential choice while shuffling it
+# costs at least MIN_IMPORTANCE of the out-of-fold R^2 of what the conditions leave unexplained (1% of
+# that variance).
 MIN_CV_R2 = 0.2
 MIN_IMPORTANCE = 0.01
 MIN_ROWS = 8
@@ -181,11 +182,16 @@ def analyze(frame, metric: str, features: list[str] | None = None, seed: int = 0
             stop = f"no hyperparameter matters (cross-validated R^2 {r2:.2f} over {', '.join(live)}, below {MIN_CV_R2})"
             log(f"  stop: {stop}")
             break
-        ranked = [r for r in _importances(current, live, y, seed) if r["feature"] not in CONDITIONS]
-        if not ranked:
+        choices = [f for f in live if f not in CONDITIONS]
+        if not choices:
             stop = f"only conditions ({', '.join(live)}) still vary"
             log(f"  stop: {stop}")
             break
+        # The choices are ranked on what the conditions leave: a hard task must not hide a real effect
+        # of a choice under the threshold (a share of the variance the task explains).
+        conditions = [f for f in live if f in CONDITIONS]
+        left = y - current.groupby(conditions)[column].transform("mean").to_numpy(dtype=float) if conditions else y
+        ranked = _importances(current, choices, left, seed)
         top = ranked[0]
         if top["permutation"] < MIN_IMPORTANCE:
             stop = f"no hyperparameter matters (the largest held-out permutation importance is {top['permutation']:.3f}, {top['feature']}, below {MIN_IMPORTANCE})"

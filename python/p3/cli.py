@@ -184,7 +184,10 @@ def _teach(args: argparse.Namespace) -> int:
             )
         config = TeachConfig(demos=args.demos, steps_per_demo=args.steps_per_demo, wait=not args.no_wait)
         try:
-            last = teach(args.task, robot, operator, args.out, model, cfg, config, inference, device=args.device, precision=args.precision, progress=not args.quiet)
+            last = teach(
+                args.task, robot, operator, args.out, model, cfg, config, inference, device=args.device, precision=args.precision, progress=not args.quiet,
+                recipe=recipe.name,
+            )
         finally:
             if args.operator == "browser":
                 operator.close()
@@ -210,13 +213,13 @@ def _quickstart(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from p3.sweep import COMBINED_INFERENCE, estimate, load_grid, run_sweep
+    from p3.sweep import COMBINED_INFERENCE, SPLITS, estimate, load_grid, run_sweep
 
     grid = load_grid(args.grid)
     units = grid.units()
     if args.dry_run:
-        rows = sum(len(COMBINED_INFERENCE) if u.module == "combined" else len(grid.inference[u.module]) for u in units) * len(grid.snapshots)
-        print(f"{len(units)} units ({len(grid.snapshots)} snapshots each, {rows} result rows):")
+        rows = sum(len(COMBINED_INFERENCE) if u.module == "combined" else len(grid.inference[u.module]) for u in units) * len(grid.snapshots) * len(SPLITS)
+        print(f"{len(units)} units ({len(grid.snapshots)} snapshots each, {rows} result rows over the validation and test episodes):")
         total = 0.0
         steps = max(grid.snapshots)
         for unit, seconds in estimate(grid):

@@ -12,6 +12,7 @@ import traceback
 from dataclasses import asdict
 from pathlib import Path
 
+from .. import recipes
 from ..progress import bar
 from .executors import _run_pool, _run_ray
 from .grid import COMBINED_INFERENCE, Grid, GridError, Unit, _inference, _model_config
@@ -40,7 +41,12 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> li
     data = _data_dirs(grid, root, unit.task)
     model_cfg, modules = _model_config(grid, unit)
     run_dir = root / "units" / unit.key
-    train(data["train"], run_dir, model_cfg, grid.train_config(unit, modules), episodes=unit.demos, precision=grid.precision, progress=False)
+    # Recorded in the checkpoints, for `p3 eval` on a unit: the baseline units are the baseline recipe's.
+    recipe = recipes.get("baseline" if unit.is_baseline else grid.recipe)
+    train(
+        data["train"], run_dir, model_cfg, grid.train_config(unit, modules), episodes=unit.demos, precision=grid.precision, progress=False,
+        recipe=recipe.name, inference=recipe.inference,
+    )
     rows = []
     for steps in grid.snapshots:
         model, _ = load_checkpoint(run_dir / f"step-{steps:06d}.pt")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import torch
 
-from ..config import ModelConfig, TrainConfig
+from ..config import InferenceConfig, ModelConfig, TrainConfig
 from ..data import Demonstrations
 from ..files import atomic_write
 from ..model import CheckpointError, Transporter, load_checkpoint
@@ -21,7 +21,10 @@ from ..training import latest_checkpoint, train
 from .session import STATUS_FILE, TICK_S, TeachError, training_status
 
 
-def _train_in_background(samples: str, model_dir: str, status_path: str, model_cfg: ModelConfig, train_cfg: TrainConfig, device: str | None, precision: str) -> None:
+def _train_in_background(
+    samples: str, model_dir: str, status_path: str, model_cfg: ModelConfig, train_cfg: TrainConfig, device: str | None, precision: str,
+    recipe: str | None = None, inference: InferenceConfig | None = None,
+) -> None:
     """The body of the training process: train to `train_cfg.steps` on the samples there are now,
     reporting progress into the status file (also an error, for the parent to raise)."""
     n = len(Demonstrations(samples))
@@ -40,7 +43,10 @@ def _train_in_background(samples: str, model_dir: str, status_path: str, model_c
             status(step, True)
 
     try:
-        train(samples, model_dir, model_cfg, train_cfg, device=device, precision=precision, progress=False, resume_every=25, on_step=on_step)
+        train(
+            samples, model_dir, model_cfg, train_cfg, device=device, precision=precision, progress=False, resume_every=25, on_step=on_step,
+            recipe=recipe, inference=inference,
+        )
     except Exception as e:
         status(first[0] or 0, False, f"{type(e).__name__}: {e}")
         raise
@@ -51,8 +57,12 @@ class BackgroundTrainer:
     """One training process at a time, each continuing the model in `model_dir` to the latest
     requested step on the samples that exist when it starts."""
 
-    def __init__(self, out: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, device: str | None, precision: str) -> None:
+    def __init__(
+        self, out: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, device: str | None, precision: str,
+        recipe: str | None = None, inference: InferenceConfig | None = None,
+    ) -> None:
         self.out = out
+        self.recipe, self.inference = recipe, inference  # recorded in the checkpoints
         self.model_cfg, self.train_cfg = model_cfg, train_cfg
         self.device, self.precision = device, precision
         self._context = multiprocessing.get_context("spawn")  # the parent holds threads (torch's, the web server's)
@@ -90,7 +100,7 @@ class BackgroundTrainer:
             self._running_target = self.target
             self._process = self._context.Process(
                 target=_train_in_background,
-                args=(str(self.out / "samples"), str(self.out / "model"), str(self.out / STATUS_FILE), self.model_cfg, cfg, self.device, self.precision),
+                args=(str(self.out / "samples"), str(self.out / "model"), str(self.out / STATUS_FILE), self.model_cfg, cfg, self.device, self.precision, self.recipe, self.inference),
                 daemon=True,
             )
             self._process.start()

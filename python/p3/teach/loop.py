@@ -80,16 +80,17 @@ def teach(
     precision: str = "auto",
     max_steps: int | None = None,
     progress: bool = True,
+    recipe: str | None = None,
 ) -> Path:
     """Teaches `config.demos` demonstrations of `task` on `robot` with `operator`'s corrections and
     trains `config.steps_per_demo` steps after each (so `train_cfg.steps` is not used); resumes a
     stopped session in `out`. Set-up `k` is scene seed `split_seed("train", k)`. A step whose grasp
     holds nothing is logged but not stored, and the step is proposed again (at most `max_steps`
     attempts per set-up; default: the robot's `max_steps`, else 10). `inference` proposes (default: the
-    default recipe's). Returns the last checkpoint."""
-    from ..recipes import get as recipe
+    default recipe's); it and `recipe` (the settings' name) are recorded in the checkpoints. Returns the last checkpoint."""
+    from .. import recipes
 
-    inference = recipe().inference if inference is None else inference
+    inference = recipes.get().inference if inference is None else inference
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     max_steps = max_steps if max_steps is not None else int(getattr(robot, "max_steps", 10))
@@ -110,7 +111,7 @@ def teach(
         _write_json(samples / "metadata.json", demonstration_metadata(task, getattr(robot, "render", "cameras"), robot.workspace, source="p3 teach"))
     log = read_log(out)
     infer_device = device or ("cuda" if torch.cuda.is_available() else "cpu")
-    trainer = BackgroundTrainer(out, model_cfg, train_cfg, device, precision)
+    trainer = BackgroundTrainer(out, model_cfg, train_cfg, device, precision, recipe, inference)
     weights = _Weights(out / "model", model_cfg, train_cfg, infer_device)
     stored = sum(1 for d in log if d["stored"])
 

@@ -21,11 +21,12 @@ RESUME_FILE = "resume.pt"
 
 
 def data_fingerprint(demos: Demonstrations, episodes: int | None = None) -> dict:
-    """What a checkpoint records of the demonstrations it was trained on: their directory, task and the
-    episode files used (a resumed run must see the same task and at least those files; the directory
-    may move)."""
+    """What a checkpoint records of the demonstrations it was trained on: their directory, task,
+    rendering, workspace and the episode files used (a resumed run must see the same task, rendering
+    and workspace and at least those files; the directory may move)."""
     chosen = demos.paths[: episodes if episodes is not None else len(demos)]
-    return {"path": str(demos.root.resolve()), "task": demos.task, "episodes": [p.name for p in chosen]}
+    meta = demos.metadata
+    return {"path": str(demos.root.resolve()), "task": demos.task, "render": meta.get("render"), "workspace": meta.get("workspace"), "episodes": [p.name for p in chosen]}
 
 
 def latest_checkpoint(out: str | os.PathLike) -> Path | None:
@@ -95,10 +96,11 @@ class TrainingState:
             raise CheckpointError(f"{path}: trained with other settings; use another output directory")
         before = ckpt.get("data")
         # The demonstrations may grow (p3 teach adds one after another), not change.
-        if data is not None and before is not None and (before["task"] != data["task"] or not set(before["episodes"]) <= set(data["episodes"])):
+        same = before is None or data is None or all(before.get(k) == data.get(k) for k in ("task", "render", "workspace") if k in before)
+        if data is not None and before is not None and (not same or not set(before["episodes"]) <= set(data["episodes"])):
             raise CheckpointError(
-                f"{path}: trained on other demonstrations ({before['task']}, {len(before['episodes'])} episodes from {before['path']}) than "
-                f"{data['path']} ({data['task']}, {len(data['episodes'])} episodes); use another output directory"
+                f"{path}: trained on other demonstrations ({before['task']}, {before.get('render')} rendering, {len(before['episodes'])} episodes from "
+                f"{before['path']}) than {data['path']} ({data['task']}, {data.get('render')} rendering, {len(data['episodes'])} episodes); use another output directory"
             )
         state = TrainingState.new(model, train_cfg)
         state.opt_attention.load_state_dict(ckpt["opt_attention"])
