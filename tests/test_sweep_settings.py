@@ -3,7 +3,6 @@ anchor, the combined models' searches as `p3 eval` runs them; every example grid
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pytest
