@@ -26,6 +26,9 @@ class OraclePolicy:
     def __init__(self, frame: Callable[[SE2], SE2] = lambda pose: pose, seed: int = 0) -> None:
         self.frame, self.seed = frame, seed
 
+    def check_workspace(self, workspace, what) -> None:
+        pass  # it reads the scene, on any workspace
+
     def pick(self, obs, scene) -> SE2:
         _, pick = Oracle(scene, self.seed).sample_pick()
         return self.frame(pick)

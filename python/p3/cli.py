@@ -80,9 +80,10 @@ def _snapshots(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"expected comma-separated step numbers, got {text!r}") from None
 
 
-def _train_configs(args: argparse.Namespace, steps: int | None = None):
+def _train_configs(args: argparse.Namespace, steps: int | None = None, workspace=None):
     """The recipe named by --recipe with the explicitly given options over it: (recipe, model config,
-    train config). `steps` replaces the recipe's length (p3 teach trains per demonstration)."""
+    train config) on `workspace` (the data's or the robot's). `steps` replaces the recipe's length
+    (p3 teach trains per demonstration)."""
     recipe = recipes.get(args.recipe)
     model = {field: getattr(args, flag) for flag, field in MODEL_FLAGS.items() if field != "preset" and getattr(args, flag) is not None}
     train = {field: getattr(args, flag) for flag, field in TRAIN_FLAGS.items() if getattr(args, flag, None) is not None}
@@ -90,13 +91,15 @@ def _train_configs(args: argparse.Namespace, steps: int | None = None):
         train["steps"] = steps
     if getattr(args, "snapshots", ()):
         train["snapshots"] = args.snapshots
-    return recipe, recipe.model_config(args.preset, **model), recipe.train_config(**train)
+    return recipe, recipe.model_config(args.preset, workspace, **model), recipe.train_config(**train)
 
 
 def _train(args: argparse.Namespace) -> int:
     from p3.training import train
 
-    recipe, model, cfg = _train_configs(args)
+    from p3.data import Demonstrations
+
+    recipe, model, cfg = _train_configs(args, workspace=Demonstrations(args.data).workspace)  # the model's workspace is its data's
     inference = _inference(args, recipe.inference)
     path = train(
         args.data, args.out, model, cfg, episodes=args.episodes, device=args.device, precision=args.precision, progress=not args.quiet,
@@ -170,9 +173,9 @@ def _teach(args: argparse.Namespace) -> int:
     from p3.teach import SimRobot, SimulatedOperator, TeachConfig, evaluate_teaching, format_corrections, session_inference, teach, training_status
 
     if not args.evaluate:
-        recipe, model, cfg = _train_configs(args, args.demos * args.steps_per_demo)
-        inference = _inference(args, recipe.inference)
         robot = SimRobot(args.task, render=args.render)
+        recipe, model, cfg = _train_configs(args, args.demos * args.steps_per_demo, robot.workspace)
+        inference = _inference(args, recipe.inference)
         if args.operator == "browser":
             from p3.teach.web import BrowserOperator
 

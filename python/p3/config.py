@@ -16,9 +16,9 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
-from ._core import InvalidParameterError, Workspace
+from ._core import InvalidParameterError, P3Error, Workspace
 
-__all__ = ["ATTENTION_VARIANTS", "PRESETS", "InferenceConfig", "ModelConfig", "TRANSPORT_VARIANTS", "TrainConfig"]
+__all__ = ["ATTENTION_VARIANTS", "PRESETS", "WorkspaceMismatchError", "InferenceConfig", "ModelConfig", "TRANSPORT_VARIANTS", "TrainConfig"]
 
 ATTENTION_VARIANTS = ("ic", "fc")  # input crop / feature crop
 TRANSPORT_VARIANTS = ("cr", "qr")  # crop rotated / query rotated
@@ -35,9 +35,25 @@ PRESETS = {
     "tiny": dict(downsample=5, crop_size=13, width=0.0625),
 }
 
-# The demonstrations' grid (the core's default workspace): 3.125 mm pixels, 320 x 160.
+# The default grid of the demonstrations (the core's default workspace): 3.125 mm pixels, 320 x 160.
 BASE_WORKSPACE = Workspace()
 BASE_PIXEL_SIZE = BASE_WORKSPACE.pixel_size
+DEFAULT_BOUNDS = BASE_WORKSPACE.bounds
+
+
+def _bounds(value: object) -> tuple[tuple[float, float], ...]:
+    """Bounds as ((x0, x1), (y0, y1), (z0, z1)) of floats, each finite and increasing, or a failure."""
+    try:
+        out = tuple((float(lo), float(hi)) for lo, hi in value)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        out = ()
+    if len(out) != 3 or not all(math.isfinite(lo) and math.isfinite(hi) and lo < hi for lo, hi in out):
+        _fail("bounds", "((x0, x1), (y0, y1), (z0, z1)) in metres, each finite with x0 < x1", value)
+    return out
+
+
+class WorkspaceMismatchError(P3Error, ValueError):
+    """Observations, data or a robot on another workspace than the model's."""
 
 
 def _fail(name: str, expected: str, value: object) -> None:
@@ -58,12 +74,17 @@ def _choice(name: str, value: object, options: tuple[str, ...]) -> None:
 class ModelConfig:
     """Network architecture and resolution.
 
-    - `downsample`: how many 3.125 mm pixels make one network pixel (1: 320 x 160 images, 2: 160 x 80).
+    - `downsample`: how many data pixels make one network pixel (at the default 3.125 mm workspace, 1:
+      320 x 160 images, 2: 160 x 80).
     - `crop_size`: side of the crops in network pixels (odd, so that a crop is centred on a pixel).
     - `width`: multiplier of the ResNet43-8s channel counts (1.0 as in Transporter Networks).
     - `fc_channels`: channels of the attention network's output that the feature-crop variant crops.
     - `skips`: encoder-to-decoder skip connections in every ResNet43 (without them the transport does
       not learn place rotations; `False` is Transporter Networks' plain hourglass).
+    - `bounds`, `data_pixel_size`: the workspace of the observations the model works on (its training
+      data's, `p3.data.Demonstrations.workspace`; stored in the checkpoint and checked where an
+      observation meets the model). The extents must be whole multiples of `data_pixel_size`, and the
+      grid's sides multiples of 8 network pixels.
     - `place_anchor`: what the transport's peak locates. "crop": where the centre of the query crop
       goes; the crop is cut at the pick's pixel, and the gripper's place follows from the pick's offset
       from that pixel's centre, turned with the object (exact for picks between pixel centres, whose
@@ -80,15 +101,25 @@ class ModelConfig:
     key_channels: int = 3
     skips: bool = True
     place_anchor: str = "crop"
+    bounds: tuple = DEFAULT_BOUNDS
+    data_pixel_size: float = BASE_PIXEL_SIZE
 
     def __post_init__(self) -> None:
         _choice("attention", self.attention, ATTENTION_VARIANTS)
         _choice("place_anchor", self.place_anchor, PLACE_ANCHORS)
         _choice("transport", self.transport, TRANSPORT_VARIANTS)
         _int_at_least("downsample", self.downsample, 1)
-        rows, cols = BASE_WORKSPACE.shape
+        object.__setattr__(self, "bounds", _bounds(self.bounds))  # lists from JSON become tuples
+        ps = self.data_pixel_size
+        if isinstance(ps, bool) or not (isinstance(ps, (int, float)) and math.isfinite(ps) and ps > 0):
+            _fail("data_pixel_size", "a positive size in metres", ps)
+        for axis, (lo, hi) in zip("xy", self.bounds[:2]):
+            cells = (hi - lo) / ps
+            if abs(cells - round(cells)) > 1e-6:
+                _fail("bounds", f"{axis} extents that are whole multiples of the pixel size {ps} m ({axis}: {hi - lo:.6g} m is {cells:.4f} pixels)", self.bounds)
+        rows, cols = self.data_workspace.shape
         if rows % (8 * self.downsample) or cols % (8 * self.downsample):
-            _fail("downsample", "a divisor of 20 (images must stay divisible by 8)", self.downsample)
+            _fail("downsample", f"a divisor of the grid's sides {rows} x {cols} that leaves them divisible by 8", self.downsample)
         _int_at_least("crop_size", self.crop_size, 3)
         if self.crop_size % 2 == 0:
             _fail("crop_size", "an odd number of pixels (crops are centred on a pixel)", self.crop_size)
@@ -103,17 +134,30 @@ class ModelConfig:
 
     @property
     def pixel_size(self) -> float:
-        return BASE_PIXEL_SIZE * self.downsample
+        return self.data_pixel_size * self.downsample
+
+    @property
+    def data_workspace(self) -> Workspace:
+        """The grid the model's observations come on (its training data's)."""
+        return Workspace(self.bounds, self.data_pixel_size)
 
     @property
     def workspace(self) -> Workspace:
-        """The networks' grid: the core's workspace with `downsample` times larger pixels."""
-        return Workspace(pixel_size=self.pixel_size)
+        """The networks' grid: the data's workspace with `downsample` times larger pixels."""
+        return Workspace(self.bounds, self.pixel_size)
 
     @property
     def image_shape(self) -> tuple[int, int]:
-        rows, cols = BASE_WORKSPACE.shape
+        rows, cols = self.data_workspace.shape
         return (rows // self.downsample, cols // self.downsample)
+
+    def check_workspace(self, workspace: Workspace, what: str) -> None:
+        """Raises a `WorkspaceMismatchError` naming `what` where `workspace` is not the model's."""
+        if workspace.bounds != self.data_workspace.bounds or abs(workspace.pixel_size - self.data_pixel_size) > 1e-12:
+            raise WorkspaceMismatchError(
+                f"{what} is on the workspace {workspace.bounds} m with {workspace.pixel_size * 1000:g} mm pixels, the model on "
+                f"{self.bounds} m with {self.data_pixel_size * 1000:g} mm pixels: observations of another grid would put every pose at the wrong place"
+            )
 
     @staticmethod
     def preset(name: str, **overrides) -> ModelConfig:

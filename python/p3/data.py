@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from ._core import Gripper, Oracle, P3Error, shape_info
+from ._core import Gripper, Oracle, P3Error, Workspace, shape_info
 from ._validate import int_at_least
 from .files import atomic_write
 from .progress import bar
@@ -271,6 +271,17 @@ class Demonstrations:
     @property
     def task(self) -> str:
         return self.metadata["task"]
+
+    @property
+    def workspace(self) -> Workspace:
+        """The workspace the observations are on (the default one for files that do not say)."""
+        ws = self.metadata.get("workspace")
+        if ws is None:
+            return Workspace()
+        try:
+            return Workspace(ws["bounds"], ws["pixel_size"])
+        except (KeyError, TypeError, P3Error) as e:
+            raise DataError(f"{self.root / 'metadata.json'}: unreadable workspace {ws!r} ({e})") from None
 
     def __len__(self) -> int:
         return len(self.paths)

@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from . import metrics
-from ._core import SE2, Observation, Oracle, P3Error, Scene
+from ._core import SE2, Observation, Oracle, P3Error, Scene, Workspace
 from .config import InferenceConfig
 from .data import Demonstrations
 from .files import atomic_write
@@ -38,6 +38,9 @@ class Policy(Protocol):
 
     def place(self, obs: Observation, scene: Scene, pick: SE2) -> SE2: ...
 
+    def check_workspace(self, workspace: Workspace, what: str) -> None:
+        """Raises where observations on `workspace` (from `what`) do not fit the policy."""
+
 
 class ModelPolicy:
     """A trained model's policy: `predict_pick` and `predict_place` under an inference setting, on the
@@ -53,6 +56,9 @@ class ModelPolicy:
         if obs is not self._obs:
             self._obs, self._x = obs, prepare_observations(obs.height, obs.color, self.model.cfg.downsample).to(self.device)
         return self._x
+
+    def check_workspace(self, workspace: Workspace, what: str) -> None:
+        self.model.cfg.check_workspace(workspace, what)
 
     def pick(self, obs: Observation, scene: Scene) -> SE2:
         inf = self.inference
@@ -76,6 +82,7 @@ def evaluate_policy(policy: Policy, data: str | os.PathLike | Demonstrations, ep
     per-step rows, the per-episode outcomes and their summary."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     env = make_env(demos.task, render=demos.metadata.get("render", "cameras"))
+    policy.check_workspace(env.workspace, f"the simulator of {demos.task}")
     rows, outcomes = [], []
     chosen = list(demos)[: episodes if episodes is not None else len(demos)]
     shown = bar(len(chosen), "evaluation", "episode", progress)
@@ -135,6 +142,7 @@ def evaluate_module(
         raise P3Error(f"invalid module: expected 'attention' or 'transport', got {module!r}")
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     env = make_env(demos.task, render=demos.metadata.get("render", "cameras"))
+    model.cfg.check_workspace(env.workspace, f"the simulator of {demos.task}")
     model.eval()
     device = next(model.attention.parameters()).device
     rows = []

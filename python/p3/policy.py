@@ -20,7 +20,7 @@ import torch
 
 from ._core import SE2, NonFiniteError, ShapeError, Workspace
 from ._validate import float_array, uint8_array
-from .config import BASE_WORKSPACE, InferenceConfig
+from .config import InferenceConfig
 from .inference import predict_pick, predict_place
 from .model import Transporter, load_checkpoint, prepare_observations, training_device
 from .training.precision import autocast, resolve_precision
@@ -72,8 +72,8 @@ class Policy:
 
     @property
     def workspace(self) -> Workspace:
-        """The grid observations come on (`shape` rows x cols of `pixel_size`)."""
-        return BASE_WORKSPACE
+        """The grid observations come on (`shape` rows x cols of `pixel_size`): the training data's."""
+        return self.model.cfg.data_workspace
 
     def act(self, height: np.ndarray, color: np.ndarray, maps: bool = False) -> Action | list[Action]:
         """The action for one observation, `height` (H, W) float metres above the table and `color`

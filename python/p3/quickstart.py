@@ -59,13 +59,13 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 
-    from ._core import SE2, Workspace
+    from ._core import SE2
 
     ep = demos[0]
     x = prepare_observations(ep.height[:1], ep.color[:1], model.cfg.downsample)
     pick, pick_logits = predict_pick(model, x, inference.pick, inference.subpixel, inference.turned_view)
     place, place_logits = predict_place(model, x, pick, inference.place, inference.subpixel, inference.turned_view)
-    full = Workspace()
+    full = model.cfg.data_workspace
     rows, cols = full.shape
 
     def probability(logits: torch.Tensor) -> np.ndarray:

@@ -26,7 +26,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
-from ._core import InvalidParameterError
+from ._core import InvalidParameterError, Workspace
 from .config import PRESETS, InferenceConfig, ModelConfig, TrainConfig
 
 __all__ = ["DEFAULT", "RECIPES", "Recipe", "get"]
@@ -54,9 +54,11 @@ class Recipe:
         object.__setattr__(self, "model", MappingProxyType(dict(self.model)))
         object.__setattr__(self, "train", MappingProxyType(dict(self.train)))
 
-    def model_config(self, preset: str | None = None, **overrides) -> ModelConfig:
-        """The recipe's architecture at `preset` (default: the recipe's), single fields overridden."""
-        return ModelConfig.preset(preset or self.preset, **{**self.model, **overrides})
+    def model_config(self, preset: str | None = None, workspace: Workspace | None = None, **overrides) -> ModelConfig:
+        """The recipe's architecture at `preset` (default: the recipe's) on `workspace` (the training
+        data's; default: the default workspace), single fields overridden."""
+        grid = {} if workspace is None else {"bounds": workspace.bounds, "data_pixel_size": workspace.pixel_size}
+        return ModelConfig.preset(preset or self.preset, **{**self.model, **grid, **overrides})
 
     def train_config(self, **overrides) -> TrainConfig:
         return TrainConfig(**{**self.train, **overrides})

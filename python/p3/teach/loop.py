@@ -91,6 +91,7 @@ def teach(
     from .. import recipes
 
     inference = recipes.get().inference if inference is None else inference
+    model_cfg.check_workspace(robot.workspace, "the robot")  # before anything is proposed or stored
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     max_steps = max_steps if max_steps is not None else int(getattr(robot, "max_steps", 10))

@@ -8,7 +8,7 @@ import os
 from pathlib import Path
 
 from .._core import P3Error
-from ..config import InferenceConfig, TrainConfig
+from ..config import InferenceConfig, ModelConfig, TrainConfig
 from ..files import atomic_write
 
 SETTINGS_FILE = "teach.json"
@@ -79,10 +79,11 @@ def _check_settings(out: Path, settings: dict) -> None:
     old = _read_json(path, "teaching settings")
     if not isinstance(old, dict):
         raise TeachError(f"{path}: not teaching settings")
-    if isinstance(old.get("train"), dict):
-        # Settings added to TrainConfig since the session began take their defaults.
-        defaults = json.loads(json.dumps(TrainConfig().to_dict()))
-        old["train"] = {**{k: v for k, v in defaults.items() if k in settings["train"]}, **old["train"]}
+    # Settings added to the configs since the session began take their defaults.
+    for key, config in (("train", TrainConfig), ("model", ModelConfig)):
+        if isinstance(old.get(key), dict):
+            defaults = json.loads(json.dumps(config().to_dict()))
+            old[key] = {**{k: v for k, v in defaults.items() if k in settings[key]}, **old[key]}
     for key in ("task", "model", "train", "steps_per_demo"):
         if old.get(key) != settings[key]:
             raise TeachError(f"{path}: this session was started with {key} {old.get(key)!r}, not {settings[key]!r}: use another directory")

@@ -76,6 +76,7 @@ def train(
     checkpoint. Returns the checkpoint of step `train_cfg.steps`; asking for fewer steps than `out`
     already holds, where no snapshot of that step exists, is an error."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
+    model_cfg.check_workspace(demos.workspace, f"{demos.root} (the training demonstrations)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     dev = training_device(device)
