@@ -67,9 +67,12 @@ def _demos(args: argparse.Namespace) -> int:
 
 
 def _show(args: argparse.Namespace) -> int:
-    from p3.show import save_png
+    from p3.show import render_episode_png, render_png, save_png
 
-    print(save_png(args.task, args.seed, args.out, render=args.render))
+    if (args.task is None) == (args.data is None):
+        raise SystemExit("p3 show: error: give --task (a simulated scene) or --data (an episode of a demonstration directory), not both")
+    image = render_png(args.task, args.seed, render=args.render) if args.task else render_episode_png(args.data, args.episode, args.step)
+    print(save_png(image, args.out))
     return 0
 
 
@@ -148,7 +151,8 @@ def _describe(inference: InferenceConfig) -> str:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from p3.evaluation import evaluate, format_table, write_results
+    from p3.data import Demonstrations
+    from p3.evaluation import evaluate, evaluate_recordings, format_table, write_results
     from p3.model import load_checkpoint, training_device
 
     model, ckpt = load_checkpoint(args.model, device=str(training_device(args.device)), averaged=args.weights == "averaged")
@@ -159,7 +163,12 @@ def _eval(args: argparse.Namespace) -> int:
     inference = _inference(args, base)
     if not args.quiet:
         print(f"inference: {_describe(inference)}", file=sys.stderr)
-    result = evaluate(model, args.data, inference, episodes=args.episodes, progress=not args.quiet)
+    demos = Demonstrations(args.data)
+    if demos.simulated:
+        result = evaluate(model, demos, inference, episodes=args.episodes, progress=not args.quiet)
+    else:  # recordings: each module against the recorded poses; nothing can be executed
+        print(f"{args.data}: recordings the simulator cannot replay; attention and transport errors against the recorded poses", file=sys.stderr)
+        result = evaluate_recordings(model, demos, inference, episodes=args.episodes)
     result["weights"] = args.weights if "attention_ema" in ckpt else "last"  # a model without an average has only its last iterate
     result["model"] = {"path": str(args.model), "step": ckpt.get("step"), "recipe": ckpt.get("recipe")}
     print(format_table({f"{result['task']}: {args.model}": result}))
@@ -388,9 +397,12 @@ def build_parser() -> argparse.ArgumentParser:
     demos.add_argument("--quiet", action="store_true", help="no progress bar")
     demos.set_defaults(func=_demos)
 
-    show = sub.add_parser("show", help="draw a task's observation with grasp segments, a pick and the targets")
-    show.add_argument("--task", required=True)
-    show.add_argument("--seed", type=int, default=0)
+    show = sub.add_parser("show", help="draw a task's observation with grasp segments, a pick and the targets, or a recorded step with its pick and place")
+    show.add_argument("--task", default=None, help="a simulator task: draw its scene of --seed (default: none; or --data)")
+    show.add_argument("--seed", type=int, default=0, help="with --task: the scene's seed")
+    show.add_argument("--data", default=None, help="a demonstration directory (p3 demos, p3 import, p3 teach's samples): draw one of its steps (default: none)")
+    show.add_argument("--episode", type=int, default=0, help="with --data: the episode's position in the directory")
+    show.add_argument("--step", type=int, default=0, help="with --data: the step within the episode")
     show.add_argument("--out", required=True, help="PNG file to write")
     show.add_argument("--render", choices=("cameras", "ortho"), default="cameras")
     show.set_defaults(func=_show)

@@ -1,8 +1,11 @@
 """Demonstrations on disk: one compressed `.npz` file per episode and a small `metadata.json`.
 
 An episode file holds the observation before every step and after the last one (`height` (T+1, H, W)
-float32, `color` (T+1, H, W, 3) uint8), the oracle's `pick` and `place` poses (T, 3), the index of the
-object moved at each step, the scene description (object and target names and poses) and the seed.
+float32, `color` (T+1, H, W, 3) uint8) and the `pick` and `place` poses (T, 3); optionally the
+rotational symmetry order of the object moved at each step (`symmetry` (T,); 1 where not given), and,
+for episodes from the simulator, the index of that object, the scene description (object and target
+names and poses) and the seed. Recordings of a real robot (`p3 import`) have no scene: everything that
+trains, checks or evaluates a model works from the observations and poses alone.
 Files are written atomically (a temporary file, then a rename), so a half-written episode is never
 read; generation resumes where it stopped.
 """
@@ -33,7 +36,7 @@ __all__ = ["DataError", "Demonstrations", "Episode", "StepDataset", "demonstrati
 FORMAT = "p3-demonstrations"
 FORMAT_VERSION = 1
 EPISODE_PATTERN = re.compile(r"^episode_(\d{6})\.npz$")
-_EPISODE_KEYS = {"height", "color", "pick", "place", "object_index", "seed", "scene"}
+_EPISODE_KEYS = {"height", "color", "pick", "place"}  # required; "symmetry", "object_index", "seed" and "scene" may be absent
 
 
 class DataError(P3Error):
@@ -45,13 +48,13 @@ class Episode:
     """One demonstration. Poses are `(x, y, theta)` rows in metres and radians."""
 
     path: Path
-    seed: int
+    seed: int | None  # None: not from the simulator
     height: np.ndarray  # (T+1, H, W) float32
     color: np.ndarray  # (T+1, H, W, 3) uint8
     pick: np.ndarray  # (T, 3)
     place: np.ndarray  # (T, 3)
-    object_index: np.ndarray  # (T,)
-    scene: dict
+    object_index: np.ndarray | None  # (T,); None where the objects are not known
+    scene: dict | None  # the simulator's scene description; None for recordings
     symmetry: np.ndarray  # (T,) rotational symmetry order of the object moved at each step; 0: continuous
 
     @property
@@ -225,7 +228,7 @@ def _load_episode(path: Path) -> Episode:
             missing = _EPISODE_KEYS - set(z.files)
             if missing:
                 raise DataError(f"{path}: not a p3 episode (missing {sorted(missing)})")
-            arrays = {k: z[k] for k in _EPISODE_KEYS | ({"symmetry"} & set(z.files))}
+            arrays = {k: z[k] for k in _EPISODE_KEYS | ({"symmetry", "object_index", "seed", "scene"} & set(z.files))}
     except DataError:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
@@ -234,23 +237,34 @@ def _load_episode(path: Path) -> Episode:
     h, c = arrays["height"], arrays["color"]
     if h.ndim != 3 or c.shape != (*h.shape, 3) or len(h) != t + 1 or arrays["place"].shape != (t, 3):
         raise DataError(f"{path}: inconsistent episode arrays (height {h.shape}, color {c.shape}, {t} picks)")
+    scene, object_index = None, arrays.get("object_index")
     try:
-        scene = json.loads(str(arrays["scene"]))
-        names = [name for name, _ in scene["objects"]]
-        # Files written before the symmetry was recorded: it follows from the scene.
-        symmetry = arrays["symmetry"] if "symmetry" in arrays else np.array([symmetry_order(names[i]) for i in arrays["object_index"]], dtype=np.int64)
+        if "scene" in arrays:
+            scene = json.loads(str(arrays["scene"]))
+            names = [name for name, _ in scene["objects"]]
+            if object_index is None or object_index.shape != (t,) or any(not 0 <= int(i) < len(names) for i in object_index):
+                raise ValueError(f"object_index {None if object_index is None else object_index.tolist()} for {len(names)} objects")
+        if "symmetry" in arrays:
+            symmetry = arrays["symmetry"]
+        elif scene is not None:  # files written before the symmetry was recorded: it follows from the scene
+            symmetry = np.array([symmetry_order(names[i]) for i in object_index], dtype=np.int64)
+        else:
+            symmetry = np.ones(t, dtype=np.int64)
     except (json.JSONDecodeError, KeyError, TypeError, ValueError, IndexError) as e:
         raise DataError(f"{path}: corrupt scene description ({type(e).__name__}: {e})") from None
-    if symmetry.shape != (t,):
-        raise DataError(f"{path}: inconsistent episode arrays (symmetry {symmetry.shape}, {t} picks)")
+    if symmetry.shape != (t,) or not np.issubdtype(symmetry.dtype, np.integer) or (symmetry < 0).any():
+        raise DataError(f"{path}: inconsistent episode arrays (symmetry {symmetry.shape} {symmetry.dtype}, {t} picks; orders are integers >= 0)")
+    poses = np.concatenate([arrays["pick"], arrays["place"]])
+    if not np.isfinite(poses).all() or not np.isfinite(h).all():
+        raise DataError(f"{path}: non-finite poses or heights")
     return Episode(
         path=path,
-        seed=int(arrays["seed"]),
+        seed=int(arrays["seed"]) if "seed" in arrays else None,
         height=h,
         color=c,
         pick=arrays["pick"],
         place=arrays["place"],
-        object_index=arrays["object_index"],
+        object_index=object_index,
         scene=scene,
         symmetry=symmetry,
     )
@@ -271,6 +285,14 @@ class Demonstrations:
     @property
     def task(self) -> str:
         return self.metadata["task"]
+
+    @property
+    def simulated(self) -> bool:
+        """Whether the simulator can replay these episodes: a task it knows, and episodes with seeds
+        and scenes (the first episode is read to tell)."""
+        from .sim import task_names
+
+        return self.task in task_names() and self[0].scene is not None and self[0].seed is not None
 
     @property
     def workspace(self) -> Workspace:

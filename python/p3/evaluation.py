@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from . import metrics
+from . import metrics, se2
 from ._core import SE2, Observation, Oracle, P3Error, Scene, Workspace
 from .config import InferenceConfig
 from .data import Demonstrations
@@ -25,7 +25,7 @@ from .inference import predict_pick, predict_place
 from .model import Transporter, prepare_observations
 from .sim import make_env
 
-__all__ = ["ModelPolicy", "Policy", "evaluate", "evaluate_module", "evaluate_policy", "format_table", "summarize", "summary_of", "write_results"]
+__all__ = ["ModelPolicy", "Policy", "evaluate", "evaluate_module", "evaluate_policy", "evaluate_recorded", "evaluate_recordings", "format_table", "summarize", "summary_of", "write_results"]
 
 
 class Policy(Protocol):
@@ -176,6 +176,51 @@ def evaluate_module(
     return {"task": demos.task, "module": module, "inference": inference.to_dict(), "steps": rows, "summary": summary}
 
 
+HIT_MM = 10.0  # a prediction this close to its label counts as a hit, as the simulator's metrics count one
+
+
+def evaluate_recorded(model: Transporter, data: str | os.PathLike | Demonstrations, module: str, inference: InferenceConfig, episodes: int | None = None) -> dict:
+    """One module on recorded steps, without a simulator: at every step, on the observation before it,
+    the predicted pick against the recorded pick (distance in mm; rotation modulo pi, the gripper's
+    symmetry), or the place predicted from the recorded pick against the recorded place (distance;
+    rotation modulo the object's symmetry order, 360 degrees where it is 1). A recording knows one
+    right answer per step where the simulator knows them all (`evaluate_module`), so these errors are
+    upper bounds of those. Returns rows and means as `evaluate_module` does (`hit`: within 10 mm)."""
+    if module not in ("attention", "transport"):
+        raise P3Error(f"invalid module: expected 'attention' or 'transport', got {module!r}")
+    demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
+    model.cfg.check_workspace(demos.workspace, f"{demos.root}")
+    model.eval()
+    device = next(model.attention.parameters()).device
+    rows = []
+    for n, ep in enumerate(list(demos)[: episodes if episodes is not None else len(demos)]):
+        for t in range(ep.steps):
+            x = prepare_observations(ep.height[t], ep.color[t], model.cfg.downsample).to(device)
+            recorded_pick = SE2(*ep.pick[t])
+            if module == "attention":
+                pose, _ = predict_pick(model, x, inference.pick, inference.subpixel, inference.turned_view)
+                label, order = ep.pick[t], 2
+            else:
+                pose, _ = predict_place(model, x, recorded_pick, inference.place, inference.subpixel, inference.turned_view)
+                label, order = ep.place[t], max(int(ep.symmetry[t]), 1)
+            mm = 1000.0 * float(np.hypot(pose.x - label[0], pose.y - label[1]))
+            deg = float(np.degrees(se2.angle_distance(pose.theta, label[2], order)))
+            rows.append({"seed": ep.seed if ep.seed is not None else n, "step": t, f"{module}_mm": mm, f"{module}_deg": deg, "hit": mm < HIT_MM})
+    summary = {f"{module}_mm": _finite_mean(rows, f"{module}_mm"), f"{module}_deg": _finite_mean(rows, f"{module}_deg"), "hit_rate": _finite_mean(rows, "hit"), "steps": len(rows)}
+    return {"task": demos.task, "module": module, "inference": inference.to_dict(), "steps": rows, "summary": summary}
+
+
+def evaluate_recordings(model: Transporter, data: str | os.PathLike | Demonstrations, inference: InferenceConfig, episodes: int | None = None) -> dict:
+    """`evaluate` for recordings the simulator cannot replay: both modules against the recorded poses
+    (`evaluate_recorded`), one row per step with both errors; no execution error or success (nothing
+    is executed), NaN in the summary."""
+    demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
+    parts = {m: evaluate_recorded(model, demos, m, inference, episodes) for m in ("attention", "transport")}
+    rows = [{k: v for k, v in {**a, **t}.items() if k != "hit"} for a, t in zip(parts["attention"]["steps"], parts["transport"]["steps"])]
+    summary = summarize(rows, [])
+    return {"task": demos.task, "inference": inference.to_dict(), "recorded": True, "steps": rows, "episodes": [], "summary": summary}
+
+
 def _finite_mean(rows: list[dict], key: str) -> float:
     """The mean of `key` over the rows where it is finite (an attempt that never got to execute has no
     execution error); NaN where none is."""
@@ -187,7 +232,7 @@ def _finite_mean(rows: list[dict], key: str) -> float:
 def summarize(rows: list[dict], episodes: list[dict]) -> dict:
     """Mean errors over the steps (attempts) and the success rate over the episodes."""
     keys = ("attention_mm", "attention_deg", "transport_mm", "transport_deg", "execution_mm", "execution_deg")
-    out = {k: _finite_mean(rows, k) for k in keys}
+    out = {k: _finite_mean(rows, k) if rows and k in rows[0] else float("nan") for k in keys}
     out["success_rate"] = float(np.mean([e["success"] for e in episodes])) if episodes else float("nan")
     out["steps"] = len(rows)
     out["episodes"] = len(episodes)

@@ -1,5 +1,6 @@
-"""A picture of a task's first observation: colour and height side by side, with the oracle's grasp
-segments, one oracle pick and the target poses drawn on top."""
+"""Pictures: a task's first observation in the simulator (colour and height side by side, with the
+oracle's grasp segments, one oracle pick and the target poses drawn on top), or one step of a recorded
+episode (the observation with the recorded pick and place), which needs no simulator."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from ._core import SE2, Oracle, Workspace
 from .grid import to_continuous
 from .sim import make_env
 
-__all__ = ["render_png", "save_png"]
+__all__ = ["render_episode_png", "render_png", "save_png"]
 
 SCALE = 3  # screen pixels per heightmap pixel
 
@@ -32,23 +33,56 @@ def _height_image(height: np.ndarray) -> np.ndarray:
     return (low + t * (high - low)).astype(np.uint8)
 
 
-def render_png(task: str, seed: int, render: str = "cameras"):
-    """The picture as a PIL image."""
+GAP = 8  # screen pixels between the colour and the height image
+
+
+def _side_by_side(color: np.ndarray, height: np.ndarray):
+    """Colour and height images next to each other, SCALE times enlarged: a PIL image and its drawer."""
     from PIL import Image, ImageDraw
 
+    rows, cols = height.shape
+    canvas = np.full((rows * SCALE, 2 * cols * SCALE + GAP, 3), 255, np.uint8)
+    canvas[:, : cols * SCALE] = np.repeat(np.repeat(color, SCALE, 0), SCALE, 1)
+    canvas[:, cols * SCALE + GAP :] = np.repeat(np.repeat(_height_image(height), SCALE, 0), SCALE, 1)
+    image = Image.fromarray(canvas)
+    return image, ImageDraw.Draw(image)
+
+
+def render_episode_png(data, episode: int = 0, step: int = 0):
+    """Step `step` of episode number `episode` (its position in the directory) of a demonstration
+    directory, simulated or recorded: the observation before the step with its pick (red) and place
+    (blue) drawn on it."""
+    from ._core import P3Error
+    from .data import Demonstrations
+
+    demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
+    if not 0 <= episode < len(demos):
+        raise P3Error(f"{demos.root}: no episode {episode} (it has {len(demos)})")
+    ep = demos[episode]
+    if not 0 <= step < ep.steps:
+        raise P3Error(f"{ep.path}: no step {step} (the episode has {ep.steps})")
+    ws = demos.workspace
+    image, draw = _side_by_side(ep.color[step], ep.height[step])
+    for offset in (0, ws.shape[1] * SCALE + GAP):
+
+        def px(x: float, y: float, offset: int = offset) -> tuple[float, float]:
+            u, v = _to_px(ws, x, y)
+            return (u + offset, v)
+
+        _gripper(draw, px, SE2(*ep.pick[step]), (255, 40, 40))
+        _gripper(draw, px, SE2(*ep.place[step]), (40, 160, 255))
+    return image
+
+
+def render_png(task: str, seed: int, render: str = "cameras"):
+    """The picture as a PIL image."""
     env = make_env(task, render=render)
     obs = env.reset(seed)
     ws = env.workspace
     scene = env.scene
-    rows, cols = ws.shape
-    left = np.repeat(np.repeat(obs.color, SCALE, 0), SCALE, 1)
-    right = np.repeat(np.repeat(_height_image(obs.height), SCALE, 0), SCALE, 1)
-    gap = 8
-    canvas = np.full((rows * SCALE, 2 * cols * SCALE + gap, 3), 255, np.uint8)
-    canvas[:, : cols * SCALE] = left
-    canvas[:, cols * SCALE + gap :] = right
-    image = Image.fromarray(canvas)
-    draw = ImageDraw.Draw(image)
+    cols = ws.shape[1]
+    gap = GAP
+    image, draw = _side_by_side(obs.color, obs.height)
     oracle = Oracle(scene, seed=seed)
     i, pick = oracle.sample_pick()
     place = oracle.sample_place(i, pick)
@@ -94,12 +128,11 @@ def _gripper(draw, px, pose: SE2, color) -> None:
         draw.line([p0, p1], fill=color, width=4)
 
 
-def save_png(task: str, seed: int, out: str | os.PathLike, render: str = "cameras") -> Path:
-    """Writes the picture to `out` (atomically) and returns its path."""
+def save_png(image, out: str | os.PathLike) -> Path:
+    """Writes a picture (`render_png`, `render_episode_png`) to `out` atomically; returns its path."""
     from .files import atomic_write
 
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    image = render_png(task, seed, render)
     atomic_write(path, lambda tmp: image.save(tmp, format="PNG"))
     return path

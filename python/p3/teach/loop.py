@@ -167,11 +167,12 @@ def teach(
                     "color": np.stack(colors).astype(np.uint8),
                     "pick": np.array(picks),
                     "place": np.array(places),
-                    "object_index": np.array(objects, dtype=np.int64),
                     "symmetry": np.array(symmetry, dtype=np.int64),
                     "seed": np.array(seed, dtype=np.int64),
-                    "scene": np.array(json.dumps(set_up.description())),
                 }
+                if set_up.known:  # a real robot's set-up may not know its objects: the sample is then a recording
+                    arrays["object_index"] = np.array(objects, dtype=np.int64)
+                    arrays["scene"] = np.array(json.dumps(set_up.description()))
                 write_episode(samples / f"episode_{seed:06d}.npz", arrays)
                 stored += 1
             log.append({"demo": k, "seed": seed, "stored": len(picks), "seconds": time.perf_counter() - t0, "steps": steps})

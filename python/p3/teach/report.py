@@ -71,6 +71,13 @@ def evaluate_teaching(out: str | os.PathLike, episodes: int = 20, inference: Inf
         inference = InferenceConfig.from_dict(settings["inference"])
     if render is None:
         render = json.loads((out / "samples" / "metadata.json").read_text()).get("render", "cameras")
+    from ..sim import task_names
+
+    if settings["task"] not in task_names():
+        raise TeachError(
+            f"{out}: the test set-ups are played in the simulator, which has no task {settings['task']!r}; "
+            "evaluate the model on held-out recordings instead (p3 eval --data RECORDINGS)"
+        )
     test = generate(settings["task"], episodes, "test", out / f"test-{episodes}", render=render, progress=False)
     result = evaluate(model, test, inference, progress=progress)
     result["checkpoint"] = {"path": str(last), "step": int(ckpt["step"])}

@@ -15,12 +15,20 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .. import projection
-from .._core import SE2, P3Error, Workspace
+from .._core import SE2, P3Error, UnknownNameError, Workspace, shape_info
 from ..cameras import ravens_default
 from ..data import symmetry_order
 from ..sim import make_env, simulate_grasp
 
 __all__ = ["Heightmap", "Outcome", "Robot", "SetUp", "SimRobot"]
+
+
+def _in_library(name: str) -> bool:
+    try:
+        shape_info(name)
+    except UnknownNameError:
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -39,6 +47,13 @@ class SetUp:
 
     objects: tuple[tuple[str, SE2 | None], ...]
     targets: tuple[tuple[str, SE2 | None], ...]
+    symmetries: tuple[int, ...] | None = None  # per object; None: the shape library's, 1 for a name it does not know
+
+    @property
+    def known(self) -> bool:
+        """Whether every object's pose is known and its name in the shape library (the stored sample
+        then keeps the scene, as the simulator's episodes do)."""
+        return all(pose is not None and _in_library(name) for name, pose in self.objects)
 
     def description(self) -> dict:
         """The scene as an episode file records it."""
@@ -49,8 +64,12 @@ class SetUp:
         return {"objects": rows(self.objects), "targets": rows(self.targets)}
 
     def symmetry(self, object_index: int) -> int:
-        """The rotational symmetry order of an object (1: none, 0: continuous)."""
-        return symmetry_order(self.objects[object_index][0])
+        """The rotational symmetry order of an object (1: none, 0: continuous): as given, else the
+        shape library's, else 1."""
+        if self.symmetries is not None:
+            return int(self.symmetries[object_index])
+        name = self.objects[object_index][0]
+        return symmetry_order(name) if _in_library(name) else 1
 
 
 @dataclass(frozen=True)

@@ -103,6 +103,8 @@ def turn_objects(batch: Batch, generator: torch.Generator) -> Batch:
     are. Runs on the CPU (the generator's device)."""
     if batch.object_radius is None:
         raise InvalidParameterError("turn_objects needs the batch's object_radius (LabelledSteps.batch gives it)")
+    if torch.isnan(batch.object_radius).any():
+        raise InvalidParameterError("turn_objects needs the picked objects' shapes and poses, which recordings without a scene do not have; train without it")
     b, _, h, w = batch.obs.shape
     alpha = torch.rand(b, generator=generator) * TAU - math.pi
     pick, place, radius = batch.continuous("pick"), batch.continuous("place"), batch.object_radius

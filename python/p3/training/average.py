@@ -19,17 +19,22 @@ AVERAGE_TOLERANCE_DEG = 10.0
 
 
 def average_errors(averaged: Transporter, last: Transporter, demos: Demonstrations, episodes: int | None = None) -> dict[str, dict[str, float]]:
-    """The mean errors (mm, degrees) of each module on the training demonstrations themselves (replayed
-    along the oracle's trajectories, plain discrete inference), with the averaged weights and with the
-    last iterate: `{module: {"averaged_mm", "averaged_deg", "last_mm", "last_deg"}}`."""
+    """The mean errors (mm, degrees) of each module on the training demonstrations themselves, plain
+    discrete inference, with the averaged weights and with the last iterate: `{module: {"averaged_mm",
+    "averaged_deg", "last_mm", "last_deg"}}`. Episodes from the simulator are replayed along the
+    oracle's trajectories (`evaluate_module`); recordings are measured against their recorded poses
+    (`evaluate_recorded`)."""
     from ..config import InferenceConfig
-    from ..evaluation import evaluate_module  # evaluation imports the simulator; only needed here
+    from ..evaluation import evaluate_module, evaluate_recorded  # evaluation imports the simulator; only needed here
+
+    # Replayed in the simulator where it knows the episodes; recordings against their own poses.
+    evaluate_steps = evaluate_module if demos.simulated else evaluate_recorded
 
     result: dict[str, dict[str, float]] = {}
     for module in ("attention", "transport"):
         row = {}
         for name, model in (("averaged", averaged), ("last", last)):
-            summary = evaluate_module(model, demos, module, InferenceConfig.discrete(), episodes)["summary"]
+            summary = evaluate_steps(model, demos, module, InferenceConfig.discrete(), episodes)["summary"]
             row[f"{name}_mm"], row[f"{name}_deg"] = summary[f"{module}_mm"], summary[f"{module}_deg"]
         result[module] = row
     return result

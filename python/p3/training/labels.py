@@ -112,9 +112,15 @@ class LabelledSteps:
             colors.append(ep.color[: ep.steps])
             picks.append(ep.pick)
             places.append(ep.place)
-            # The object's pose when the episode began: until it is picked, only pushes move it.
-            centres.append(np.array([ep.scene["objects"][int(o)][1][:2] for o in ep.object_index]))
-            circumradii.append(np.array([shape_info(ep.scene["objects"][int(o)][0]).circumradius for o in ep.object_index]))
+            if ep.scene is not None:
+                # The object's pose when the episode began: until it is picked, only pushes move it.
+                centres.append(np.array([ep.scene["objects"][int(o)][1][:2] for o in ep.object_index]))
+                circumradii.append(np.array([shape_info(ep.scene["objects"][int(o)][0]).circumradius for o in ep.object_index]))
+            else:
+                # A recording knows no object poses: a symmetric object is taken as held at its centre
+                # of symmetry (equivalent places turn about the gripper), and its extent as unknown.
+                centres.append(ep.pick[:, :2])
+                circumradii.append(np.full(ep.steps, np.nan))
             orders.append(ep.symmetry)
         self.obs = prepare_observations(np.concatenate(heights), np.concatenate(colors), cfg.downsample)
         self.pick = torch.as_tensor(np.concatenate(picks), dtype=torch.float64)
@@ -125,7 +131,7 @@ class LabelledSteps:
         self.equivalent_valid = torch.as_tensor(valid)
         # The picked object lies within its circumradius of its centre, so within this of the pick.
         reach = np.linalg.norm(np.concatenate(centres) - self.pick.numpy()[:, :2], axis=1) + np.concatenate(circumradii)
-        self.object_radius = torch.as_tensor(reach / cfg.pixel_size + 1.5, dtype=torch.float32)  # + a margin of 1.5 px
+        self.object_radius = torch.as_tensor(reach / cfg.pixel_size + 1.5, dtype=torch.float32)  # + a margin of 1.5 px; NaN: unknown
         self.cfg = cfg
         self.episodes = len(chosen)
 
