@@ -66,6 +66,16 @@ def _demos(args: argparse.Namespace) -> int:
     return 0
 
 
+def _import(args: argparse.Namespace) -> int:
+    from p3.data import Demonstrations
+    from p3.recordings import import_recordings
+
+    root = import_recordings(args.recordings, args.out, task=args.task, progress=not args.quiet)
+    demos = Demonstrations(root)
+    print(f"{len(demos)} recorded episodes ({sum(ep.steps for ep in demos)} steps) of {demos.task} in {root}, on {demos.workspace.shape[0]} x {demos.workspace.shape[1]} pixels")
+    return 0
+
+
 def _show(args: argparse.Namespace) -> int:
     from p3.show import render_episode_png, render_png, save_png
 
@@ -396,6 +406,13 @@ def build_parser() -> argparse.ArgumentParser:
     demos.add_argument("--workers", type=int, default=None, help="processes recording episodes in parallel (default: one per core)")
     demos.add_argument("--quiet", action="store_true", help="no progress bar")
     demos.set_defaults(func=_demos)
+
+    imp = sub.add_parser("import", help="RGB-D recordings of a robot (README: Recordings) to a demonstration directory")
+    imp.add_argument("recordings", help="recordings directory: cameras.json and episode_NNN/ folders")
+    imp.add_argument("--out", required=True, help="demonstration directory to write (resumes if it holds some episodes)")
+    imp.add_argument("--task", default="recorded", help="the task's name in the metadata (one the simulator knows lets p3 eval play it)")
+    imp.add_argument("--quiet", action="store_true", help="no progress bar")
+    imp.set_defaults(func=_import)
 
     show = sub.add_parser("show", help="draw a task's observation with grasp segments, a pick and the targets, or a recorded step with its pick and place")
     show.add_argument("--task", default=None, help="a simulator task: draw its scene of --seed (default: none; or --data)")
