@@ -2,6 +2,7 @@
 
 import re
 import runpy
+import sys
 from pathlib import Path
 
 import pytest
@@ -9,7 +10,8 @@ import pytest
 EXAMPLES = Path(__file__).parents[1] / "examples"
 
 
-def run(name: str, capsys) -> str:
+def run(name: str, capsys, monkeypatch) -> str:
+    monkeypatch.setattr(sys, "argv", [str(EXAMPLES / name)])  # as `python examples/NAME` runs it, no arguments
     runpy.run_path(str(EXAMPLES / name), run_name="__main__")
     return capsys.readouterr().out
 
@@ -29,9 +31,16 @@ def check_fuse_cameras(out: str) -> None:
         assert abs(got - want) <= 0.0032, out
 
 
-CHECKS = {"fuse_cameras.py": check_fuse_cameras}
+def check_robot_adapter(out: str) -> None:
+    # Two recorded cube episodes, one pick-and-place each, taught through the adapter and acted on.
+    assert "taught 2 set-ups from" in out and ": 2 samples, checkpoint step-000004.pt" in out, out
+    confidence = float(re.search(r"confidence ([\d.]+)", out).group(1))
+    assert 0 < confidence <= 1
+
+
+CHECKS = {"fuse_cameras.py": check_fuse_cameras, "robot_adapter.py": check_robot_adapter}
 
 
 @pytest.mark.parametrize("name", sorted(CHECKS))
-def test_example_prints_what_it_computes(name, capsys):
-    CHECKS[name](run(name, capsys))
+def test_example_prints_what_it_computes(name, capsys, monkeypatch):
+    CHECKS[name](run(name, capsys, monkeypatch))

@@ -16,42 +16,17 @@ from PIL import Image
 import p3
 from p3.cli import main
 from p3.data import Demonstrations
-from p3.recordings import RecordingError, import_recordings
+from p3.recordings import RecordingError, import_recordings, record_simulator
 
-NAMES = ("front", "left", "right")
 SMALL = [[0.25, 0.75], [-0.375, 0.375], [0.0, 0.28]]  # 240 x 160 pixels of 3.125 mm
 
 
 def record(root: Path, seeds, bounds=None, final: bool = True) -> Path:
-    """Recordings of oracle episodes of the cube task as a robot would write them."""
-    env = p3.make_env("block-insertion-cube", render="cameras")
-    cameras = p3.cameras.ravens_default()
-    root.mkdir(parents=True)
-    ws = {"bounds": bounds or [list(b) for b in p3.Workspace().bounds], "pixel_size": 0.003125}
-    spec = [{"name": n, "intrinsics": c.intrinsics.tolist(), "camera_to_world": c.pose.tolist(), "image_size": list(c.image_size), "model": "D415"} for n, c in zip(NAMES, cameras)]
-    (root / "cameras.json").write_text(json.dumps({"workspace": ws, "cameras": spec, "calibrated": "today"}))
-    for k, seed in enumerate(seeds):
-        folder = root / f"episode_{k:03d}"
-        folder.mkdir()
-        obs, actions, observations = env.reset(seed), [], []
-        for t in range(env.max_steps):
-            observations.append(obs)
-            i, pick = p3.Oracle(env.scene, seed=seed * 1000 + t).sample_pick()
-            place = p3.Oracle(env.scene, seed=seed * 1000 + t).sample_place(i, pick)
-            actions.append({"pick": pick.as_array().tolist(), "place": place.as_array().tolist(), "symmetry": 4, "note": "by hand"})
-            result = env.step(pick, place)
-            obs = result.observation
-            if result.done:
-                break
-        if final:
-            observations.append(obs)
-        (folder / "actions.json").write_text(json.dumps(actions))
-        for t, o in enumerate(observations):
-            step = folder / f"step_{t:03d}"
-            step.mkdir()
-            for name, (color, depth) in zip(NAMES, o.camera_images):
-                Image.fromarray(color).save(step / f"color_{name}.png")
-                np.save(step / f"depth_{name}.npy", depth)
+    """Recordings of oracle cube episodes as a robot would write them, with an extra key or two."""
+    record_simulator("block-insertion-cube", seeds, root, bounds=bounds, final=final)
+    _json_edit(root / "cameras.json", lambda c: c.update(calibrated="today"))
+    for folder in root.glob("episode_*"):
+        _json_edit(folder / "actions.json", lambda actions: [a.update(note="by hand") for a in actions])
     return root
 
 

@@ -34,7 +34,7 @@ from .files import atomic_write
 from .progress import bar
 from .projection import fuse
 
-__all__ = ["RecordingError", "import_recordings", "read_cameras"]
+__all__ = ["RecordingError", "import_recordings", "read_cameras", "read_episode", "record_simulator"]
 
 EPISODE_DIR = re.compile(r"^episode_(\d+)$")
 STEP_DIR = re.compile(r"^step_(\d+)$")
@@ -207,3 +207,50 @@ def import_recordings(root: str | os.PathLike, out: str | os.PathLike, task: str
             write_episode(out / f"episode_{k:06d}.npz", read_episode(folder, workspace, names, cameras))
             shown.update(1)
     return out
+
+
+def record_simulator(task: str, seeds, root: str | os.PathLike, bounds=None, final: bool = True, symmetry: bool = True) -> Path:
+    """Recordings of the simulator's oracle episodes in the layout above, as a robot with p3's three
+    default cameras would write them (no scene, no object names): for trying `p3 import` and robot
+    adapters without a robot. `bounds` declares another workspace (the poses must lie inside it);
+    `final=False` leaves out the observation after the last step; `symmetry` records the orders."""
+    from PIL import Image
+
+    from ._core import Oracle, shape_info
+    from .cameras import ravens_default
+    from .sim import make_env
+
+    env = make_env(task, render="cameras")
+    names = ("front", "left", "right")
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    ws = {"bounds": bounds or [list(b) for b in env.workspace.bounds], "pixel_size": env.workspace.pixel_size}
+    spec = [{"name": n, "intrinsics": c.intrinsics.tolist(), "camera_to_world": c.pose.tolist(), "image_size": list(c.image_size)} for n, c in zip(names, ravens_default())]
+    atomic_write(root / "cameras.json", lambda p: p.write_text(json.dumps({"workspace": ws, "cameras": spec}, indent=1)))
+    for k, seed in enumerate(seeds):
+        folder = root / f"episode_{k:03d}"
+        folder.mkdir(exist_ok=True)
+        obs, actions, observations = env.reset(seed), [], []
+        for t in range(env.max_steps):
+            observations.append(obs)
+            oracle = Oracle(env.scene, seed=seed * 1000 + t)
+            i, pick = oracle.sample_pick()
+            place = oracle.sample_place(i, pick)
+            action = {"pick": pick.as_array().tolist(), "place": place.as_array().tolist()}
+            if symmetry:
+                action["symmetry"] = shape_info(env.scene.objects[i][0]).symmetry_order or 0
+            actions.append(action)
+            result = env.step(pick, place)
+            obs = result.observation
+            if result.done:
+                break
+        if final:
+            observations.append(obs)
+        atomic_write(folder / "actions.json", lambda p: p.write_text(json.dumps(actions)))
+        for t, o in enumerate(observations):
+            step = folder / f"step_{t:03d}"
+            step.mkdir(exist_ok=True)
+            for name, (color, depth) in zip(names, o.camera_images):
+                Image.fromarray(color).save(step / f"color_{name}.png")
+                np.save(step / f"depth_{name}.npy", depth)
+    return root
