@@ -27,7 +27,7 @@ from p3.data import Demonstrations  # noqa: E402
 from p3.teach import SimRobot, TeachConfig, read_log, teach, training_status  # noqa: E402
 from p3.teach.web import BrowserOperator  # noqa: E402
 
-SCALE = 3  # screen pixels per observation pixel, as the page draws them
+SCALE = 3  # screen pixels per observation pixel, as the page draws them where the window holds it (1100 x 1400)
 
 
 def shown_pose(driver) -> tuple[str, dict]:

@@ -89,3 +89,39 @@ def test_the_page_works_with_its_token_in_chromium(browser):
         browser.delete_all_cookies()
         browser.get(f"http://127.0.0.1:{op.port}/api/state")
         assert "needs its token" in browser.page_source
+
+
+def test_the_page_fits_a_small_window_and_zooms_on_the_gripper(browser):
+    import threading
+
+    import numpy as np
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    from p3.teach import Heightmap, Proposal
+
+    browser.set_window_size(1000, 900)
+    rows, cols = p3.Workspace().shape
+    observation = Heightmap(np.zeros((rows, cols), np.float32), np.full((rows, cols, 3), 90, np.uint8))
+    # A pick near the far edge of the table (the last rows), where a page taller than the window hid it.
+    proposal = Proposal("pick", p3.SE2(0.6, 0.47, 0.3), observation, demo=0, step=0)
+    with BrowserOperator(p3.Workspace(), port=0) as op:
+        answers = []
+        waiting = threading.Thread(target=lambda: answers.append(op.correct(proposal)))
+        waiting.start()
+        browser.get(op.url)
+
+        def zoom_centre(driver):
+            return driver.execute_script("return Array.from(document.getElementById('zoom').getContext('2d').getImageData(120, 120, 1, 1).data)")
+
+        WebDriverWait(browser, 30).until(lambda d: zoom_centre(d)[:3] == [0, 229, 255])  # the pick's colour, at the zoom's centre
+        geometry = browser.execute_script(
+            "const r = document.getElementById('color').getBoundingClientRect();"
+            "return [r.bottom, r.top + (0.47 + 0.5) / 0.003125 * (r.height / 320), window.innerHeight, r.height]"
+        )
+        bottom, pick_v, inner, height = geometry
+        assert bottom <= inner and pick_v <= inner, geometry  # the whole table and the pick are on screen
+        assert height < 320 * 3  # drawn smaller than the full 3 screen pixels per cell to fit
+        browser.find_element(By.ID, "accept").click()
+        waiting.join(timeout=10)
+        assert answers and answers[0].accepted and answers[0].pose == proposal.pose

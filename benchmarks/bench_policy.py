@@ -1,0 +1,70 @@
+"""Latency of one action, side by side in one run: `p3.Policy.act` against the plain `predict` it wraps
+(which includes preparing the observation), per preset, model, search, view and precision. Random
+weights (latency does not depend on them); one camera-rendered cube observation.
+
+    python benchmarks/bench_policy.py                                  # cpu preset, ic-qr and fc-qr
+    python benchmarks/bench_policy.py --presets cpu,paper --repeats 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+
+import p3
+from p3.config import InferenceConfig, ModelConfig
+from p3.inference import predict
+from p3.model import Transporter, prepare_observations
+from p3.training import bf16_supported
+
+
+def median_seconds(fn, repeats: int) -> float:
+    fn()  # warm-up: the first call builds the kernels
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--presets", default="cpu")
+    parser.add_argument("--models", default="ic-qr,fc-qr")
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    obs = p3.make_env("block-insertion-cube", render="cameras").reset(1)
+    precisions = ["fp32"] + (["bf16"] if bf16_supported(torch.device("cpu")) else [])
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, precisions {', '.join(precisions)}; median of {args.repeats}")
+    print("| preset | model | search | turned view | precision | Policy.act | predict | ratio |")
+    print("|---|---|---|---|---|---|---|---|")
+    for preset in args.presets.split(","):
+        for name in args.models.split(","):
+            attention, transport = name.split("-")
+            cfg = ModelConfig.preset(preset, attention=attention, transport=transport)
+            torch.manual_seed(0)
+            model = Transporter.new(cfg).eval()
+            for search in ("discrete", "iterative"):
+                for turned in (False, True):
+                    inference = InferenceConfig.discrete(turned_view=turned) if search == "discrete" else InferenceConfig.iterative(turned_view=turned)
+
+                    def plain() -> None:
+                        with torch.no_grad():
+                            predict(model, prepare_observations(obs.height, obs.color, cfg.downsample), inference)
+
+                    baseline = median_seconds(plain, args.repeats)
+                    for precision in precisions:
+                        policy = p3.Policy(Transporter.new(cfg), inference, precision=precision)
+                        t = median_seconds(lambda: policy.act(obs.height, obs.color), args.repeats)
+                        print(
+                            f"| {preset} | {name} | {search} | {'yes' if turned else 'no'} | {precision} | {t * 1e3:.0f} ms | {baseline * 1e3:.0f} ms (fp32) | {baseline / t:.2f}x |",
+                            flush=True,
+                        )
+
+
+if __name__ == "__main__":
+    main()
