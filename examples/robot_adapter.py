@@ -45,8 +45,9 @@ class RecordedRobot:
         # A real robot: wait until the operator says the scene is set up. The objects are unknown.
         folder = self.episodes[(seed // 2) % len(self.episodes)]
         self.episode, self.step = read_episode(folder, self._workspace, self._names, self._cameras), 0
-        order = int(self.episode["symmetry"][0])
-        return SetUp(objects=(("object", None),), targets=(("target", None),), symmetries=(order,))
+        # One object per step here (the recording says only what each step moved), with its symmetry.
+        orders = tuple(int(k) for k in self.episode["symmetry"])
+        return SetUp(objects=tuple((f"object {t}", None) for t in range(len(orders))), targets=(("target", None),), symmetries=orders)
 
     def observe(self) -> Heightmap:
         # A real robot: read each camera's colour and depth image and fuse them (p3.projection.fuse).
@@ -60,7 +61,7 @@ class RecordedRobot:
         return pose
 
     def grasp(self) -> int | None:
-        return 0  # a real robot: descend, close, lift; None if the jaws closed on nothing
+        return self.step  # a real robot: descend, close, lift; the object held, or None if the jaws closed on nothing
 
     def place(self) -> None:
         pass  # a real robot: lower the held object at self.pose

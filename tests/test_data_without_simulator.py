@@ -44,9 +44,23 @@ def test_recordings_load_without_scene_seed_or_task(recorded):
     ep = rec[0]
     assert ep.scene is None and ep.seed is None and ep.object_index is None and ep.symmetry.tolist() == [4] * ep.steps
     assert sim.simulated and not rec.simulated
-    # Symmetric labels where the order is known: the cube's three other places, turned about the pick.
+    # Symmetric labels where the order is known: the cube's three other places, turned about the pick
+    # (no object pose is recorded), so at the place's position, a quarter turn apart.
     steps = LabelledSteps(rec, recipes.get("p3").model_config("tiny"))
     assert steps.equivalent_valid.sum(dim=1).tolist() == [3] * len(steps)
+    np.testing.assert_allclose(steps.equivalent_xy, steps.place[:, None, :2].expand(-1, 3, -1).numpy(), atol=1e-12)
+    np.testing.assert_allclose(steps.equivalent_rotations[0].numpy(), [np.pi / 2, np.pi, 3 * np.pi / 2], atol=1e-6)
+
+
+def test_a_recorded_object_pose_is_the_centre_symmetric_places_turn_about(recorded, tmp_path):
+    sim, _ = recorded
+    out = recordings(sim, tmp_path / "with-objects")
+    for path, ep in zip(sorted(out.glob("episode_*.npz")), sim):
+        centres = np.array([ep.scene["objects"][int(o)][1] for o in ep.object_index])
+        write_episode(path, {"height": ep.height, "color": ep.color, "pick": ep.pick, "place": ep.place, "symmetry": np.full(ep.steps, 4), "object_pose": centres})
+    model = recipes.get("p3").model_config("tiny")
+    # The same equivalent places as the simulator's episodes give, which know the scene.
+    np.testing.assert_allclose(LabelledSteps(Demonstrations(out), model).equivalent_xy, LabelledSteps(sim, model).equivalent_xy, atol=1e-9)
 
 
 def test_recordings_train_with_the_average_check_and_evaluate_against_their_poses(recorded, tmp_path):
@@ -83,11 +97,38 @@ def test_recorded_errors_are_zero_for_the_recorded_poses_and_respect_symmetry(re
         assert row[f"{module}_mm"] == pytest.approx(0, abs=1e-9) and row[f"{module}_deg"] == pytest.approx(0, abs=1e-9)
 
 
-def test_turning_objects_needs_their_shapes_and_says_so(recorded, tmp_path):
+def test_turning_objects_needs_their_shapes_and_says_so_before_training(recorded, tmp_path):
+    from p3 import InvalidParameterError
+
     _, rec = recorded
     recipe = recipes.get("p3")
-    with pytest.raises(Exception, match="turn_objects needs the picked objects' shapes"):
+    with pytest.raises(InvalidParameterError, match="turn_objects needs the picked objects' shapes"):
         train(rec, tmp_path / "m", recipe.model_config("tiny"), recipe.train_config(steps=1, turn_objects=True), progress=False)
+    assert not (tmp_path / "m" / "config.json").exists()
+
+
+def test_recorded_errors_measure_offsets_and_know_continuous_symmetry(recorded, tmp_path, monkeypatch):
+    # Predictions 10 mm and 45 degrees off the recorded poses; for a ring (order 0) no rotation is wrong.
+    from p3 import evaluation
+    from p3._core import SE2
+    from p3.model import Transporter
+
+    sim, _ = recorded
+    ep = sim[0]
+
+    def off(pose):
+        return SE2(pose[0] + 0.006, pose[1] + 0.008, pose[2] + np.pi / 4), None
+
+    monkeypatch.setattr(evaluation, "predict_pick", lambda *a, **k: off(ep.pick[0]))
+    monkeypatch.setattr(evaluation, "predict_place", lambda *a, **k: off(ep.place[0]))
+    model = Transporter.new(recipes.get("p3").model_config("tiny"))
+    for order, place_deg in ((1, 45.0), (4, 45.0), (8, 0.0), (0, 0.0)):
+        rec = Demonstrations(recordings(sim, tmp_path / f"order-{order}", symmetry=order))
+        pick = evaluate_recorded(model, rec, "attention", recipes.get("p3").inference, episodes=1)["steps"][0]
+        place = evaluate_recorded(model, rec, "transport", recipes.get("p3").inference, episodes=1)["steps"][0]
+        assert pick["attention_mm"] == pytest.approx(10.0) and pick["attention_deg"] == pytest.approx(45.0)  # modulo the gripper's half turn
+        assert place["transport_mm"] == pytest.approx(10.0) and place["transport_deg"] == pytest.approx(place_deg, abs=1e-9), order
+        assert not place["hit"] or place["transport_mm"] < 10
 
 
 def test_p3_show_draws_a_recorded_step(recorded, tmp_path):

@@ -49,7 +49,7 @@ def test_import_fuses_as_the_simulator_and_keeps_the_recorded_poses(recordings, 
     before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
     import_recordings(recordings, out, task="my-cube", progress=False)
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
-    with pytest.raises(RecordingError, match="holds task"):
+    with pytest.raises(RecordingError, match="holds another task"):
         import_recordings(recordings, out, task="another", progress=False)
 
 
@@ -117,7 +117,35 @@ def test_a_bad_recording_is_named_and_writes_no_episode(recordings, tmp_path, na
         import_recordings(broken, tmp_path / "data", progress=False)
     # Episodes before the bad one are written whole (an import resumes after the fix); none after it.
     written = sorted(p.name for p in (tmp_path / "data").glob("episode_*.npz"))
-    assert written == (["episode_000000.npz"] if name in ("pose outside the workspace", "missing camera image") else [])
+    later = name in ("pose outside the workspace", "missing camera image")  # episode_001 is the bad one
+    assert written == (["episode_000000.npz"] if later else [])
+    assert (tmp_path / "data" / "metadata.json").exists() == later  # nothing at all before a good episode
     assert not list((tmp_path / "data").glob("*.tmp*"))
     # the CLI says it in one line
     assert main(["import", str(broken), "--out", str(tmp_path / "cli"), "--quiet"]) == 2
+
+
+def test_a_pose_inside_the_default_workspace_but_outside_the_declared_one_is_refused(tmp_path):
+    rec = record(tmp_path / "rec", seeds=(4,), bounds=SMALL, final=False)
+    _json_edit(rec / "episode_000" / "actions.json", lambda a: a[0]["place"].__setitem__(1, 0.45))  # y in [-0.375, 0.375) declared
+    with pytest.raises(RecordingError, match=r"lies outside the workspace x in \[0.25, 0.75\), y in \[-0.375, 0.375\)"):
+        import_recordings(rec, tmp_path / "data", progress=False)
+
+
+def test_a_black_table_is_seen(recordings, tmp_path):
+    # Black colour images with valid depth: the cameras see the workspace, whatever its colour.
+    def blacken(root):
+        for png in root.glob("episode_000/step_*/color_*.png"):
+            Image.new("RGB", (640, 480)).save(png)
+
+    broken = _broken(recordings, tmp_path, blacken)
+    shutil.rmtree(broken / "episode_001")
+    out = import_recordings(broken, tmp_path / "data", progress=False)
+    assert Demonstrations(out)[0].color.max() == 0
+
+
+def test_resuming_with_other_cameras_is_refused(recordings, tmp_path):
+    import_recordings(recordings, tmp_path / "data", progress=False)
+    moved = _broken(recordings, tmp_path, lambda r: _json_edit(r / "cameras.json", lambda c: c["cameras"][0]["intrinsics"][0].__setitem__(0, 451.0)))
+    with pytest.raises(RecordingError, match="holds another cameras"):
+        import_recordings(moved, tmp_path / "data", progress=False)

@@ -229,3 +229,14 @@ def test_the_dry_run_lists_every_unit_with_an_estimate(capsys):
     out = capsys.readouterr().out
     assert out.startswith("20 units (2 snapshots each, 128 result rows over the validation and test episodes):")
     assert out.count("s of training (") == 20 and "CPU-process hours" in out
+
+
+def test_tables_and_analysis_run_on_the_tiny_grid(uninterrupted, capsys):
+    from p3.cli import main
+
+    assert main(["tables", str(uninterrupted.parent)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("Table I") and "| insertion | attention |" in out and "| insertion | transport |" in out and "Table II" in out
+    assert "chosen on the validation episodes" in out
+    assert main(["analyze", str(uninterrupted.parent), "--metric", "transport_deg"]) == 0
+    assert "selected:" in capsys.readouterr().out

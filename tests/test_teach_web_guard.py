@@ -73,8 +73,10 @@ def test_served_on_every_interface_it_needs_its_token(capfd):
         assert request(port, "/api/state", host, headers={"X-P3-Token": token})[0] == 200
         # The printed URL sets the token as a cookie for the page's own requests.
         status, headers, _ = request(port, f"/?token={token}", host)
-        assert status == 200 and f"p3_teach_token={token}" in headers.get("set-cookie", "")
-        assert request(port, "/api/state", host, headers={"Cookie": f"p3_teach_token={token}"})[0] == 200
+        assert status == 200 and f"p3_teach_token_{port}={token}" in headers.get("set-cookie", "")
+        assert request(port, "/api/state", host, headers={"Cookie": f"p3_teach_token_{port}={token}"})[0] == 200
+        assert request(port, "/api/state", host, headers={"Cookie": f"p3_teach_token_1={token}"})[0] == 401  # another port's cookie
+        assert request(port, "/api/state", host, headers={"X-P3-Token": "jeton-é"})[0] == 401  # any text is compared, not a 500
 
 
 def test_the_page_works_with_its_token_in_chromium(browser):
@@ -84,6 +86,7 @@ def test_the_page_works_with_its_token_in_chromium(browser):
             "const done = arguments[0]; fetch('/api/state').then(r => r.json().then(j => done([r.status, j.workspace.shape])))"
         )
         assert state == [200, [320, 160]]
+        assert "token" not in browser.current_url  # dropped from the address bar once in the cookie
         browser.get(f"http://127.0.0.1:{op.port}/api/state")  # the cookie the page got
         assert '"workspace"' in browser.page_source
         browser.delete_all_cookies()

@@ -71,11 +71,41 @@ def test_a_model_of_another_workspace_meets_the_simulator_and_a_robot_with_a_cle
     assert not (tmp_path / "t").exists()  # nothing written
 
 
+FAR = ((1.0, 1.5), (2.0, 2.75), (0.0, 0.3))  # nowhere near the default workspace: 240 x 160 pixels
+
+
 def test_a_policy_takes_observations_on_its_own_grid_only():
-    policy = p3.Policy(Transporter.new(ModelConfig.preset("tiny", bounds=OTHER)), recipes.get("baseline").inference, precision="fp32")
+    policy = p3.Policy(Transporter.new(ModelConfig.preset("tiny", bounds=FAR)), recipes.get("baseline").inference, precision="fp32")
     assert policy.workspace.shape == (240, 160)
     action = policy.act(np.zeros((240, 160), np.float32), np.zeros((240, 160, 3), np.uint8))
-    (x0, x1), (y0, y1), _ = OTHER
-    assert x0 <= action.pick.x < x1 and y0 <= action.pick.y < y1  # on its workspace, not the default one
+    (x0, x1), (y0, y1), _ = FAR
+    for pose in (action.pick, action.place):
+        assert x0 <= pose.x < x1 and y0 <= pose.y < y1, pose  # on its workspace, in metres of the world
     with pytest.raises(p3.ShapeError, match=r"expected shape \(240, 160\)"):
         policy.act(np.zeros((320, 160), np.float32), np.zeros((320, 160, 3), np.uint8))
+
+
+def test_episodes_of_another_grid_than_their_directory_says_are_refused(demos, tmp_path):
+    from p3.data import DataError, write_episode
+
+    other = tmp_path / "other"
+    shutil.copytree(demos, other)
+    ep = Demonstrations(other)[0]
+    write_episode(ep.path, {"height": ep.height[:, :240], "color": ep.color[:, :240], "pick": ep.pick, "place": ep.place})
+    with pytest.raises(DataError, match="observations of 240 x 160 cells, the directory's workspace has 320 x 160"):
+        Demonstrations(other)[0]
+
+
+def test_a_robot_that_observes_another_grid_is_refused_before_anything_is_stored(tmp_path):
+    from p3.teach import Heightmap, SimRobot, SimulatedOperator, TeachConfig, teach
+
+    class WrongGrid(SimRobot):
+        def observe(self):
+            view = super().observe()
+            return Heightmap(view.height[::2, ::2], view.color[::2, ::2])  # fused without the robot's workspace
+
+    robot = WrongGrid("block-insertion-cube", render="ortho")
+    recipe = recipes.get("p3")
+    with pytest.raises(p3.ShapeError, match="robot.observe"):
+        teach("block-insertion-cube", robot, SimulatedOperator(lambda: robot.scene), tmp_path, recipe.model_config("tiny"), recipe.train_config(), TeachConfig(demos=1, steps_per_demo=1), progress=False)
+    assert not list((tmp_path / "samples").glob("episode_*.npz"))

@@ -407,10 +407,10 @@ def build_parser() -> argparse.ArgumentParser:
     demos.add_argument("--quiet", action="store_true", help="no progress bar")
     demos.set_defaults(func=_demos)
 
-    imp = sub.add_parser("import", help="RGB-D recordings of a robot (README: Recordings) to a demonstration directory")
+    imp = sub.add_parser("import", help="RGB-D recordings of a robot (README: Your own recordings) to a demonstration directory")
     imp.add_argument("recordings", help="recordings directory: cameras.json and episode_NNN/ folders")
     imp.add_argument("--out", required=True, help="demonstration directory to write (resumes if it holds some episodes)")
-    imp.add_argument("--task", default="recorded", help="the task's name in the metadata (one the simulator knows lets p3 eval play it)")
+    imp.add_argument("--task", default="recorded", help="the task's name in the metadata (recordings are never played in the simulator, whatever the name)")
     imp.add_argument("--quiet", action="store_true", help="no progress bar")
     imp.set_defaults(func=_import)
 

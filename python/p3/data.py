@@ -56,6 +56,7 @@ class Episode:
     object_index: np.ndarray | None  # (T,); None where the objects are not known
     scene: dict | None  # the simulator's scene description; None for recordings
     symmetry: np.ndarray  # (T,) rotational symmetry order of the object moved at each step; 0: continuous
+    object_pose: np.ndarray | None = None  # (T, 3) the moved object's pose before each step, where recorded
 
     @property
     def steps(self) -> int:
@@ -228,7 +229,7 @@ def _load_episode(path: Path) -> Episode:
             missing = _EPISODE_KEYS - set(z.files)
             if missing:
                 raise DataError(f"{path}: not a p3 episode (missing {sorted(missing)})")
-            arrays = {k: z[k] for k in _EPISODE_KEYS | ({"symmetry", "object_index", "seed", "scene"} & set(z.files))}
+            arrays = {k: z[k] for k in _EPISODE_KEYS | ({"symmetry", "object_index", "seed", "scene", "object_pose"} & set(z.files))}
     except DataError:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
@@ -254,7 +255,10 @@ def _load_episode(path: Path) -> Episode:
         raise DataError(f"{path}: corrupt scene description ({type(e).__name__}: {e})") from None
     if symmetry.shape != (t,) or not np.issubdtype(symmetry.dtype, np.integer) or (symmetry < 0).any():
         raise DataError(f"{path}: inconsistent episode arrays (symmetry {symmetry.shape} {symmetry.dtype}, {t} picks; orders are integers >= 0)")
-    poses = np.concatenate([arrays["pick"], arrays["place"]])
+    object_pose = arrays.get("object_pose")
+    if object_pose is not None and object_pose.shape != (t, 3):
+        raise DataError(f"{path}: inconsistent episode arrays (object_pose {object_pose.shape}, {t} picks)")
+    poses = np.concatenate([arrays["pick"], arrays["place"], *([object_pose] if object_pose is not None else [])])
     if not np.isfinite(poses).all() or not np.isfinite(h).all():
         raise DataError(f"{path}: non-finite poses or heights")
     return Episode(
@@ -267,6 +271,7 @@ def _load_episode(path: Path) -> Episode:
         object_index=object_index,
         scene=scene,
         symmetry=symmetry,
+        object_pose=object_pose,
     )
 
 
@@ -309,7 +314,10 @@ class Demonstrations:
         return len(self.paths)
 
     def __getitem__(self, i: int) -> Episode:
-        return _load_episode(self.paths[i])
+        ep = _load_episode(self.paths[i])
+        if ep.height.shape[1:] != self.workspace.shape:
+            raise DataError(f"{ep.path}: observations of {ep.height.shape[1]} x {ep.height.shape[2]} cells, the directory's workspace has {self.workspace.shape[0]} x {self.workspace.shape[1]}")
+        return ep
 
     def __iter__(self) -> Iterator[Episode]:
         for i in range(len(self)):

@@ -183,9 +183,11 @@ def evaluate_recorded(model: Transporter, data: str | os.PathLike | Demonstratio
     """One module on recorded steps, without a simulator: at every step, on the observation before it,
     the predicted pick against the recorded pick (distance in mm; rotation modulo pi, the gripper's
     symmetry), or the place predicted from the recorded pick against the recorded place (distance;
-    rotation modulo the object's symmetry order, 360 degrees where it is 1). A recording knows one
-    right answer per step where the simulator knows them all (`evaluate_module`), so these errors are
-    upper bounds of those. Returns rows and means as `evaluate_module` does (`hit`: within 10 mm)."""
+    rotation modulo the object's symmetry order k, turned about the gripper; none for k = 0). A
+    recording knows one right answer per step where the simulator knows every valid pose
+    (`evaluate_module`), so the two are not the same measure: another valid pick counts here as an
+    error, and for an object held off its centre a place turned by 2*pi/k about the gripper counts as
+    right. Returns rows and means as `evaluate_module` does (`hit`: within 10 mm)."""
     if module not in ("attention", "transport"):
         raise P3Error(f"invalid module: expected 'attention' or 'transport', got {module!r}")
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
@@ -202,9 +204,9 @@ def evaluate_recorded(model: Transporter, data: str | os.PathLike | Demonstratio
                 label, order = ep.pick[t], 2
             else:
                 pose, _ = predict_place(model, x, recorded_pick, inference.place, inference.subpixel, inference.turned_view)
-                label, order = ep.place[t], max(int(ep.symmetry[t]), 1)
+                label, order = ep.place[t], int(ep.symmetry[t])  # 0: continuous symmetry, any rotation is right
             mm = 1000.0 * float(np.hypot(pose.x - label[0], pose.y - label[1]))
-            deg = float(np.degrees(se2.angle_distance(pose.theta, label[2], order)))
+            deg = 0.0 if order == 0 else float(np.degrees(se2.angle_distance(pose.theta, label[2], order)))
             rows.append({"seed": ep.seed if ep.seed is not None else n, "step": t, f"{module}_mm": mm, f"{module}_deg": deg, "hit": mm < HIT_MM})
     summary = {f"{module}_mm": _finite_mean(rows, f"{module}_mm"), f"{module}_deg": _finite_mean(rows, f"{module}_deg"), "hit_rate": _finite_mean(rows, "hit"), "steps": len(rows)}
     return {"task": demos.task, "module": module, "inference": inference.to_dict(), "steps": rows, "summary": summary}

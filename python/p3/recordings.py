@@ -7,13 +7,15 @@ directory that `p3 train`, `p3 eval` and `p3 show` read.
                        "cameras": [{"name": "front", "intrinsics": 3x3, "camera_to_world": 4x4 (optical
                                     frame: x right, y down, z forward), "image_size": [height, width]}, ...]}
       episode_000/
-        actions.json  [{"pick": [x, y, theta], "place": [x, y, theta], "symmetry": 4}, ...]  one per step
+        actions.json  [{"pick": [x, y, theta], "place": [x, y, theta], "symmetry": 4, "object": [x, y, theta]}, ...]
+                      one per step; "symmetry" and "object" (the moved object's pose before the step) optional
         step_000/     color_<name>.png (8-bit RGB), depth_<name>.npy (float32, metres along the optical
                       axis, 0 or NaN where invalid): the observation before the step
         ...           (one more step folder, the observation after the last step, is optional)
 
 Poses are gripper poses in the world frame (metres, radians); `symmetry` (the rotational symmetry
-order of the object moved, default 1) is optional, and other keys are ignored. Every file is checked
+order of the object moved, default 1) and `object` (its pose before the step, whose position is the
+centre its symmetric places turn about; default: the pick's) are optional, and other keys are ignored. Every file is checked
 before an episode is written; a bad one raises a `RecordingError` naming the file and the problem,
 and nothing half is written (each episode file appears whole or not at all). Importing again resumes:
 episodes already written are kept.
@@ -130,12 +132,14 @@ def _actions(path: Path, workspace: Workspace) -> tuple[np.ndarray, np.ndarray, 
     if not isinstance(raw, list) or not raw:
         raise RecordingError(f"{path}: expected a non-empty list of {{'pick': [x, y, theta], 'place': [x, y, theta]}}")
     (x0, x1), (y0, y1), _ = workspace.bounds
-    poses = {"pick": [], "place": []}
+    poses = {"pick": [], "place": [], "object": []}
     symmetry = []
     for t, action in enumerate(raw):
         if not isinstance(action, dict):
             raise RecordingError(f"{path}: step {t}: expected an object with 'pick' and 'place'")
-        for key in ("pick", "place"):
+        for key in ("pick", "place", "object"):
+            if key == "object" and "object" not in action:
+                continue
             pose = action.get(key)
             try:
                 p = np.asarray(pose, dtype=np.float64)
@@ -150,12 +154,17 @@ def _actions(path: Path, workspace: Workspace) -> tuple[np.ndarray, np.ndarray, 
         if isinstance(order, bool) or not isinstance(order, int) or order < 0:
             raise RecordingError(f"{path}: step {t}: 'symmetry' must be an integer >= 0 (1: none, 0: continuous), got {order!r}")
         symmetry.append(order)
-    return np.array(poses["pick"]), np.array(poses["place"]), np.array(symmetry, dtype=np.int64)
+    objects = None
+    if poses["object"]:
+        if len(poses["object"]) != len(raw):
+            raise RecordingError(f"{path}: 'object' is given for {len(poses['object'])} of {len(raw)} steps: give it for every step or none")
+        objects = np.array(poses["object"])
+    return np.array(poses["pick"]), np.array(poses["place"]), np.array(symmetry, dtype=np.int64), objects
 
 
 def read_episode(folder: Path, workspace: Workspace, names: list[str], cameras: list[Camera]) -> dict:
     """One episode folder, checked and fused: the arrays of its episode file."""
-    picks, places, symmetry = _actions(folder / "actions.json", workspace)
+    picks, places, symmetry, objects = _actions(folder / "actions.json", workspace)
     steps = sorted((int(m.group(1)), p) for p in folder.iterdir() if p.is_dir() and (m := STEP_DIR.match(p.name)))
     if [i for i, _ in steps] != list(range(len(steps))):
         raise RecordingError(f"{folder}: step folders must be step_000, step_001, ... without gaps, got {[p.name for _, p in steps]}")
@@ -167,7 +176,9 @@ def read_episode(folder: Path, workspace: Workspace, names: list[str], cameras: 
         images = [_color(step / f"color_{n}.png", c.image_size) for n, c in zip(names, cameras)]
         depths = [_depth(step / f"depth_{n}.npy", c.image_size) for n, c in zip(names, cameras)]
         height, color = fuse(cameras, images, depths, workspace)
-        coverage = float((color.reshape(-1, 3).any(axis=1)).mean())
+        # Which cells received any point: fused again with white images (a black table is seen too).
+        _, seen = fuse(cameras, [np.full_like(c, 255) for c in images], depths, workspace)
+        coverage = float((seen[..., 0] > 0).mean())
         if coverage < MIN_COVERAGE:
             raise RecordingError(
                 f"{step}: the cameras saw only {100 * coverage:.1f}% of the workspace's cells; check camera_to_world (the optical "
@@ -178,7 +189,10 @@ def read_episode(folder: Path, workspace: Workspace, names: list[str], cameras: 
     if len(steps) == t:  # no observation after the last step: it repeats the last one (training never reads it)
         heights.append(heights[-1])
         colors.append(colors[-1])
-    return {"height": np.stack(heights), "color": np.stack(colors), "pick": picks, "place": places, "symmetry": symmetry}
+    arrays = {"height": np.stack(heights), "color": np.stack(colors), "pick": picks, "place": places, "symmetry": symmetry}
+    if objects is not None:
+        arrays["object_pose"] = objects
+    return arrays
 
 
 def import_recordings(root: str | os.PathLike, out: str | os.PathLike, task: str = "recorded", progress: bool = True) -> Path:
@@ -191,20 +205,22 @@ def import_recordings(root: str | os.PathLike, out: str | os.PathLike, task: str
     episodes = sorted((int(m.group(1)), p) for p in root.iterdir() if p.is_dir() and (m := EPISODE_DIR.match(p.name)))
     if not episodes:
         raise RecordingError(f"{root}: no episode folders (episode_000, episode_001, ...)")
-    out.mkdir(parents=True, exist_ok=True)
-    meta = json.loads(json.dumps(demonstration_metadata(task, "recorded", workspace, source=f"p3 import {root.resolve()}")))
+    calibration = [{"name": n, "intrinsics": c.intrinsics.tolist(), "camera_to_world": c.pose.tolist(), "image_size": list(c.image_size)} for n, c in zip(names, cameras)]
+    meta = json.loads(json.dumps(demonstration_metadata(task, "recorded", workspace, source=f"p3 import {root.resolve()}", cameras=calibration)))
     meta_path = out / "metadata.json"
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
-        for key in ("task", "workspace"):
+        for key in ("task", "workspace", "cameras"):
             if old.get(key) != meta[key]:
-                raise RecordingError(f"{meta_path}: holds {key} {old.get(key)!r}, not {meta[key]!r}: import into another directory")
-    else:
-        atomic_write(meta_path, lambda p: p.write_text(json.dumps(meta, indent=2)))
+                raise RecordingError(f"{meta_path}: holds another {key} ({old.get(key)!r}) than these recordings: import into another directory")
     todo = [(k, folder) for k, folder in episodes if not (out / f"episode_{k:06d}.npz").exists()]
     with bar(len(episodes), "import", "episode", progress, initial=len(episodes) - len(todo)) as shown:
         for k, folder in todo:
-            write_episode(out / f"episode_{k:06d}.npz", read_episode(folder, workspace, names, cameras))
+            arrays = read_episode(folder, workspace, names, cameras)
+            if not meta_path.exists():  # written with the first good episode: a failed start leaves nothing
+                out.mkdir(parents=True, exist_ok=True)
+                atomic_write(meta_path, lambda p: p.write_text(json.dumps(meta, indent=2)))
+            write_episode(out / f"episode_{k:06d}.npz", arrays)
             shown.update(1)
     return out
 

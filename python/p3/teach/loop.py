@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .._core import SE2
+from .._core import SE2, ShapeError
 from .._validate import int_at_least
 from ..config import InferenceConfig, ModelConfig, TrainConfig
 from ..data import demonstration_metadata, write_episode
@@ -198,6 +198,12 @@ def _teach_step(robot: Robot, operator: Operator, weights: _Weights, view, infer
     """One pick-and-place of the protocol on the newest weights; its log entry. When the grasp holds
     nothing, no place is proposed and the step is not stored."""
     model = weights.newest()
+    rows, cols = model.cfg.data_workspace.shape
+    if np.shape(view.height) != (rows, cols) or np.shape(view.color) != (rows, cols, 3):
+        raise ShapeError(
+            f"robot.observe(): a heightmap of {np.shape(view.height)} and colours of {np.shape(view.color)}, the workspace grid is {rows} x {cols} "
+            "(fuse onto the robot's workspace: p3.projection.fuse(cameras, colors, depths, robot.workspace))"
+        )
     x = prepare_observations(view.height, view.color, downsample).to(device)
     proposed_pick, _ = predict_pick(model, x, inference.pick, inference.subpixel, inference.turned_view)
     robot.move_to_pre_pose(proposed_pick)

@@ -13,11 +13,14 @@ Malformed requests get a 4xx with a message (422: not the expected JSON; 400: a 
 workspace or not finite; 404: no such image; 409: not the proposal waiting for an answer); none of them
 reaches the dataset.
 
-A page on another site must not reach the app (its corrections move a real robot): every request whose
-`Host` is not an address the app serves is refused (421), and so is a POST whose `Origin` is another
-site's (403), so DNS rebinding finds nothing to talk to. Served on anything but a loopback address, the
-app also requires a token (printed in its URL, `?token=...`; the page keeps it in a same-site cookie,
-other clients send it as the `X-P3-Token` header) on every request (401 without it), and warns.
+A page on another site must not reach the app (its corrections move a real robot). Served on one
+address, every request whose `Host` is not that address (with any of the loopback names, on a loopback
+address) and port is refused (421), and so is a POST whose `Origin` is not the page's own (403), so DNS
+rebinding finds nothing to talk to. Served on anything but a loopback address, the app also requires a
+token (printed in its URL, `?token=...`; the page keeps it in a same-site cookie named after the port and
+drops it from the address bar; other clients send it as the `X-P3-Token` header) on every request (401
+without it), and warns. Served on every interface (`0.0.0.0`, `::`), any `Host` is answered and the
+token alone guards the app.
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ except ImportError as e:  # the core install stays lean
     raise ImportError(f"the browser operator needs the teach extra: pip install 'p3[teach]' ({e})") from None
 
 MAX_ANGLE = 1000.0  # radians; larger values are certainly not a person's rotation
-TOKEN_COOKIE = "p3_teach_token"
+TOKEN_COOKIE = "p3_teach_token_{port}"  # per port: cookies ignore ports, and two sessions must not share one
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
 
 
@@ -161,8 +164,8 @@ class BrowserOperator:
     def token_given(self, request: Request) -> bool:
         if self.token is None:
             return True
-        given = request.headers.get("x-p3-token") or request.cookies.get(TOKEN_COOKIE) or request.query_params.get("token") or ""
-        return hmac.compare_digest(given, self.token)
+        given = request.headers.get("x-p3-token") or request.cookies.get(TOKEN_COOKIE.format(port=self.port)) or request.query_params.get("token") or ""
+        return hmac.compare_digest(given.encode(), self.token.encode())  # bytes: any text compares, in constant time
 
     def correct(self, proposal: Proposal) -> Correction:
         images = {"color": _png(np.ascontiguousarray(proposal.observation.color)), "height": _height_png(proposal.observation.height)}
@@ -184,8 +187,8 @@ class BrowserOperator:
     def answer(self, body: CorrectionRequest) -> Correction:
         """Checks and records the page's answer to the waiting proposal."""
         (x0, x1), (y0, y1), _ = self.workspace.bounds
-        if not (x0 <= body.x <= x1 and y0 <= body.y <= y1):
-            raise HTTPException(400, f"pose ({body.x}, {body.y}) lies outside the workspace x in [{x0}, {x1}], y in [{y0}, {y1}] (metres)")
+        if not (x0 <= body.x < x1 and y0 <= body.y < y1):
+            raise HTTPException(400, f"pose ({body.x}, {body.y}) lies outside the workspace x in [{x0}, {x1}), y in [{y0}, {y1}) (metres)")
         if abs(body.theta) > MAX_ANGLE:
             raise HTTPException(400, f"theta {body.theta} is out of range (|theta| <= {MAX_ANGLE} rad)")
         with self._cond:
@@ -257,7 +260,7 @@ def create_app(operator: BrowserOperator) -> FastAPI:
             return JSONResponse({"detail": "this teaching page needs its token: open the URL that p3 teach printed"}, status_code=401)
         response = await call_next(request)
         if operator.token is not None and request.query_params.get("token") == operator.token:
-            response.set_cookie(TOKEN_COOKIE, operator.token, httponly=True, samesite="strict")
+            response.set_cookie(TOKEN_COOKIE.format(port=operator.port), operator.token, httponly=True, samesite="strict")
         return response
 
     @app.exception_handler(RequestValidationError)

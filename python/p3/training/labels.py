@@ -117,9 +117,10 @@ class LabelledSteps:
                 centres.append(np.array([ep.scene["objects"][int(o)][1][:2] for o in ep.object_index]))
                 circumradii.append(np.array([shape_info(ep.scene["objects"][int(o)][0]).circumradius for o in ep.object_index]))
             else:
-                # A recording knows no object poses: a symmetric object is taken as held at its centre
-                # of symmetry (equivalent places turn about the gripper), and its extent as unknown.
-                centres.append(ep.pick[:, :2])
+                # A recording knows the object's pose where it says so, else a symmetric object is
+                # taken as held at its centre of symmetry (equivalent places turn about the gripper);
+                # its extent is unknown.
+                centres.append(ep.object_pose[:, :2] if ep.object_pose is not None else ep.pick[:, :2])
                 circumradii.append(np.full(ep.steps, np.nan))
             orders.append(ep.symmetry)
         self.obs = prepare_observations(np.concatenate(heights), np.concatenate(colors), cfg.downsample)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import torch
 
+from .._core import InvalidParameterError
 from ..config import InferenceConfig, ModelConfig, TrainConfig
 from ..data import Demonstrations
 from ..files import atomic_write
@@ -106,6 +107,8 @@ def train(
         if state.averaged is not None:
             state.averaged.to_channels_last()
     steps = LabelledSteps(demos, model_cfg, episodes)
+    if train_cfg.turn_objects and torch.isnan(steps.object_radius).any():
+        raise InvalidParameterError("turn_objects needs the picked objects' shapes and poses, which recordings without a scene do not have; train without it")
     run = {**extra, "model": model_cfg.to_dict(), "train": train_cfg.to_dict(), "device": str(dev), "precision": precision}
     atomic_write(out / "config.json", lambda p: p.write_text(json.dumps(run, indent=2)))
     snapshots = set(train_cfg.snapshots) | {train_cfg.steps}
