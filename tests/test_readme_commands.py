@@ -16,6 +16,7 @@ from p3.cli import build_parser
 README = Path(__file__).resolve().parents[1] / "README.md"
 FENCE = re.compile(r"^```")
 SEPARATORS = {"&&", "||", ";", "|"}
+SHELLS = {"bash", "sh", "shell", "console"}
 
 
 def readme_commands(text: str) -> list[tuple[int, list[str]]]:
@@ -25,7 +26,8 @@ def readme_commands(text: str) -> list[tuple[int, list[str]]]:
     in_block, pending, start = False, "", 0
     for number, line in enumerate(text.splitlines(), start=1):
         if FENCE.match(line):
-            in_block, pending = not in_block, ""
+            # Shell blocks only: the layouts and Python blocks hold no commands.
+            in_block, pending = (not in_block and line.strip().lstrip("`") in SHELLS), ""
             continue
         if not in_block:
             continue
