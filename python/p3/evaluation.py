@@ -120,7 +120,7 @@ def evaluate_policy(policy: Policy, data: str | os.PathLike | Demonstrations, ep
                 break
         # An episode succeeds when every object ends in its slot within the task's steps (a retry after
         # a failed attempt counts, as in the simulator's episode); its steps are attempts, not trials.
-        outcomes.append({"seed": ep.seed, "steps": len(rows) - steps_before, "success": not env.scene.pending()})
+        outcomes.append({"seed": ep.seed, "steps": len(rows) - steps_before, "success": not env.scene.pending(), "loose": metrics.loose_success(env.scene)})
         shown.update(1)
         shown.set_postfix_str(f"{sum(o['success'] for o in outcomes)} succeeded", refresh=False)
     shown.close()
@@ -236,6 +236,9 @@ def summarize(rows: list[dict], episodes: list[dict]) -> dict:
     keys = ("attention_mm", "attention_deg", "transport_mm", "transport_deg", "execution_mm", "execution_deg")
     out = {k: _finite_mean(rows, k) if rows and k in rows[0] else float("nan") for k in keys}
     out["success_rate"] = float(np.mean([e["success"] for e in episodes])) if episodes else float("nan")
+    # ravens' loose test (1 cm, 15 degrees; kits: the fraction of objects), where the episodes have it
+    loose = [e["loose"] for e in episodes if "loose" in e]
+    out["loose_success_rate"] = float(np.mean(loose)) if loose else float("nan")
     out["steps"] = len(rows)
     out["episodes"] = len(episodes)
     return out
@@ -260,16 +263,20 @@ def summary_of(result: dict) -> dict:
 def format_table(results: dict[str, dict]) -> str:
     """A markdown table of mean errors, one row per named result."""
     lines = [
-        "| model | attention mm | attention deg | transport mm | transport deg | execution mm | execution deg | success |",
-        "|---|---|---|---|---|---|---|---|",
+        "| model | attention mm | attention deg | transport mm | transport deg | execution mm | execution deg | success | loose success (1 cm, 15 deg) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         s = r["summary"]
         lines.append(
             f"| {name} | {s['attention_mm']:.2f} | {s['attention_deg']:.2f} | {s['transport_mm']:.2f} | {s['transport_deg']:.2f} | "
-            f"{s['execution_mm']:.2f} | {s['execution_deg']:.2f} | {100 * s['success_rate']:.0f}% |"
+            f"{s['execution_mm']:.2f} | {s['execution_deg']:.2f} | {_percent(s['success_rate'])} | {_percent(s.get('loose_success_rate'))} |"
         )
     return "\n".join(lines)
+
+
+def _percent(rate: float | None) -> str:
+    return "-" if rate is None or rate != rate else f"{100 * rate:.0f}%"
 
 
 def write_results(result: dict, out: str | os.PathLike) -> tuple[Path, Path]:

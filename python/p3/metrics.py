@@ -24,7 +24,7 @@ from . import _core
 from ._core import SE2, Scene, ShapeError
 from ._validate import float_array
 
-__all__ = ["HIT_RADIUS_MM", "ErrorSummary", "attention_error", "execution_error", "summarize", "transport_error"]
+__all__ = ["HIT_RADIUS_MM", "LOOSE_DEG", "LOOSE_MM", "ErrorSummary", "attention_error", "execution_error", "loose_success", "summarize", "transport_error"]
 
 HIT_RADIUS_MM = 10.0
 
@@ -63,6 +63,26 @@ def transport_error(scene: Scene, object_index: int, true_pick: SE2 | ArrayLike,
 def execution_error(scene: Scene, object_index: int, final_poses: ArrayLike) -> Errors:
     """`(translation_mm, rotation_deg, inside)` of `(N, 3)` final poses of object `object_index`."""
     return _core.execution_error(scene, int(object_index), _poses(final_poses, "final_poses"))
+
+
+# The success test of ravens (and of the Transporter papers that report on its tasks): an object is
+# where it belongs when it lies within 1 cm of a target of its shape in the plane and within 15 degrees
+# of its yaw, modulo the object's symmetry; a kit scores the fraction of its objects that do.
+LOOSE_MM = 10.0
+LOOSE_DEG = 15.0
+
+
+def loose_success(scene: Scene, mm: float = LOOSE_MM, deg: float = LOOSE_DEG) -> float:
+    """The fraction of the scene's objects within `mm` and `deg` of their nearest valid target
+    (`execution_error`: targets of the object's shape, rotations modulo its symmetry), in [0, 1]; 1 or
+    0 for one object. p3's own success test is physical and far stricter (flat inside the slot)."""
+    if not scene.objects:
+        return float("nan")
+    inside = []
+    for i, (_, pose) in enumerate(scene.objects):
+        t, r, _ = execution_error(scene, i, [pose.as_array()])
+        inside.append(bool(t[0] < mm and r[0] < deg))
+    return float(np.mean(inside))
 
 
 @dataclass(frozen=True)
