@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from p3 import recipes
 from p3.config import PRESETS, InferenceConfig
@@ -256,6 +257,21 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _benchmark(args: argparse.Namespace) -> int:
+    from p3.benchmark import load_benchmark, read_rows, run_benchmark, table_markdown
+    from p3.files import atomic_write
+
+    grid = load_benchmark(args.grid)
+    if not args.table_only:
+        run_benchmark(grid, args.out, workers=args.workers, use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.quiet)
+    table = table_markdown(read_rows(args.out))
+    print(table, end="")
+    if args.markdown:
+        atomic_write(Path(args.markdown), lambda p: p.write_text(table))
+        print(f"wrote {args.markdown}")
+    return 0
+
+
 def _analyze(args: argparse.Namespace) -> int:
     from p3.analysis import analyze, load_table, plot, write_json
 
@@ -380,6 +396,16 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--dry-run", action="store_true", help="print the units and an estimate of their compute")
     sweep.add_argument("--quiet", action="store_true", help="no progress line")
     sweep.set_defaults(func=_sweep)
+
+    bm = sub.add_parser("benchmark", help="the benchmark table: tasks x demonstrations x recipes x seeds, trained and tested (resumable)")
+    bm.add_argument("grid", help="benchmark grid (TOML; see examples/benchmarks/)")
+    bm.add_argument("--out", required=True, help="benchmark directory: demonstrations, units, benchmark.sqlite")
+    bm.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    bm.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the units as Ray tasks (on the cluster at ADDRESS, else a local Ray; default: the local pool)")
+    bm.add_argument("--table-only", action="store_true", help="run nothing: the table of the units done so far")
+    bm.add_argument("--markdown", help="also write the table to this file (default: print only)")
+    bm.add_argument("--quiet", action="store_true", help="no progress bar")
+    bm.set_defaults(func=_benchmark)
 
     an = sub.add_parser("analyze", help="random-forest importance of the hyperparameters and the paper's selection")
     an.add_argument("results", help="sweep directory, its results.sqlite, or a CSV with the same columns")

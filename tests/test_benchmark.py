@@ -1,0 +1,86 @@
+"""`p3 benchmark`: tasks x demonstrations x recipes x seeds, trained, tested under both success tests,
+one row a unit in a resumable store, and the table with the published anchors in rows of their own."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+
+import pytest
+
+from p3.benchmark import ANCHORS, BenchmarkError, load_benchmark, read_rows, run_benchmark, table_markdown
+from p3.cli import main
+
+
+def grid_file(tmp_path, text: str):
+    path = tmp_path / "grid.toml"
+    path.write_text(text)
+    return path
+
+
+SMALL = 'tasks = ["block-insertion-cube"]\ndemos = [1]\nrecipes = ["baseline"]\nseeds = [0, 1]\nsteps = 1\ntest_episodes = 2\npreset = "tiny"\nrender = "ortho"\nprecision = "fp32"\n'
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bench")
+    return run_benchmark(load_benchmark(grid_file(root, SMALL)), root / "out", workers=1, progress=False), root
+
+
+def test_every_unit_gives_one_row_with_both_tests(store):
+    path, _ = store
+    rows = read_rows(path)
+    assert [(r["task"], r["demos"], r["recipe"], r["seed"]) for r in rows] == [("block-insertion-cube", 1, "baseline", 0), ("block-insertion-cube", 1, "baseline", 1)]
+    for r in rows:
+        episodes = json.loads(r["episodes"])
+        assert r["test_episodes"] == len(episodes) == 2 and {e["seed"] for e in episodes} == {1, 3}
+        assert r["success"] == pytest.approx(sum(e["success"] for e in episodes) / 2)
+        assert r["loose_success"] == pytest.approx(sum(e["loose"] for e in episodes) / 2)
+        assert r["steps"] == 1 and r["preset"] == "tiny" and r["train_seconds"] > 0
+        assert json.loads(r["inference"])["pick"]["method"] == "discrete"  # the baseline recipe's inference
+
+
+def test_a_finished_benchmark_recomputes_nothing(store):
+    path, root = store
+    before = path.read_bytes()
+    run_benchmark(load_benchmark(grid_file(root, SMALL)), root / "out", workers=1, progress=False)
+    assert path.read_bytes() == before
+    with pytest.raises(BenchmarkError, match="another grid"):
+        run_benchmark(load_benchmark(grid_file(root, SMALL.replace("steps = 1", "steps = 2"))), root / "out", workers=1, progress=False)
+
+
+def test_the_table_gives_mean_and_sample_sd_over_seeds_and_the_anchors():
+    rows = [
+        {"task": "assembling-kits", "demos": 10, "recipe": "p3", "seed": s, "success": v, "loose_success": l, "execution_mm": 1.0, "execution_deg": 2.0, "steps": 5000, "train_seconds": 60.0 * m, "test_episodes": 100}
+        for s, v, l, m in ((0, 0.2, 0.9, 30), (1, 0.4, 0.7, 40))
+    ]
+    table = table_markdown(rows)
+    assert "| assembling-kits | p3 | 30 ± 14% (n = 2) / 80 ± 14% (n = 2) | 1.00 / 2.00 | 5000 | 35 |" in table
+    assert f"| assembling-kits | Equivariant Transporter (published, loose) | - / {ANCHORS['Equivariant Transporter']['assembling-kits'][1]:g}% (published) |" in table
+    assert "Transporter Networks (published, loose) | - / 78.6% (published)" in table
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [("demos = [1]\n", "missing key 'tasks'"), ('tasks = ["no-such-task"]\n', "key 'tasks'"), ('tasks = ["block-insertion-l"]\nrecipes = ["fast"]\n', "key 'recipes'"),
+     ('tasks = ["block-insertion-l"]\nsteps = 0\n', "key 'steps'"), ('tasks = ["block-insertion-l"]\nwho = 1\n', "unknown key")],
+)
+def test_bad_grids_name_the_key(tmp_path, text, match):
+    with pytest.raises(BenchmarkError, match=match):
+        load_benchmark(grid_file(tmp_path, text))
+
+
+def test_the_cli_prints_and_writes_the_table_of_what_is_done(store, tmp_path, capsys):
+    path, root = store
+    assert main(["benchmark", str(grid_file(root, SMALL)), "--out", str(root / "out"), "--table-only", "--markdown", str(tmp_path / "t.md")]) == 0
+    out = capsys.readouterr().out
+    assert "| block-insertion-cube | baseline |" in out and "(n = 2)" in out and (tmp_path / "t.md").read_text().startswith("| task | model |")
+    with sqlite3.connect(path) as db:
+        assert db.execute("SELECT COUNT(*) FROM units WHERE status = 'done'").fetchone() == (2,)
+
+
+def test_the_example_grids_load():
+    from pathlib import Path
+
+    for path in sorted((Path(__file__).parents[1] / "examples" / "benchmarks").glob("*.toml")):
+        assert load_benchmark(path).units(), path
