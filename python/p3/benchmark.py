@@ -20,7 +20,6 @@ import os
 import sqlite3
 import sys
 import time
-import tomllib
 import traceback
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -30,7 +29,7 @@ import numpy as np
 from . import recipes
 from ._core import P3Error
 from .config import PRESETS
-from .files import atomic_write
+from .files import atomic_write, read_grid_file
 from .progress import bar
 
 __all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "load_benchmark", "read_rows", "run_benchmark", "table_markdown"]
@@ -95,15 +94,7 @@ def load_benchmark(path: str | os.PathLike) -> BenchmarkGrid:
     from .sim import task_names
 
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise BenchmarkError(f"{path}: cannot read the grid file ({e.strerror or e})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise BenchmarkError(f"{path}: not valid TOML ({e})") from None
-    unknown = set(raw) - set(KEYS)
-    if unknown:
-        raise BenchmarkError(f"{path}: unknown key(s) {sorted(unknown)}; known: {sorted(KEYS)}")
+    raw = read_grid_file(path, KEYS, BenchmarkError)
     if "tasks" not in raw:
         raise BenchmarkError(f"{path}: missing key 'tasks' ({KEYS['tasks']})")
 

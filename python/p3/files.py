@@ -1,5 +1,6 @@
-"""Writing files so that nothing already written is lost: every p3 file (episodes, checkpoints, results,
-pictures) is written into a temporary file beside its destination and renamed over it."""
+"""Files. Writing so that nothing already written is lost: every p3 file (episodes, checkpoints, results,
+pictures) is written into a temporary file beside its destination and renamed over it. Reading the
+grid files of sweeps and benchmarks (TOML), with one error for every way one can be unreadable."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["atomic_write"]
+__all__ = ["atomic_write", "read_grid_file"]
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path:
@@ -24,3 +25,20 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def read_grid_file(path: Path, known: dict[str, str], error: type[Exception]) -> dict:
+    """A grid file's TOML table, its keys all among `known` (key -> what it must be); a missing or
+    unreadable file, invalid TOML or an unknown key raises `error` naming the file."""
+    import tomllib
+
+    try:
+        raw = tomllib.loads(path.read_text())
+    except OSError as e:
+        raise error(f"{path}: cannot read the grid file ({e.strerror or e})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise error(f"{path}: not valid TOML ({e})") from None
+    unknown = set(raw) - set(known)
+    if unknown:
+        raise error(f"{path}: unknown key(s) {sorted(unknown)}; known: {sorted(known)}")
+    return raw

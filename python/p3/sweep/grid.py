@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import itertools
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import recipes
 from .._core import P3Error
+from ..files import read_grid_file
 from ..config import (
     ATTENTION_VARIANTS,
     MODULES,
@@ -184,15 +184,7 @@ def _searches(path: Path, module: str, value: object) -> list[dict]:
 def load_grid(path: str | os.PathLike) -> Grid:
     """Reads and checks a grid file; a bad one raises a GridError naming the key and what was expected."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise GridError(f"{path}: cannot read the grid file ({e.strerror or e})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise GridError(f"{path}: not valid TOML ({e})") from None
-    unknown = set(raw) - set(KEYS)
-    if unknown:
-        raise GridError(f"{path}: unknown key(s) {sorted(unknown)}; known: {sorted(KEYS)}")
+    raw = read_grid_file(path, KEYS, GridError)
     for key in ("tasks", "demos", "snapshots"):
         if key not in raw:
             raise GridError(f"{path}: missing key {key!r} ({KEYS[key]})")
