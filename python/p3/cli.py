@@ -21,13 +21,10 @@ class _HelpFormatter(argparse.HelpFormatter):
         return f"{text} (default: {action.default})"
 
 
-# The options that set a recipe's settings: flag -> the ModelConfig / TrainConfig field it overrides.
-MODEL_FLAGS = {"preset": "preset", "attention": "attention", "transport": "transport", "place_anchor": "place_anchor"}
-TRAIN_FLAGS = {
-    "method": "method", "batch_size": "batch_size", "lr": "lr", "augment": "augment", "turn_objects": "turn_objects",
-    "symmetric_labels": "symmetric_labels", "position_sigma": "position_sigma", "ema": "ema",
-    "average_check_every": "average_check_every", "seed": "seed", "steps": "steps",
-}
+# The options that override one of a recipe's settings, each named as the ModelConfig / TrainConfig
+# field it sets (--preset is the preset's name).
+MODEL_FLAGS = ("attention", "transport", "place_anchor")
+TRAIN_FLAGS = ("method", "batch_size", "lr", "augment", "turn_objects", "symmetric_labels", "position_sigma", "ema", "average_check_every", "seed", "steps")
 
 
 def _recipe_default(field: str) -> str:
@@ -99,8 +96,8 @@ def _train_configs(args: argparse.Namespace, steps: int | None = None, workspace
     train config) on `workspace` (the data's or the robot's). `steps` replaces the recipe's length
     (p3 teach trains per demonstration)."""
     recipe = recipes.get(args.recipe)
-    model = {field: getattr(args, flag) for flag, field in MODEL_FLAGS.items() if field != "preset" and getattr(args, flag) is not None}
-    train = {field: getattr(args, flag) for flag, field in TRAIN_FLAGS.items() if getattr(args, flag, None) is not None}
+    model = {field: getattr(args, field) for field in MODEL_FLAGS if getattr(args, field) is not None}
+    train = {field: getattr(args, field) for field in TRAIN_FLAGS if getattr(args, field, None) is not None}
     if steps is not None:
         train["steps"] = steps
     if getattr(args, "snapshots", ()):
@@ -109,9 +106,8 @@ def _train_configs(args: argparse.Namespace, steps: int | None = None, workspace
 
 
 def _train(args: argparse.Namespace) -> int:
-    from p3.training import train
-
     from p3.data import Demonstrations
+    from p3.training import train
 
     recipe, model, cfg = _train_configs(args, workspace=Demonstrations(args.data).workspace)  # the model's workspace is its data's
     inference = _inference(args, recipe.inference)
