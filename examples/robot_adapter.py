@@ -9,6 +9,8 @@ pose; with a real arm the operator is a person (`p3.teach.web.BrowserOperator`).
 
     python examples/robot_adapter.py                   # recordings of the simulator, taught and tested
     python examples/robot_adapter.py RECORDINGS OUT    # your recordings; OUT is the teaching directory
+    p3 teach --task my-task --out OUT --robot examples/robot_adapter.py:RecordedRobot --robot-arg RECORDINGS \
+        --operator examples/robot_adapter.py:ReplayOperator   # the same through p3 teach, with all its options
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ import json
 import math
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -331,3 +332,25 @@ def test_a_corrected_place_puts_a_cube_held_off_its_centre_into_its_slot(seed):
     fix = op.correct(Proposal("place", proposal, None, 0, 0, pick=pick))
     assert not fix.accepted
     assert env.step(pick, fix.pose).success
+
+
+def test_p3_teach_runs_a_robot_adapter_from_a_file(tmp_path, capsys):
+    # The example adapter replays recordings of the simulator; p3 teach loads it and its operator from the file.
+    from p3.recordings import record_simulator
+
+    adapter = Path(__file__).parents[1] / "examples" / "robot_adapter.py"
+    recordings = record_simulator(TASK, (0, 2), tmp_path / "recordings")
+    out = tmp_path / "teach"
+    argv = ["teach", "--task", "recorded", "--out", str(out), "--robot", f"{adapter}:RecordedRobot", "--robot-arg", str(recordings),
+            "--operator", f"{adapter}:ReplayOperator", "--demos", "2", "--steps-per-demo", "1", "--preset", "tiny", "--quiet"]
+    assert main(argv) == 0
+    assert "checkpoint:" in capsys.readouterr().out
+    samples = Demonstrations(out / "samples")
+    assert len(samples) == 2 and not samples.simulated  # the recordings' poses, without the simulator's scene
+    assert not (out / "eval.json").exists()  # no simulator test of a robot's task
+    # The simulator's operator needs the simulator's scene; a spec that names nothing is refused by name.
+    for operator, message in (("oracle", "operator oracle"), (f"{adapter}:NoSuchOperator", "NoSuchOperator")):
+        assert main([*argv[:9], "--operator", operator, "--out", str(tmp_path / "y"), "--quiet"]) == 2
+        assert message in capsys.readouterr().err
+    assert main([*argv[:5], "--robot", "no_such_module:Robot", "--quiet"]) == 2
+    assert "no_such_module" in capsys.readouterr().err

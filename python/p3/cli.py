@@ -186,10 +186,18 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _teach(args: argparse.Namespace) -> int:
+    from p3._core import InvalidParameterError
     from p3.teach import SimRobot, SimulatedOperator, TeachConfig, evaluate_teaching, format_corrections, session_inference, teach, training_status
 
+    if args.test is None:  # the end-of-session test runs in the simulator, which knows no other robot's task
+        args.test = 0 if args.robot else 20
     if not args.evaluate:
-        robot = SimRobot(args.task, render=args.render)
+        if args.robot:
+            from p3.plugins import load_object
+
+            robot = load_object(args.robot, "--robot")(*args.robot_arg)
+        else:
+            robot = SimRobot(args.task, render=args.render)
         recipe, model, cfg = _train_configs(args, args.demos * args.steps_per_demo, robot.workspace)
         inference = _inference(args, recipe.inference)
         if args.operator == "browser":
@@ -197,10 +205,16 @@ def _teach(args: argparse.Namespace) -> int:
 
             operator = BrowserOperator(robot.workspace, host=args.host, port=args.port, status=lambda: training_status(args.out))
             print(f"p3 teach: open {operator.url} in a browser to correct the proposals", flush=True)
-        else:
+        elif args.operator == "oracle":
+            if not isinstance(robot, SimRobot):
+                raise InvalidParameterError("--operator oracle corrects from the simulator's scene; with --robot use --operator browser or your own (--operator FILE.py:NAME)")
             operator = SimulatedOperator(
                 lambda: robot.scene, args.tolerance_mm, args.tolerance_deg, args.noise_mm, args.noise_deg, seed=args.seed or 0
             )
+        else:
+            from p3.plugins import load_object
+
+            operator = load_object(args.operator, "--operator")(robot)
         config = TeachConfig(demos=args.demos, steps_per_demo=args.steps_per_demo, wait=not args.no_wait)
         try:
             last = teach(
@@ -477,7 +491,15 @@ def build_parser() -> argparse.ArgumentParser:
     te = sub.add_parser("teach", help="interactive teaching: the model proposes, an operator corrects, the model retrains")
     te.add_argument("--task", required=True, help="task name, e.g. block-insertion-cube")
     te.add_argument("--out", required=True, help="teaching directory (resumes a stopped session)")
-    te.add_argument("--operator", choices=("oracle", "browser"), default="oracle", help="simulated operator, or a person in a browser")
+    te.add_argument(
+        "--operator", default="oracle", metavar="{oracle,browser,FILE.py:NAME}",
+        help="the simulator's operator, a person in a browser, or NAME(robot) from a file or module (MODULE:NAME)",
+    )
+    te.add_argument(
+        "--robot", default=None, metavar="FILE.py:NAME",
+        help="your robot adapter (README: A robot adapter): NAME(*ROBOT_ARGS) from a file or module (MODULE:NAME) gives the p3.teach.Robot (default: the simulator's)",
+    )
+    te.add_argument("--robot-arg", action="append", default=[], metavar="ROBOT_ARG", help="an argument of --robot's NAME (repeat for several)")
     te.add_argument("--demos", type=int, default=10, help="set-ups to teach")
     te.add_argument("--steps-per-demo", type=int, default=500, help="training steps after each demonstration")
     te.add_argument("--no-wait", action="store_true", help="propose at once from the newest weights instead of waiting for the training of earlier samples")
@@ -488,7 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
     te.add_argument("--noise-deg", type=float, default=0.0)
     te.add_argument("--host", default="127.0.0.1", help="browser operator: address to serve the page on (beyond loopback every request needs the token in the printed URL)")
     te.add_argument("--port", type=int, default=8765, help="browser operator: port (0: any free one)")
-    te.add_argument("--test", type=int, default=20, help="test set-ups to evaluate on at the end (0: none)")
+    te.add_argument("--test", type=int, default=None, help="test set-ups to evaluate on at the end in the simulator (0: none; default 20, 0 with --robot)")
     te.add_argument("--evaluate", action="store_true", help="only evaluate the session's newest model")
     _add_model_options(te, steps=False)
     _add_inference_options(te, "the recipe's; with --evaluate, the session's")
