@@ -24,7 +24,7 @@ class _HelpFormatter(argparse.HelpFormatter):
 # The options that override one of a recipe's settings, each named as the ModelConfig / TrainConfig
 # field it sets (--preset is the preset's name).
 MODEL_FLAGS = ("attention", "transport", "place_anchor")
-TRAIN_FLAGS = ("method", "batch_size", "lr", "augment", "turn_objects", "symmetric_labels", "position_sigma", "ema", "average_check_every", "seed", "steps")
+TRAIN_FLAGS = ("method", "batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "augment", "turn_objects", "symmetric_labels", "position_sigma", "ema", "average_check_every", "seed", "steps")
 
 
 def _recipe_default(field: str) -> str:
@@ -339,6 +339,15 @@ def _add_model_options(p: argparse.ArgumentParser, steps: bool = True) -> None:
         p.add_argument("--steps", type=int, default=None, help=f"training steps ({d('steps')})")
     p.add_argument("--batch-size", type=int, default=None, help=f"samples per step ({d('batch_size')})")
     p.add_argument("--lr", type=float, default=None, help=f"Adam's learning rate ({d('lr')})")
+    p.add_argument(
+        "--lr-schedule", choices=("constant", "cosine"), default=None,
+        help=f"the learning rate over the run: constant, or half a cosine down to 0 at the last step ({d('lr_schedule')})",
+    )
+    p.add_argument("--warmup-steps", type=int, default=None, metavar="N", help=f"rise linearly to --lr over the first N steps ({d('warmup_steps')})")
+    p.add_argument(
+        "--place-negatives", type=int, default=None, metavar="N",
+        help=f"exact training: random rotations the transport's label is scored against per sample ({d('place_negatives')})",
+    )
     p.add_argument("--augment", action=argparse.BooleanOptionalAction, default=None, help=f"SE(2) data augmentation ({d('augment')})")
     p.add_argument(
         "--turn-objects", action=argparse.BooleanOptionalAction, default=None,

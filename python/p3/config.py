@@ -24,6 +24,7 @@ ATTENTION_VARIANTS = ("ic", "fc")  # input crop / feature crop
 TRANSPORT_VARIANTS = ("cr", "qr")  # crop rotated / query rotated
 PLACE_ANCHORS = ("crop", "pick")
 TRAINING_METHODS = ("discrete", "exact")
+LR_SCHEDULES = ("constant", "cosine")
 MODULES = ("attention", "transport")
 INFERENCE_METHODS = ("discrete", "iterative")
 
@@ -191,12 +192,17 @@ class TrainConfig:
     (`p3.training.check_average`; RESULTS.md: a sudden move of the weights can break the average). On a
     fixed schedule, not at the snapshots, so that the average does not depend on where a run stopped.
     `turn_objects`: turn each sample's picked object in place by a random angle, its pick label with it
-    (`p3.training.turn_objects`; not in the paper): new object-to-slot arrangements for the transport."""
+    (`p3.training.turn_objects`; not in the paper): new object-to-slot arrangements for the transport.
+    `lr_schedule`: "constant" keeps `lr`; "cosine" decays it along half a cosine to 0 at `steps` (a
+    run continued to more steps than it was started with jumps back up the curve). `warmup_steps`:
+    the learning rate rises linearly from lr / warmup_steps over the first this many steps (0: none)."""
 
     method: str = "discrete"
     steps: int = 1000
     batch_size: int = 4
     lr: float = 1e-4
+    lr_schedule: str = "constant"
+    warmup_steps: int = 0
     pick_bins: int = 18
     place_bins: int = 36
     pick_negatives: int = 17
@@ -219,6 +225,8 @@ class TrainConfig:
         _int_at_least("batch_size", self.batch_size, 1)
         if not (isinstance(self.lr, (int, float)) and math.isfinite(self.lr) and self.lr > 0):
             _fail("lr", "a positive learning rate", self.lr)
+        _choice("lr_schedule", self.lr_schedule, LR_SCHEDULES)
+        _int_at_least("warmup_steps", self.warmup_steps, 0)
         for name in ("pick_bins", "place_bins", "pick_negatives", "place_negatives"):
             _int_at_least(name, getattr(self, name), 1)
         if isinstance(self.position_sigma, bool) or not (isinstance(self.position_sigma, (int, float)) and math.isfinite(self.position_sigma) and self.position_sigma >= 0):
@@ -232,6 +240,15 @@ class TrainConfig:
         for s in self.snapshots:
             _int_at_least("snapshots", s, 1)
         _int_at_least("seed", self.seed, 0)
+
+    def lr_at(self, step: int) -> float:
+        """The learning rate of the update that follows `step` finished steps."""
+        rate = self.lr
+        if self.warmup_steps and step < self.warmup_steps:
+            rate *= (step + 1) / self.warmup_steps
+        if self.lr_schedule == "cosine":
+            rate *= 0.5 * (1 + math.cos(math.pi * min(step, self.steps) / self.steps))
+        return rate
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -36,11 +36,14 @@ def train_step(state: TrainingState, data: LabelledSteps, cfg: TrainConfig, devi
     batch = batch.to(device)
     if precision == "bf16":
         batch.obs = batch.obs.contiguous(memory_format=torch.channels_last)
+    rate = cfg.lr_at(state.step)
     losses = []
     for module, loss_of, opt in (("attention", attention_loss, state.opt_attention), ("transport", transport_loss, state.opt_transport)):
         if module not in cfg.modules:
             losses.append(float("nan"))  # not trained: no loss
             continue
+        for group in opt.param_groups:
+            group["lr"] = rate
         opt.zero_grad(set_to_none=True)
         with autocast(precision, device):
             loss = loss_of(state.model, batch, cfg, state.generator)
