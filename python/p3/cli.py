@@ -23,7 +23,7 @@ class _HelpFormatter(argparse.HelpFormatter):
 
 # The options that override one of a recipe's settings, each named as the ModelConfig / TrainConfig
 # field it sets (--preset is the preset's name).
-MODEL_FLAGS = ("attention", "transport", "place_anchor")
+MODEL_FLAGS = ("attention", "transport", "place_anchor", "backbone")
 TRAIN_FLAGS = ("method", "batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "augment", "turn_objects", "symmetric_labels", "position_sigma", "ema", "average_check_every", "seed", "steps")
 
 
@@ -333,6 +333,10 @@ def _add_model_options(p: argparse.ArgumentParser, steps: bool = True) -> None:
         "--place-anchor", choices=("crop", "pick"), default=None,
         help="what the transport locates: where the query crop's centre goes, the gripper following from the pick's offset (crop; exact for "
         f"picks between pixel centres), or the gripper's place directly (pick; Transporter Networks) ({d('place_anchor')})",
+    )
+    p.add_argument(
+        "--backbone", choices=("resnet43", "c4"), default=None,
+        help=f"the networks: Transporter Networks' ResNet43-8s, or the same of C4 group convolutions, equivariant to quarter turns ({d('backbone')})",
     )
     p.add_argument("--method", choices=("discrete", "exact"), default=None, help=f"training method ({d('method')})")
     if steps:

@@ -23,6 +23,7 @@ __all__ = ["ATTENTION_VARIANTS", "PRESETS", "WorkspaceMismatchError", "Inference
 ATTENTION_VARIANTS = ("ic", "fc")  # input crop / feature crop
 TRANSPORT_VARIANTS = ("cr", "qr")  # crop rotated / query rotated
 PLACE_ANCHORS = ("crop", "pick")
+BACKBONES = ("resnet43", "c4")  # the plain ResNet43-8s, or its C4-equivariant version
 TRAINING_METHODS = ("discrete", "exact")
 LR_SCHEDULES = ("constant", "cosine")
 MODULES = ("attention", "transport")
@@ -82,6 +83,11 @@ class ModelConfig:
     - `fc_channels`: channels of the attention network's output that the feature-crop variant crops.
     - `skips`: encoder-to-decoder skip connections in every ResNet43 (without them the transport does
       not learn place rotations; `False` is Transporter Networks' plain hourglass).
+    - `backbone`: "resnet43", the plain ResNet43-8s of Transporter Networks, or "c4", the same
+      network made of C4 group convolutions (`p3.networks.equivariant`): the attention's position
+      network, the transport's key and query networks turn their outputs with a quarter turn of the
+      scene by construction (Equivariant Transporter Networks' idea, with the paper's exact training
+      and iterative inference between the group's angles); same tensor widths, a quarter of the weights.
     - `bounds`, `data_pixel_size`: the workspace of the observations the model works on (its training
       data's, `p3.data.Demonstrations.workspace`; stored in the checkpoint and checked where an
       observation meets the model). The extents must be whole multiples of `data_pixel_size`, and the
@@ -101,6 +107,7 @@ class ModelConfig:
     fc_channels: int = 4
     key_channels: int = 3
     skips: bool = True
+    backbone: str = "resnet43"
     place_anchor: str = "crop"
     bounds: tuple = DEFAULT_BOUNDS
     data_pixel_size: float = BASE_PIXEL_SIZE
@@ -108,6 +115,7 @@ class ModelConfig:
     def __post_init__(self) -> None:
         _choice("attention", self.attention, ATTENTION_VARIANTS)
         _choice("place_anchor", self.place_anchor, PLACE_ANCHORS)
+        _choice("backbone", self.backbone, BACKBONES)
         _choice("transport", self.transport, TRANSPORT_VARIANTS)
         _int_at_least("downsample", self.downsample, 1)
         object.__setattr__(self, "bounds", _bounds(self.bounds))  # lists from JSON become tuples
@@ -132,6 +140,11 @@ class ModelConfig:
         _int_at_least("key_channels", self.key_channels, 1)
         if not isinstance(self.skips, bool):
             _fail("skips", "True or False", self.skips)
+
+    @property
+    def group(self) -> int:
+        """The backbone's rotation group order: 1 (plain) or 4 (C4)."""
+        return 4 if self.backbone == "c4" else 1
 
     @property
     def pixel_size(self) -> float:

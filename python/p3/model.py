@@ -66,9 +66,12 @@ class Transporter:
         return self.cfg.workspace
 
     def to_channels_last(self) -> Transporter:
-        """NHWC weights: with bf16 on CPUs with AMX, convolutions run several times faster."""
-        self.attention.to(memory_format=torch.channels_last)
-        self.transport.to(memory_format=torch.channels_last)
+        """NHWC weights: with bf16 on CPUs with AMX, convolutions run several times faster. (C4
+        convolutions keep their 5-d free weights; the kernels they expand follow their input.)"""
+        for module in (self.attention, self.transport):
+            for m in module.modules():
+                if isinstance(m, torch.nn.Conv2d):
+                    m.to(memory_format=torch.channels_last)
         return self
 
     def to(self, device: torch.device | str) -> Transporter:

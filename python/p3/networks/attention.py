@@ -19,7 +19,7 @@ class Attention(nn.Module):
         self.cfg = cfg
         self.norm = InputNorm()
         out = cfg.fc_channels if cfg.attention == "fc" else 1
-        self.position = ResNet43(4, out, cfg.width, cfg.skips)
+        self.position = ResNet43(4, out, cfg.width, cfg.skips, cfg.group)
         crop_channels = cfg.fc_channels if cfg.attention == "fc" else 4
         self.rotation = nn.Conv2d(crop_channels, 1, cfg.crop_size)
 

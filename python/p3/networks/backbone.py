@@ -15,18 +15,28 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from .equivariant import ORDER, C4Conv, fields, group_pool
+
+
+def _conv(group: int, cin: int, cout: int, k: int, stride: int = 1, padding: int = 0, lifting: bool = False) -> nn.Module:
+    """A plain convolution (group 1, channel counts) or a C4 one (group 4, field counts)."""
+    if group == 1:
+        return nn.Conv2d(cin, cout, k, stride=stride, padding=padding)
+    return C4Conv(cin, cout, k, stride=stride, padding=padding, lifting=lifting)
+
 
 class Bottleneck(nn.Module):
     """1x1 -> 3x3 -> 1x1 convolutions with a residual shortcut (a 1x1 projection when the shape
-    changes). ReLU after each convolution and the sum, except after the last block of the network."""
+    changes). ReLU after each convolution and the sum, except after the last block of the network.
+    With `group` 4 the counts are C4 fields and every convolution a group convolution."""
 
-    def __init__(self, cin: int, filters: tuple[int, int, int], stride: int = 1, final_relu: bool = True) -> None:
+    def __init__(self, cin: int, filters: tuple[int, int, int], stride: int = 1, final_relu: bool = True, group: int = 1) -> None:
         super().__init__()
         f1, f2, f3 = filters
-        self.conv1 = nn.Conv2d(cin, f1, 1, stride=stride)
-        self.conv2 = nn.Conv2d(f1, f2, 3, padding=1)
-        self.conv3 = nn.Conv2d(f2, f3, 1)
-        self.shortcut = nn.Conv2d(cin, f3, 1, stride=stride) if (stride != 1 or cin != f3) else nn.Identity()
+        self.conv1 = _conv(group, cin, f1, 1, stride=stride)
+        self.conv2 = _conv(group, f1, f2, 3, padding=1)
+        self.conv3 = _conv(group, f2, f3, 1)
+        self.shortcut = _conv(group, cin, f3, 1, stride=stride) if (stride != 1 or cin != f3) else nn.Identity()
         self.final_relu = final_relu
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -36,49 +46,64 @@ class Bottleneck(nn.Module):
         return F.relu(y) if self.final_relu else y
 
 
-def _stage(cin: int, f: int, stride: int, out: int | None = None, final_relu: bool = True) -> tuple[nn.Sequential, int]:
+def _stage(cin: int, f: int, stride: int, out: int | None = None, final_relu: bool = True, group: int = 1) -> tuple[nn.Sequential, int]:
     last = f if out is None else out
     blocks = nn.Sequential(
-        Bottleneck(cin, (f, f, last), stride, final_relu),  # conv block: projection shortcut
-        Bottleneck(last, (f, f, last), 1, final_relu),  # identity block
+        Bottleneck(cin, (f, f, last), stride, final_relu, group),  # conv block: projection shortcut
+        Bottleneck(last, (f, f, last), 1, final_relu, group),  # identity block
     )
     return blocks, last
 
 
 class ResNet43(nn.Module):
-    """ResNet43-8s: (B, cin, H, W) -> (B, cout, H, W); `skips` adds the encoder-to-decoder skips."""
+    """ResNet43-8s: (B, cin, H, W) -> (B, cout, H, W); `skips` adds the encoder-to-decoder skips.
 
-    def __init__(self, cin: int, cout: int, width: float = 1.0, skips: bool = False) -> None:
+    `group` 4 makes it C4-equivariant (`p3.networks.equivariant`): a lifting convolution, group
+    convolutions with a quarter of each stage's channel count as fields (the same tensor widths, so
+    about the same cost), and group pooling at the output, so that turning the input by a quarter
+    turn turns the output maps and changes nothing else. Exactly so for odd sides: the input is
+    padded to 8k + 1 pixels, whose stride-2 lattices (every other pixel, from the first) and
+    corner-aligned x2 upsamplings (n to 2n - 1) are symmetric under the turn; an even side is padded
+    by one pixel more on one edge, where the lattice is symmetric up to that pixel."""
+
+    def __init__(self, cin: int, cout: int, width: float = 1.0, skips: bool = False, group: int = 1) -> None:
         super().__init__()
-        self.skips = skips
+        if group not in (1, ORDER):
+            raise ValueError(f"group must be 1 (plain) or {ORDER} (C4), got {group!r}")
+        self.skips, self.group = skips, group
 
         def c(n: int) -> int:
-            return max(4, int(round(n * width)))
+            channels = max(4, int(round(n * width)))
+            return channels if group == 1 else fields(channels)
 
-        self.conv1 = nn.Conv2d(cin, c(64), 3, padding=1)
+        self.conv1 = _conv(group, cin, c(64), 3, padding=1, lifting=True)
         ch = c(64)
         down = []
         for f, stride in ((64, 1), (128, 2), (256, 2), (512, 2), (256, 1)):
-            stage, ch = _stage(ch, c(f), stride)
+            stage, ch = _stage(ch, c(f), stride, group=group)
             down.append(stage)
         self.down = nn.Sequential(*down)
         ups = []
         for f in (128, 64):
-            stage, ch = _stage(ch, c(f), 1)
+            stage, ch = _stage(ch, c(f), 1, group=group)
             ups.append(stage)
         self.ups = nn.ModuleList(ups)
         # No ReLU in the output stage: on the few output channels (one for the pick logits) it would
         # zero most of the map and starve the gradients.
-        self.head, _ = _stage(ch, c(16), 1, out=cout, final_relu=False)
+        self.head, _ = _stage(ch, c(16), 1, out=cout, final_relu=False, group=group)
         for m in self.modules():
-            if isinstance(m, nn.Conv2d):  # Glorot-uniform, as Transporter Networks initialise
+            if isinstance(m, nn.Conv2d):  # Glorot-uniform, as Transporter Networks initialise (C4Conv does its own)
                 nn.init.xavier_uniform_(m.weight)
                 nn.init.zeros_(m.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
-        # Sizes that are not multiples of 8 (odd crops) are zero-padded around and cropped back.
-        ph, pw = (-h) % 8, (-w) % 8
+        # Zero-padded around to sides the three stride-2 stages divide (multiples of 8; 8k + 1 for
+        # C4, see the class) and cropped back.
+        if self.group == 1:
+            ph, pw = (-h) % 8, (-w) % 8
+        else:
+            ph, pw = (1 - h) % 8, (1 - w) % 8
         if ph or pw:
             x = F.pad(x, (pw // 2, pw - pw // 2, ph // 2, ph - ph // 2))
         y = F.relu(self.conv1(x))
@@ -88,8 +113,13 @@ class ResNet43(nn.Module):
             encoded.append(y)
         decoders = [*self.ups, self.head]
         for decoder, skip in zip(decoders, (encoded[2], encoded[1], encoded[0])):
-            y = F.interpolate(y, scale_factor=2.0, mode="bilinear", align_corners=False)
+            if self.group == 1:
+                y = F.interpolate(y, scale_factor=2.0, mode="bilinear", align_corners=False)
+            else:  # n to 2n - 1 with corners aligned: the old pixels land on the even ones, symmetrically
+                y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=True)
             y = decoder(y + skip if self.skips else y)
+        if self.group != 1:
+            y = group_pool(y)
         return y[..., ph // 2 : ph // 2 + h, pw // 2 : pw // 2 + w]
 
 

@@ -21,8 +21,8 @@ class Transport(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.norm = InputNorm()
-        self.key = key if key is not None else ResNet43(4, cfg.key_channels, cfg.width, cfg.skips)
-        self.query = query if query is not None else ResNet43(4, cfg.key_channels, cfg.width, cfg.skips)
+        self.key = key if key is not None else ResNet43(4, cfg.key_channels, cfg.width, cfg.skips, cfg.group)
+        self.query = query if query is not None else ResNet43(4, cfg.key_channels, cfg.width, cfg.skips, cfg.group)
 
     def encode(self, obs: torch.Tensor, pick_pixels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """What does not depend on the rotation: the key features (B, K, H + 2p, W + 2p) and what the
