@@ -81,7 +81,7 @@ def table(rows: list[dict]) -> str:
 
         def cell(key: str, scale: float = 1.0, fmt: str = ".2f") -> str:
             v = np.array([r[key] for r in mine]) * scale
-            return f"{v.mean():{fmt}}" + (f" ± {v.std():{fmt}}" if len(v) > 1 else "")
+            return f"{v.mean():{fmt}}" + (f" ± {v.std(ddof=1):{fmt}}" if len(v) > 1 else "")  # sample sd
 
         lines.append(
             f"| {task} | {name}{' + turned view' if turned else ''} | {step} | {len(mine)} | {cell('attention_mm')} | {cell('attention_deg')} | {cell('transport_mm')} | "

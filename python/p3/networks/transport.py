@@ -75,8 +75,15 @@ def correlate(keys: torch.Tensor, queries: torch.Tensor, fft: bool | None = None
 
 def _fft_correlate(keys: torch.Tensor, queries: torch.Tensor, h: int, w: int) -> torch.Tensor:
     hp, wp = keys.shape[-2:]
+    s = queries.shape[-1]
+    # The correlation with q is the convolution with q flipped, so the spectra multiply without a
+    # conjugate (which torch materialises, as large as all R x K spectra, forward and backward).
     fk = torch.fft.rfft2(keys, s=(hp, wp))  # (B, K, H', W'/2 + 1)
-    fq = torch.fft.rfft2(queries, s=(hp, wp))  # (B, R, K, H', W'/2 + 1)
-    # Circular correlation: out[n] = sum_m key[m + n] q[m]; its first h x w values never wrap around.
-    corr = torch.fft.irfft2((fk[:, None] * fq.conj()).sum(dim=2), s=(hp, wp))
-    return corr[..., :h, :w]
+    fq = torch.fft.rfft2(queries.flip(-2, -1), s=(hp, wp))  # (B, R, K, H', W'/2 + 1)
+    product = fk[:, None, 0] * fq[:, :, 0]
+    for k in range(1, fk.shape[1]):  # summed as it goes: no (B, R, K, ...) product in memory
+        product = product + fk[:, None, k] * fq[:, :, k]
+    # out[n] = sum_m key[n + m] q[m] is the circular convolution at n + S - 1, which never wraps
+    # around since H' = h + S - 1 (and W' likewise).
+    conv = torch.fft.irfft2(product, s=(hp, wp))
+    return conv[..., s - 1 : s - 1 + h, s - 1 : s - 1 + w]

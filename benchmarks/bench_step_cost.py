@@ -1,0 +1,121 @@
+"""What a training step costs and what makes it cheaper, side by side in one run: the FFT correlation
+of the transport (today's against the one before it, which multiplied by the conjugate query spectra),
+forward and backward at the `cpu` preset's shapes; then the whole ic-qr exact step (`p3.training.
+train_step`, the `p3` recipe's settings) with the earlier correlation, with today's, with the C4
+backbone, and with fewer place negatives; in bf16 where the CPU has it and in fp32.
+
+    python benchmarks/bench_step_cost.py              # both precisions, 2 threads
+    python benchmarks/bench_step_cost.py --threads 1 --precisions fp32
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from contextlib import contextmanager
+
+import torch
+from _common import machine
+
+from p3 import recipes
+from p3.data import Demonstrations, generate
+from p3.model import Transporter
+from p3.networks import transport as transport_module
+from p3.training import LabelledSteps, TrainingState, bf16_supported, train_step
+
+
+def conjugate_correlate(keys: torch.Tensor, queries: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    """The correlation as p3 computed it before: the key spectra times the conjugate query spectra,
+    summed over channels in one (B, R, K, ...) product."""
+    hp, wp = keys.shape[-2:]
+    fk = torch.fft.rfft2(keys, s=(hp, wp))
+    fq = torch.fft.rfft2(queries, s=(hp, wp))
+    return torch.fft.irfft2((fk[:, None] * fq.conj()).sum(dim=2), s=(hp, wp))[..., :h, :w]
+
+
+@contextmanager
+def correlation(fn):
+    today = transport_module._fft_correlate
+    transport_module._fft_correlate = fn
+    try:
+        yield
+    finally:
+        transport_module._fft_correlate = today
+
+
+def median_time(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return sorted(times)[len(times) // 2]
+
+
+def correlation_rows(repeats: int) -> list[tuple[str, float]]:
+    torch.manual_seed(0)
+    keys = torch.randn(1, 3, 384, 224, requires_grad=True)
+    queries = torch.randn(1, 36, 3, 65, 65, requires_grad=True)
+    grad = torch.randn(1, 36, 320, 160)
+    rows = []
+    for name, fn in (("conjugate product (before)", conjugate_correlate), ("flipped query, summed per channel (today)", transport_module._fft_correlate)):
+        rows.append((name, median_time(lambda: fn(keys, queries, 320, 160).backward(grad), repeats)))
+    return rows
+
+
+def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, float]]:
+    recipe = recipes.get("p3")
+    demos = Demonstrations(data_root)
+    rows = []
+    variants = (
+        ("today's step", {}, {}, None),
+        ("the conjugate correlation (before)", {}, {}, conjugate_correlate),
+        ("C4 backbone", {"backbone": "c4"}, {}, None),
+        ("11 place negatives (of 35)", {}, {"place_negatives": 11}, None),
+    )
+    for name, model_over, train_over, corr in variants:
+        model_cfg = recipe.model_config(**model_over)
+        train_cfg = recipe.train_config(**train_over)
+        data = LabelledSteps(demos, model_cfg)
+        torch.manual_seed(0)
+        model = Transporter.new(model_cfg)
+        if precision == "bf16":
+            model.to_channels_last()
+        state = TrainingState.new(model, train_cfg)
+        if precision == "bf16" and state.averaged is not None:
+            state.averaged.to_channels_last()
+        with correlation(corr or transport_module._fft_correlate):
+            rows.append((name, median_time(lambda: train_step(state, data, train_cfg, torch.device("cpu"), precision), repeats)))
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    parser.add_argument("--precisions", default=None, help="comma-separated, of fp32 and bf16 (default: both where bf16 is native, else fp32)")
+    parser.add_argument("--repeats", type=int, default=9)
+    parser.add_argument("--data", default=None, help="demonstrations to train on (default: 2 generated cube episodes)")
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    precisions = args.precisions.split(",") if args.precisions else (["bf16", "fp32"] if bf16_supported(torch.device("cpu")) else ["fp32"])
+    print(f"{machine()}, {torch.get_num_threads()} threads, median of {args.repeats}")
+    print("\n| the transport's correlation, forward + backward, 36 rotations x 3 channels, 384 x 224 keys, 65 x 65 queries | ms | ratio |\n|---|---|---|")
+    rows = correlation_rows(args.repeats)
+    for name, t in rows:
+        print(f"| {name} | {1000 * t:.1f} | {rows[0][1] / t:.2f}x |")
+    root = args.data
+    if root is None:
+        import tempfile
+
+        root = str(generate("block-insertion-cube", 2, "train", tempfile.mkdtemp() + "/cube", render="ortho", progress=False))
+    for precision in precisions:
+        print(f"\n| whole step, ic-qr exact, `p3` recipe, `cpu` preset, batch 1, {precision} | s | ratio to today's |\n|---|---|---|")
+        rows = step_rows(root, precision, args.repeats)
+        for name, t in rows:
+            print(f"| {name} | {t:.3f} | {rows[0][1] / t:.2f}x |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,157 @@
+"""The result of the issue "A precise policy in minutes": candidate recipes that train for fewer steps,
+against the `p3` recipe's learning curve (results/policies/crop: 1000 to 5000 steps, three seeds).
+
+Each candidate is the `p3` recipe with some settings changed (CANDIDATES). A unit is (task, candidate,
+seed): trained on 10 demonstrations (timed: `train-seconds.json`), evaluated on the 20 validation
+episodes (the usual test split, which every earlier choice was made on) with plain inference and with
+the turned view; `--final` also evaluates on fresh test episodes (seeds from 40001, odd, never used to
+choose anything). Resumable: a finished training or evaluation is not redone.
+
+    python benchmarks/results_fewer_steps.py --candidates c4-cos1500 --tasks cube --seeds 0,1,2
+    python benchmarks/results_fewer_steps.py --candidates c4-cos1500 --final          # + fresh episodes
+    python benchmarks/results_fewer_steps.py --table-only                             # what is done so far
+
+Per-episode rows (with seeds) and the summaries go to results/fewer-steps/<unit>/; the table and the
+figure to results/fewer-steps/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from _common import machine
+
+from p3 import recipes
+from p3.config import ModelConfig, TrainConfig
+from p3.data import Demonstrations, generate
+from p3.evaluation import evaluate, summary_of, write_results
+from p3.files import atomic_write
+from p3.model import load_checkpoint
+from p3.training import train
+
+# name -> settings over the `p3` recipe (model and training fields alike).
+CANDIDATES = {
+    "p3-cos1500": dict(steps=1500, lr_schedule="cosine", warmup_steps=100),
+    "c4-cos1500": dict(backbone="c4", steps=1500, lr_schedule="cosine", warmup_steps=100),
+    "c4-cos1000": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100),
+    "c4-cos1500-lr2e-3": dict(backbone="c4", steps=1500, lr=2e-3, lr_schedule="cosine", warmup_steps=100),
+}
+TASKS = {"cube": "block-insertion-cube", "l": "block-insertion-l"}
+SPLITS = {"val": ("test", 0, 20), "test": ("test", 40001, 40)}  # split, first seed, episodes
+KEYS = ("attention_mm", "attention_deg", "transport_mm", "transport_deg", "execution_mm", "execution_deg", "success_rate")
+MODEL_FIELDS = {f.name for f in dataclasses.fields(ModelConfig)}
+TRAIN_FIELDS = {f.name for f in dataclasses.fields(TrainConfig)}
+
+
+def data_dir(root: Path, task: str, split: str) -> Path:
+    if split == "train":
+        return generate(TASKS[task], 10, "train", root / f"{task}-train", progress=False)
+    name, first, n = SPLITS[split]
+    return generate(TASKS[task], n, name, root / f"{task}-{split}", seed_start=first, progress=False)
+
+
+def run_unit(root: Path, out: Path, task: str, name: str, seed: int, splits: list[str]) -> list[dict]:
+    settings = CANDIDATES[name]
+    recipe = recipes.get("p3")
+    model_cfg = recipe.model_config(**{k: v for k, v in settings.items() if k in MODEL_FIELDS})
+    train_cfg = recipe.train_config(seed=seed, **{k: v for k, v in settings.items() if k in TRAIN_FIELDS})
+    unit = f"{task}-{name}-seed{seed}"
+    run_dir, results = root / unit, out / unit
+    results.mkdir(parents=True, exist_ok=True)
+    timing = results / "train-seconds.json"
+    final = run_dir / f"step-{train_cfg.steps:06d}.pt"
+    if not final.is_file():
+        t0 = time.perf_counter()
+        train(data_dir(root, task, "train"), run_dir, model_cfg, train_cfg, progress=False, recipe=recipe.name, inference=recipe.inference)
+        seconds = time.perf_counter() - t0
+        if not timing.exists():  # a resumed run's time is only its last part: not recorded
+            record = {"seconds": seconds, "steps": train_cfg.steps, "threads": int(os.environ.get("OMP_NUM_THREADS", "0")) or None, "processor": machine()}
+            atomic_write(timing, lambda p: p.write_text(json.dumps(record, indent=2)))
+    model, _ = load_checkpoint(final)
+    rows = []
+    for split in splits:
+        for turned in (False, True):
+            stem = results / f"eval-{split}{'-turned' if turned else ''}"
+            if not stem.with_suffix(".json").is_file():
+                result = evaluate(model, data_dir(root, task, split), recipe.inference_config(turned_view=turned), progress=False)
+                write_results(result, stem)
+            summary = summary_of(json.loads(stem.with_suffix(".json").read_text()))
+            rows.append({"task": task, "candidate": name, "seed": seed, "split": split, "turned_view": turned, **{k: summary[k] for k in KEYS}})
+            print(f"{unit} {split}{' turned' if turned else ''}: success {100 * summary['success_rate']:.0f}%", flush=True)
+    return rows
+
+
+def rows_on_disk(out: Path) -> list[dict]:
+    rows = []
+    for path in sorted(out.glob("*-seed*/eval-*.json")):
+        unit = path.parent.name
+        head, _, seed = unit.rpartition("-seed")
+        task, _, name = head.partition("-")
+        split, _, turned = path.stem.removeprefix("eval-").partition("-")
+        summary = summary_of(json.loads(path.read_text()))
+        timing = path.parent / "train-seconds.json"
+        seconds = json.loads(timing.read_text())["seconds"] if timing.is_file() else None
+        rows.append({"task": task, "candidate": name, "seed": int(seed), "split": split, "turned_view": turned == "turned", "train_seconds": seconds, **{k: summary[k] for k in KEYS}})
+    return rows
+
+
+def mean_sd(values: list[float], scale: float = 1.0, fmt: str = ".2f") -> str:
+    v = np.array(values, dtype=float) * scale
+    return f"{v.mean():{fmt}}" + (f" ± {v.std(ddof=1):{fmt}}" if len(v) > 1 else "")  # sample sd
+
+
+def table(rows: list[dict]) -> str:
+    lines = [
+        "| task | candidate | episodes | view | seeds | success (mean ± sample sd) | per seed | execution mm / deg | transport mm / deg |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    groups = sorted({(r["task"], r["candidate"], r["split"], r["turned_view"]) for r in rows})
+    for task, name, split, turned in groups:
+        mine = sorted((r for r in rows if (r["task"], r["candidate"], r["split"], r["turned_view"]) == (task, name, split, turned)), key=lambda r: r["seed"])
+        per_seed = ", ".join(f"{100 * r['success_rate']:.0f}" for r in mine)
+        episodes = f"{SPLITS[split][2]} {'validation' if split == 'val' else 'fresh test'}"
+        lines.append(
+            f"| {task} | {name} | {episodes} | {'turned' if turned else 'plain'} | {len(mine)} | {mean_sd([r['success_rate'] for r in mine], 100, '.0f')}% | {per_seed} | "
+            f"{mean_sd([r['execution_mm'] for r in mine])} / {mean_sd([r['execution_deg'] for r in mine])} | "
+            f"{mean_sd([r['transport_mm'] for r in mine])} / {mean_sd([r['transport_deg'] for r in mine])} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--candidates", default=",".join(CANDIDATES))
+    parser.add_argument("--tasks", default="cube,l", help=f"of {', '.join(TASKS)}")
+    parser.add_argument("--seeds", default="0")
+    parser.add_argument("--final", action="store_true", help="also evaluate on the 40 fresh test episodes")
+    parser.add_argument("--runs", default="runs/fewer-steps", help="data and checkpoints (not committed)")
+    parser.add_argument("--out", default="results/fewer-steps")
+    parser.add_argument("--table-only", action="store_true")
+    args = parser.parse_args()
+    root, out = Path(args.runs), Path(args.out)
+    if not args.table_only:
+        for name in args.candidates.split(","):
+            if name not in CANDIDATES:
+                parser.error(f"unknown candidate {name!r}: expected one of {', '.join(CANDIDATES)}")
+        for task in args.tasks.split(","):
+            if task not in TASKS:
+                parser.error(f"unknown task {task!r}: expected one of {', '.join(TASKS)}")
+        splits = ["val", "test"] if args.final else ["val"]
+        for task in args.tasks.split(","):
+            for name in args.candidates.split(","):
+                for seed in map(int, args.seeds.split(",")):
+                    run_unit(root, out, task, name, seed, splits)
+    rows = rows_on_disk(out)
+    if rows:
+        atomic_write(out / "table.md", lambda p: p.write_text(table(rows) + "\n"))
+        print(table(rows))
+
+
+if __name__ == "__main__":
+    main()
