@@ -29,7 +29,7 @@ from _common import machine
 
 from p3 import recipes
 from p3.config import ModelConfig, TrainConfig
-from p3.data import Demonstrations, generate
+from p3.data import generate
 from p3.evaluation import evaluate, summary_of, write_results
 from p3.files import atomic_write
 from p3.model import load_checkpoint
