@@ -41,6 +41,8 @@ CANDIDATES = {
     "c4-cos1500": dict(backbone="c4", steps=1500, lr_schedule="cosine", warmup_steps=100),
     "c4-cos1000": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100),
     "c4-cos1500-lr2e-3": dict(backbone="c4", steps=1500, lr=2e-3, lr_schedule="cosine", warmup_steps=100),
+    "c4-cos1000-near6": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
+    "p3-cos1000-near6": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
 }
 TASKS = {"cube": "block-insertion-cube", "l": "block-insertion-l"}
 SPLITS = {"val": ("test", 0, 20), "test": ("test", 40001, 40)}  # split, first seed, episodes

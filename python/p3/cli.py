@@ -24,7 +24,7 @@ class _HelpFormatter(argparse.HelpFormatter):
 # The options that override one of a recipe's settings, each named as the ModelConfig / TrainConfig
 # field it sets (--preset is the preset's name).
 MODEL_FLAGS = ("attention", "transport", "place_anchor", "backbone")
-TRAIN_FLAGS = ("method", "batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "augment", "turn_objects", "symmetric_labels", "position_sigma", "ema", "average_check_every", "seed", "steps")
+TRAIN_FLAGS = ("method", "batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "near_negatives", "augment", "turn_objects", "symmetric_labels", "position_sigma", "ema", "average_check_every", "seed", "steps")
 
 
 def _recipe_default(field: str) -> str:
@@ -351,6 +351,10 @@ def _add_model_options(p: argparse.ArgumentParser, steps: bool = True) -> None:
     p.add_argument(
         "--place-negatives", type=int, default=None, metavar="N",
         help=f"exact training: random rotations the transport's label is scored against per sample ({d('place_negatives')})",
+    )
+    p.add_argument(
+        "--near-negatives", type=int, default=None, metavar="N",
+        help=f"exact training: N of the pick's and the place's negatives drawn 1 to 10 degrees from the label, to tell small turns apart ({d('near_negatives')})",
     )
     p.add_argument("--augment", action=argparse.BooleanOptionalAction, default=None, help=f"SE(2) data augmentation ({d('augment')})")
     p.add_argument(

@@ -208,7 +208,11 @@ class TrainConfig:
     (`p3.training.turn_objects`; not in the paper): new object-to-slot arrangements for the transport.
     `lr_schedule`: "constant" keeps `lr`; "cosine" decays it along half a cosine to 0 at `steps` (a
     run continued to more steps than it was started with jumps back up the curve). `warmup_steps`:
-    the learning rate rises linearly from lr / warmup_steps over the first this many steps (0: none)."""
+    the learning rate rises linearly from lr / warmup_steps over the first this many steps (0: none).
+    `near_negatives`: exact training: how many of the pick's and of the place's random negatives are
+    drawn near the label's rotation instead of anywhere, between 1 degree and `near_negative_deg`
+    to either side, so that the rotation scores learn to tell small turns apart (not in the paper;
+    not with symmetric labels, whose negatives keep their margin from every positive)."""
 
     method: str = "discrete"
     steps: int = 1000
@@ -220,6 +224,8 @@ class TrainConfig:
     place_bins: int = 36
     pick_negatives: int = 17
     place_negatives: int = 35
+    near_negatives: int = 0
+    near_negative_deg: float = 10.0
     augment: bool = True
     turn_objects: bool = False
     symmetric_labels: bool = False
@@ -240,6 +246,13 @@ class TrainConfig:
             _fail("lr", "a positive learning rate", self.lr)
         _choice("lr_schedule", self.lr_schedule, LR_SCHEDULES)
         _int_at_least("warmup_steps", self.warmup_steps, 0)
+        _int_at_least("near_negatives", self.near_negatives, 0)
+        if self.near_negatives > min(self.pick_negatives, self.place_negatives):
+            _fail("near_negatives", f"at most the pick and place negatives ({self.pick_negatives}, {self.place_negatives})", self.near_negatives)
+        if self.near_negatives and self.symmetric_labels:
+            _fail("near_negatives", "0 with symmetric labels", self.near_negatives)
+        if isinstance(self.near_negative_deg, bool) or not (isinstance(self.near_negative_deg, (int, float)) and 1 < self.near_negative_deg <= 90):
+            _fail("near_negative_deg", "degrees in (1, 90]", self.near_negative_deg)
         for name in ("pick_bins", "place_bins", "pick_negatives", "place_negatives"):
             _int_at_least(name, getattr(self, name), 1)
         if isinstance(self.position_sigma, bool) or not (isinstance(self.position_sigma, (int, float)) and math.isfinite(self.position_sigma) and self.position_sigma >= 0):

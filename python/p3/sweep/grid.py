@@ -77,7 +77,7 @@ COMBINED_INFERENCE = {
     "iterative": recipes.get("p3").inference_config(turned_view=False),
 }
 # The TrainConfig settings a grid may set over its recipe (variant and method come from the units).
-TRAIN_KEYS = ("batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "position_sigma", "ema", "average_check_every", "augment", "turn_objects", "symmetric_labels")
+TRAIN_KEYS = ("batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "near_negatives", "position_sigma", "ema", "average_check_every", "augment", "turn_objects", "symmetric_labels")
 
 
 @dataclass(frozen=True)

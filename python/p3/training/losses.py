@@ -32,6 +32,20 @@ def _position_loss(logits: torch.Tensor, batch: Batch, which: str, sigma: float)
 
 
 
+def _negatives(label: torch.Tensor, count: int, period: float, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
+    """(B, count) random rotations in [0, period): `cfg.near_negatives` of them 1 degree to
+    `cfg.near_negative_deg` to either side of `label` (B,), the rest anywhere."""
+    b = label.shape[0]
+    anywhere = torch.rand(b, count - cfg.near_negatives, generator=generator) * period
+    if not cfg.near_negatives:
+        return anywhere.to(label.device)
+    lo, hi = math.radians(1.0), math.radians(cfg.near_negative_deg)
+    offset = lo + torch.rand(b, cfg.near_negatives, generator=generator) * (hi - lo)
+    side = torch.where(torch.rand(b, cfg.near_negatives, generator=generator) < 0.5, -1.0, 1.0)
+    near = torch.remainder(label.cpu()[:, None] + side * offset, period)
+    return torch.cat([anywhere, near], dim=1).to(label.device)
+
+
 def attention_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
     """Cross-entropy of the pick position over pixels plus that of the pick rotation: over `pick_bins`
     bins spanning pi (discrete), or over the exactly rotated crop and `pick_negatives` random ones (exact)."""
@@ -46,7 +60,7 @@ def attention_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator
         target = torch.round(theta / (math.pi / n)).long() % n
     else:
         # The generator lives on the CPU; its draws follow the batch to its device.
-        negatives = torch.rand(b, cfg.pick_negatives, generator=generator).to(dev) * math.pi
+        negatives = _negatives(theta, cfg.pick_negatives, math.pi, cfg, generator)
         angles = torch.cat([theta[:, None], negatives], dim=1)
         target = torch.zeros(b, dtype=torch.long, device=dev)
     scores = model.attention.rotation_logits(maps, batch.pick_px, angles).float()
@@ -68,7 +82,7 @@ def transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator
         rotations = (torch.arange(n, dtype=torch.float32, device=dev) * TAU / n).expand(b, n)
         bins = torch.round(delta / (TAU / n)).long() % n
     else:
-        negatives = torch.rand(b, cfg.place_negatives, generator=generator).to(dev) * TAU
+        negatives = _negatives(delta, cfg.place_negatives, TAU, cfg, generator)
         rotations = torch.cat([delta[:, None], negatives], dim=1)
         bins = torch.zeros(b, dtype=torch.long, device=dev)
     logits = model.transport.logits(batch.obs, batch.pick_px, rotations).float()  # (B, R, H, W)
