@@ -41,6 +41,7 @@ CANDIDATES = {
     "c4-cos1500": dict(backbone="c4", steps=1500, lr_schedule="cosine", warmup_steps=100),
     "c4-cos1000": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100),
     "c4-cos1500-lr2e-3": dict(backbone="c4", steps=1500, lr=2e-3, lr_schedule="cosine", warmup_steps=100),
+    "p3-cos1000": dict(steps=1000, lr_schedule="cosine", warmup_steps=100),
     "c4-cos1000-near6": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
     "p3-cos1000-near6": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
 }
@@ -126,6 +127,51 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+OLD_CURVE = Path("results/policies/crop/rows.json")  # the `p3` recipe before this issue, snapshots 1000-5000
+OLD_TASKS = {"block-insertion-cube": "cube", "block-insertion-l": "l"}
+
+
+def figure(rows: list[dict], out: Path, seconds_per_step: float) -> None:
+    """Success against steps (and the minutes they take at `seconds_per_step`) per task and view: the
+    old recipe's snapshots (mean and each seed) and every candidate's final model (each seed, mean)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    old = [r for r in json.loads(OLD_CURVE.read_text()) if r["model"] == "ic-qr"] if OLD_CURVE.is_file() else []
+    rows = [r for r in rows if r["split"] == "val"]
+    tasks = [t for t in TASKS if any(r["task"] == t for r in rows) or any(OLD_TASKS[r["task"]] == t for r in old)]
+    fig, axes = plt.subplots(len(tasks), 2, figsize=(11, 3.6 * len(tasks)), squeeze=False, constrained_layout=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    names = sorted({r["candidate"] for r in rows})
+    for t, task in enumerate(tasks):
+        for v, turned in enumerate((False, True)):
+            ax = axes[t][v]
+            mine = [r for r in old if OLD_TASKS[r["task"]] == task and r["turned_view"] == turned]
+            steps = sorted({r["step"] for r in mine})
+            if steps:
+                means = [100 * np.mean([r["success_rate"] for r in mine if r["step"] == s]) for s in steps]
+                ax.plot(steps, means, "k-o", label="p3 recipe before (constant lr 1e-3), mean of seeds")
+                ax.scatter([r["step"] for r in mine], [100 * r["success_rate"] for r in mine], color="k", alpha=0.3, s=12)
+            for i, name in enumerate(names):
+                cand = [r for r in rows if r["task"] == task and r["candidate"] == name and r["turned_view"] == turned]
+                if not cand:
+                    continue
+                steps_of = CANDIDATES[name]["steps"]
+                ax.scatter([steps_of] * len(cand), [100 * r["success_rate"] for r in cand], color=colours[i % len(colours)], alpha=0.5, s=14)
+                ax.plot([steps_of], [100 * np.mean([r["success_rate"] for r in cand])], marker="D", color=colours[i % len(colours)], linestyle="none", label=f"{name} (n = {len(cand)})")
+            ax.set_title(f"{task}, {'turned view' if turned else 'plain inference'}: 20 validation episodes")
+            ax.set_xlabel(f"training steps (minutes at {seconds_per_step:.2f} s/step: x {seconds_per_step / 60:.4f})")
+            ax.set_ylabel("success (%)")
+            ax.set_ylim(-5, 105)
+            top = ax.secondary_xaxis("top", functions=(lambda x: x * seconds_per_step / 60, lambda m: m * 60 / seconds_per_step))
+            top.set_xlabel("minutes of training")
+            ax.legend(fontsize="x-small", loc="lower right")
+    atomic_write(out, lambda tmp: fig.savefig(tmp, format="png", dpi=90))
+    plt.close(fig)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--candidates", default=",".join(CANDIDATES))
@@ -135,6 +181,10 @@ def main() -> None:
     parser.add_argument("--runs", default="runs/fewer-steps", help="data and checkpoints (not committed)")
     parser.add_argument("--out", default="results/fewer-steps")
     parser.add_argument("--table-only", action="store_true")
+    parser.add_argument(
+        "--seconds-per-step", type=float, default=0.34,
+        help="for the figure's minutes axis: the step time of a quiet machine (default: ic-qr exact bf16 on the 2-core Xeon, BENCHMARKS.md)",
+    )
     args = parser.parse_args()
     root, out = Path(args.runs), Path(args.out)
     if not args.table_only:
@@ -152,6 +202,7 @@ def main() -> None:
     rows = rows_on_disk(out)
     if rows:
         atomic_write(out / "table.md", lambda p: p.write_text(table(rows) + "\n"))
+        figure(rows, out / "success-against-steps.png", args.seconds_per_step)
         print(table(rows))
 
 

@@ -3,6 +3,7 @@ unit recorded, and bad grid files."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -168,6 +169,16 @@ def test_another_grid_in_the_same_directory_is_refused(tmp_path):
     (tmp_path / "out" / "grid.json").write_text("{}")
     with pytest.raises(GridError, match="another grid"):
         run_sweep(load_grid(b), tmp_path / "out", progress=False)
+
+
+def test_a_store_written_before_a_grid_key_existed_resumes_while_the_key_is_unset():
+    from p3.sweep.runner import same_grid
+
+    now = json.loads(json.dumps(dataclasses.asdict(load_grid(TINY))))
+    older = {k: v for k, v in now.items() if k not in ("near_negatives", "backbone")}
+    assert same_grid(older, now) and same_grid(now, now)
+    assert not same_grid(older, {**now, "backbone": "c4"})  # set now: not what the store's units used
+    assert not same_grid({**older, "demos": [1]}, now)
 
 
 BAD_GRIDS = [

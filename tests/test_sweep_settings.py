@@ -69,16 +69,30 @@ def test_combined_models_are_searched_as_p3_eval_searches_the_recipes():
     }
 
 
-@pytest.mark.parametrize(
-    "key, text, value",
-    [("batch_size", "3", 3), ("lr", "5e-4", 5e-4), ("position_sigma", "1.0", 1.0), ("ema", "0.99", 0.99), ("average_check_every", "7", 7),
-     ("augment", "false", False), ("turn_objects", "true", True), ("symmetric_labels", "true", True)],
-)
+SETTINGS = [
+    ("batch_size", "3", 3), ("lr", "5e-4", 5e-4), ("position_sigma", "1.0", 1.0), ("ema", "0.99", 0.99), ("average_check_every", "7", 7),
+    ("augment", "false", False), ("turn_objects", "true", True), ("symmetric_labels", "true", True), ("lr_schedule", '"cosine"', "cosine"),
+    ("warmup_steps", "5", 5), ("place_negatives", "11", 11), ("near_negatives", "4", 4),
+]
+
+
+def test_every_training_key_is_checked_below():
+    assert {key for key, _, _ in SETTINGS} == set(TRAIN_KEYS)
+
+
+@pytest.mark.parametrize("key, text, value", SETTINGS)
 def test_every_training_setting_of_a_grid_reaches_the_units(tmp_path, key, text, value):
-    assert key in TRAIN_KEYS
     grid = load_grid(grid_file(tmp_path, f"{key} = {text}\n"))
     for unit in grid.units():
         assert getattr(grid.train_config(unit, ("attention",)), key) == value
+
+
+def test_the_backbone_reaches_every_unit_and_a_bad_one_names_the_key(tmp_path):
+    grid = load_grid(grid_file(tmp_path, 'backbone = "c4"\n'))
+    assert {_model_config(grid, unit)[0].backbone for unit in grid.units()} == {"c4"}
+    assert {_model_config(load_grid(grid_file(tmp_path)), unit)[0].backbone for unit in grid.units()} == {"resnet43"}
+    with pytest.raises(GridError, match="key 'backbone'"):
+        load_grid(grid_file(tmp_path, 'backbone = "c8"\n'))
 
 
 @pytest.mark.parametrize("path", GRIDS, ids=lambda p: p.stem)

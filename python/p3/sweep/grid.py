@@ -13,6 +13,8 @@ from .._core import P3Error
 from ..files import read_grid_file
 from ..config import (
     ATTENTION_VARIANTS,
+    BACKBONES,
+    LR_SCHEDULES,
     MODULES,
     PLACE_ANCHORS,
     PRESETS,
@@ -60,6 +62,11 @@ KEYS = {
     "position_sigma": "a number >= 0 (pixels)",
     "ema": "a decay in [0, 1)",
     "average_check_every": "an integer >= 0",
+    "lr_schedule": "'constant' or 'cosine'",
+    "warmup_steps": "an integer >= 0",
+    "place_negatives": "an integer >= 1 (exact training)",
+    "near_negatives": "an integer >= 0 (exact training; at most the pick and place negatives)",
+    "backbone": "'resnet43' or 'c4' (C4-equivariant networks)",
     "place_anchor": "'crop' or 'pick' (the baseline units always take the pick anchor)",
     "augment": "true or false",
     "turn_objects": "true or false",
@@ -101,7 +108,12 @@ class Grid:
     position_sigma: float | None = None
     ema: float | None = None
     average_check_every: int | None = None
+    lr_schedule: str | None = None
+    warmup_steps: int | None = None
+    place_negatives: int | None = None
+    near_negatives: int | None = None
     place_anchor: str | None = None
+    backbone: str | None = None
     augment: bool | None = None
     turn_objects: bool | None = None
     symmetric_labels: bool | None = None
@@ -203,7 +215,7 @@ def load_grid(path: str | os.PathLike) -> Grid:
     for key, options in (("modules", MODULES), ("attention", ATTENTION_VARIANTS), ("transport", TRANSPORT_VARIANTS), ("methods", TRAINING_METHODS), ("combined", COMBINED)):
         if key in raw and key not in kw:
             kw[key] = _choices(path, key, raw[key], options)
-    for key, low in (("test_episodes", 1), ("validation_episodes", 1), ("batch_size", 1), ("average_check_every", 0)):
+    for key, low in (("test_episodes", 1), ("validation_episodes", 1), ("batch_size", 1), ("average_check_every", 0), ("warmup_steps", 0), ("place_negatives", 1), ("near_negatives", 0)):
         if key in raw:
             v = raw[key]
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -225,6 +237,8 @@ def load_grid(path: str | os.PathLike) -> Grid:
         ("preset", tuple(PRESETS)),
         ("recipe", tuple(recipes.RECIPES)),
         ("place_anchor", PLACE_ANCHORS),
+        ("lr_schedule", LR_SCHEDULES),
+        ("backbone", BACKBONES),
     ):
         if key in raw:
             if raw[key] not in options:
@@ -254,8 +268,9 @@ def _model_config(grid: Grid, unit: Unit) -> tuple[ModelConfig, tuple[str, ...]]
     others as the grid or its recipe says."""
     recipe = recipes.get(grid.recipe)
     anchor = recipes.get("baseline").model_config().place_anchor if unit.is_baseline else grid.place_anchor or recipe.model_config().place_anchor
+    backbone = {} if grid.backbone is None else {"backbone": grid.backbone}
     if unit.module == "combined":
         attention, transport = unit.variant.split("-")
-        return recipe.model_config(grid.preset, attention=attention, transport=transport, place_anchor=anchor), MODULES
-    return recipe.model_config(grid.preset, **{unit.module: unit.variant, "place_anchor": anchor}), (unit.module,)
+        return recipe.model_config(grid.preset, attention=attention, transport=transport, place_anchor=anchor, **backbone), MODULES
+    return recipe.model_config(grid.preset, **{unit.module: unit.variant, "place_anchor": anchor}, **backbone), (unit.module,)
 

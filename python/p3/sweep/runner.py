@@ -102,13 +102,19 @@ def prepare_data(grid: Grid, out: Path, progress: bool = True) -> None:
         generate(task, grid.test_episodes, "test", dirs["test"], render=grid.render, progress=progress)
 
 
+def same_grid(stored: dict, grid_dict: dict) -> bool:
+    """Whether a store's `grid.json` holds the grid `grid_dict`. A key added to grids since the store
+    was written matches while it is unset (None: the recipe's setting, what the store's units used)."""
+    return {**{k: None for k, v in grid_dict.items() if v is None}, **stored} == grid_dict
+
+
 def run_sweep(grid: Grid, out: str | os.PathLike, workers: int | None = None, ray_address: str | None = None, progress: bool = True, use_ray: bool = False) -> Path:
     """Runs every unit not yet done (failed ones are retried) and returns the results store's path."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     grid_file = out / "grid.json"
     grid_dict = json.loads(json.dumps(asdict(grid)))
-    if grid_file.exists() and json.loads(grid_file.read_text()) != grid_dict:
+    if grid_file.exists() and not same_grid(json.loads(grid_file.read_text()), grid_dict):
         raise GridError(f"{out}: holds a sweep of another grid ({grid_file}); use another directory")
     from ..files import atomic_write
 
