@@ -1,6 +1,7 @@
 """What a training step costs and what makes it cheaper, side by side in one run: the FFT correlation
 of the transport (today's against the one before it, which multiplied by the conjugate query spectra),
-forward and backward at the `cpu` preset's shapes; then the whole ic-qr exact step (`p3.training.
+forward and backward at the `cpu` preset's shapes; the latency of one action (`p3.Policy.act`) with
+each; then the whole ic-qr exact step (`p3.training.
 train_step`, the `p3` recipe's settings) with the earlier correlation, with today's, with the C4
 backbone, and with fewer place negatives; in bf16 where the CPU has it and in fp32.
 
@@ -90,6 +91,27 @@ def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, f
     return rows
 
 
+def latency_rows(precisions: list[str], repeats: int) -> list[tuple[str, str, float, float]]:
+    """`p3.Policy.act` of the `p3` recipe's ic-qr model (iterative search), plain and with the turned
+    view: (view, precision, seconds with the conjugate correlation, seconds with today's)."""
+    import p3
+    from p3.config import InferenceConfig
+
+    obs = p3.make_env("block-insertion-cube", render="cameras").reset(1)
+    cfg = recipes.get("p3").model_config()
+    torch.manual_seed(0)
+    rows = []
+    for turned in (False, True):
+        for precision in precisions:
+            policy = p3.Policy(Transporter.new(cfg), InferenceConfig.iterative(turned_view=turned), precision=precision)
+            times = []
+            for corr in (conjugate_correlate, transport_module._fft_correlate):
+                with correlation(corr):
+                    times.append(median_time(lambda: policy.act(obs.height, obs.color), repeats))
+            rows.append(("turned view" if turned else "plain", precision, *times))
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
@@ -99,12 +121,15 @@ def main() -> None:
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    precisions = args.precisions.split(",") if args.precisions else (["bf16", "fp32"] if bf16_supported(torch.device("cpu")) else ["fp32"])
+    precisions = args.precisions.split(",") if args.precisions else (["fp32", "bf16"] if bf16_supported(torch.device("cpu")) else ["fp32"])
     print(f"{machine()}, {torch.get_num_threads()} threads, median of {args.repeats}")
     print("\n| the transport's correlation, forward + backward, 36 rotations x 3 channels, 384 x 224 keys, 65 x 65 queries | ms | ratio |\n|---|---|---|")
     rows = correlation_rows(args.repeats)
     for name, t in rows:
         print(f"| {name} | {1000 * t:.1f} | {rows[0][1] / t:.2f}x |")
+    print("\n| `p3.Policy.act`, ic-qr, `cpu` preset, iterative 3 x 6 / 3 x 12 | precision | conjugate correlation (before) | today | ratio |\n|---|---|---|---|---|")
+    for view, precision, before, today in latency_rows(precisions, args.repeats):
+        print(f"| {view} | {precision} | {1000 * before:.0f} ms | {1000 * today:.0f} ms | {before / today:.2f}x |", flush=True)
     root = args.data
     if root is None:
         import tempfile

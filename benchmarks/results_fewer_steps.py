@@ -42,6 +42,7 @@ CANDIDATES = {
     "c4-cos1000": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100),
     "c4-cos1500-lr2e-3": dict(backbone="c4", steps=1500, lr=2e-3, lr_schedule="cosine", warmup_steps=100),
     "p3-cos1000": dict(steps=1000, lr_schedule="cosine", warmup_steps=100),
+    "p3-cos1000-neg11": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
     "c4-cos1000-near6": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
     "p3-cos1000-near6": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
 }

@@ -22,7 +22,7 @@ from torch.nn import functional as F
 
 ORDER = 4  # the rotations of C4
 
-__all__ = ["ORDER", "C4Conv", "group_pool"]
+__all__ = ["ORDER", "C4Conv", "expand", "group_pool"]
 
 
 class C4Conv(nn.Module):
@@ -38,14 +38,9 @@ class C4Conv(nn.Module):
         nn.init.xavier_uniform_(self.weight)  # fans of the expanded kernel: the group axis counts as receptive field
 
     def kernel(self) -> torch.Tensor:
-        """The expanded kernel (cout * 4, cin * 4 or cin, k, k): output rotation g applies the free
-        kernel turned by g quarter turns, its input fields' rotations shifted by g."""
-        turned = []
-        for g in range(ORDER):
-            w = self.weight if self.lifting else torch.roll(self.weight, shifts=g, dims=2)
-            turned.append(torch.rot90(w, -g, dims=(-2, -1)))  # g counter-clockwise quarter turns in the world (rows: y, cols: x)
-        w = torch.stack(turned, dim=1)  # (cout, 4, cin[, 4], k, k)
-        return w.reshape(w.shape[0] * ORDER, -1, *w.shape[-2:])
+        """The expanded kernel (cout * 4, cin * 4 or cin, k, k), see `expand`. (Rolls and turns: a
+        precomputed gather measured 1.8x slower with its scatter-add backward.)"""
+        return expand(self.weight, self.lifting)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         bias = self.bias.repeat_interleave(ORDER)
@@ -57,6 +52,18 @@ class C4Conv(nn.Module):
     def extra_repr(self) -> str:
         cout, cin, k = self.weight.shape[0], self.weight.shape[1], self.weight.shape[-1]
         return f"{cin} {'scalar channels' if self.lifting else 'fields'} -> {cout} fields, kernel {k}, stride {self.stride}, lifting={self.lifting}"
+
+
+def expand(weight: torch.Tensor, lifting: bool) -> torch.Tensor:
+    """The kernel (cout * 4, cin * 4 or cin, k, k) of free weights (cout, cin[, 4], k, k): output
+    rotation g applies the free kernel turned by g quarter turns, its input fields' rotations shifted
+    by g."""
+    turned = []
+    for g in range(ORDER):
+        w = weight if lifting else torch.roll(weight, shifts=g, dims=2)
+        turned.append(torch.rot90(w, -g, dims=(-2, -1)))  # g counter-clockwise quarter turns in the world (rows: y, cols: x)
+    w = torch.stack(turned, dim=1)  # (cout, 4, cin[, 4], k, k)
+    return w.reshape(w.shape[0] * ORDER, -1, *w.shape[-2:])
 
 
 def group_pool(x: torch.Tensor) -> torch.Tensor:
