@@ -89,15 +89,17 @@ class DeviceWatch(TorchDispatchMode):
         return out
 
 
-@pytest.mark.parametrize("labels", ["one-hot", "soft", "symmetric"])
+@pytest.mark.parametrize("labels", ["one-hot", "soft", "symmetric", "near negatives"])
 @pytest.mark.parametrize("method", ["discrete", "exact"])
 @pytest.mark.parametrize("transport", ["cr", "qr"])
 def test_losses_build_every_tensor_on_the_batch_device(method, transport, labels):
     cfg = ModelConfig.preset("tiny", transport=transport, attention="fc")
     model = Transporter.new(cfg).to("meta")
-    batch = random_batch(cfg, 2, "meta", between_centres=labels != "one-hot")
+    batch = random_batch(cfg, 2, "meta", between_centres=labels not in ("one-hot", "near negatives"))
     g = torch.Generator().manual_seed(0)
-    tc = TrainConfig(method=method, position_sigma=0.5 if labels == "soft" else 0.0, symmetric_labels=labels == "symmetric")
+    tc = TrainConfig(
+        method=method, position_sigma=0.5 if labels == "soft" else 0.0, symmetric_labels=labels == "symmetric", near_negatives=4 if labels == "near negatives" else 0
+    )
     for loss_of, module in ((attention_loss, model.attention), (transport_loss, model.transport)):
         with DeviceWatch() as watch:
             loss = loss_of(model, batch, tc, g)

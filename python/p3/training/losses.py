@@ -35,15 +35,16 @@ def _position_loss(logits: torch.Tensor, batch: Batch, which: str, sigma: float)
 def _negatives(label: torch.Tensor, count: int, period: float, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
     """(B, count) random rotations in [0, period): `cfg.near_negatives` of them 1 degree to
     `cfg.near_negative_deg` to either side of `label` (B,), the rest anywhere."""
-    b = label.shape[0]
-    anywhere = torch.rand(b, count - cfg.near_negatives, generator=generator) * period
+    b, dev = label.shape[0], label.device
+    # The generator lives on the CPU; its draws go to the label's device before anything else.
+    anywhere = torch.rand(b, count - cfg.near_negatives, generator=generator).to(dev) * period
     if not cfg.near_negatives:
-        return anywhere.to(label.device)
+        return anywhere
     lo, hi = math.radians(1.0), math.radians(cfg.near_negative_deg)
-    offset = lo + torch.rand(b, cfg.near_negatives, generator=generator) * (hi - lo)
-    side = torch.where(torch.rand(b, cfg.near_negatives, generator=generator) < 0.5, -1.0, 1.0)
-    near = torch.remainder(label.cpu()[:, None] + side * offset, period)
-    return torch.cat([anywhere, near], dim=1).to(label.device)
+    offset = lo + torch.rand(b, cfg.near_negatives, generator=generator).to(dev) * (hi - lo)
+    side = torch.rand(b, cfg.near_negatives, generator=generator).to(dev).lt(0.5).to(label.dtype) * 2 - 1
+    near = torch.remainder(label[:, None] + side * offset, period)
+    return torch.cat([anywhere, near], dim=1)
 
 
 def attention_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator: torch.Generator) -> torch.Tensor:
