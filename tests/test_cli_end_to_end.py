@@ -1,6 +1,8 @@
 """demos -> train a few steps -> eval, through the command line, in seconds."""
 
 import json
+
+import torch
 import subprocess
 import sys
 
@@ -54,9 +56,11 @@ def test_quickstart_runs_the_whole_pipeline(tmp_path):
     r = p3("quickstart", "--out", str(out), "--demos", "2", "--steps", "3", "--baseline-steps", "2", "--test", "2", "--preset", "tiny")
     assert r.returncode == 0, r.stderr
     table = (out / "comparison.md").read_text()
-    assert "baseline (ic-cr" in table and "p3 recipe (ic-qr" in table and "turned view" in table
+    assert "baseline (ic-cr" in table and "p3-fast recipe (ic-qr" in table and "turned view" in table
     for name in ("eval-discrete.json", "eval-exact.json", "eval-exact-turned.json", "heatmaps.png", "model-exact/step-000003.pt", "model-discrete/step-000002.pt"):
         assert (out / name).is_file(), name
     assert (out / "heatmaps.png").read_bytes()[:4] == b"\x89PNG"
     assert json.loads((out / "eval-exact.json").read_text())["inference"]["pick"]["method"] == "iterative"
     assert json.loads((out / "eval-exact-turned.json").read_text())["inference"]["turned_view"] is True
+    ckpt = torch.load(out / "model-exact" / "step-000003.pt", map_location="cpu", weights_only=True)
+    assert ckpt["recipe"] == "p3-fast" and (ckpt["train"]["lr_schedule"], ckpt["train"]["place_negatives"]) == ("cosine", 11)

@@ -83,7 +83,7 @@ def test_help_shows_every_default(command):
         shown = formatter._get_help_string(action)
         assert "default" in shown or "required" in shown, f"--help of p3 {command} shows no default for {action.option_strings}"
     if command == "train":
-        assert "0.001 (p3), 0.0001 (paper), 0.0001 (baseline)" in " ".join(sub.format_help().split())
+        assert "0.001 (p3), 0.001 (p3-fast), 0.0001 (paper), 0.0001 (baseline)" in " ".join(sub.format_help().split())
 
 
 @pytest.fixture(scope="module")

@@ -537,7 +537,7 @@ def build_parser() -> argparse.ArgumentParser:
     qs = sub.add_parser("quickstart", help="demos, training of the baseline and the paper's method, evaluation, comparison")
     qs.add_argument("--out", default="p3-quickstart")
     qs.add_argument("--demos", type=int, default=10)
-    qs.add_argument("--steps", type=int, default=1000, help="training steps of the p3 recipe")
+    qs.add_argument("--steps", type=int, default=None, help="training steps of the p3-fast recipe (default: its 1000)")
     qs.add_argument("--baseline-steps", type=int, default=300, help="training steps of the baseline")
     qs.add_argument("--test", type=int, default=20, help="test episodes")
     qs.add_argument("--preset", choices=tuple(PRESETS), default="cpu", help="resolution and width of both models")

@@ -1,8 +1,8 @@
 """`p3 quickstart`: the whole pipeline in about ten minutes on a 2-core CPU. Demonstrations of cube
 insertion, a short training at the `cpu` preset (3.125 mm pixels, the paper's resolution) of the
 baseline (the `baseline` recipe: ic-cr, discrete training and inference, plain argmax; 300 steps) and
-of the `p3` recipe (the paper's method, ic-qr with exact training and iterative inference, with p3's
-additions; 1000 steps), both with a moving average of their weights, the evaluation of both in the
+of the `p3-fast` recipe (the paper's method, ic-qr with exact training and iterative inference, with
+p3's additions; 1000 steps with a cosine learning rate), both with a moving average of their weights, the evaluation of both in the
 simulator (the p3 recipe without and with its turned view), the comparison table and a picture of the
 pick and place heatmaps. RESULTS.md has what it reaches and what longer training reaches."""
 
@@ -124,17 +124,19 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
 def run(
     out: str = "p3-quickstart",
     demos: int = 10,
-    steps: int = 1000,
+    steps: int | None = None,
     baseline_steps: int = 300,
     preset: str = "cpu",
     test: int = 20,
 ) -> dict:
-    """The `p3` recipe for `steps` and the `baseline` recipe for `baseline_steps` (`p3.recipes`). The
-    baseline's short run takes the p3 recipe's learning rate and weight average (at the paper's 1e-4
-    it gets nowhere in a few hundred steps; with them it stays at 15-25% from 1000 to 4000 steps,
-    RESULTS.md); the p3 recipe reaches about 50% after 1000 steps. Both at 1000 steps do not fit ten
-    minutes."""
+    """The `p3-fast` recipe for `steps` (None: its 1000) and the `baseline` recipe for
+    `baseline_steps` (`p3.recipes`). The baseline's short run takes the p3 recipe's learning rate and
+    weight average (at the paper's 1e-4 it gets nowhere in a few hundred steps; with them it stays at
+    15-25% from 1000 to 4000 steps, RESULTS.md); the p3 recipe reaches about 50% after 1000 steps
+    (75-80% with the turned view). Both at 1000 steps do not fit ten minutes."""
     root = Path(out)
+    ours, baseline = recipes.get("p3-fast"), recipes.get("baseline")
+    steps = ours.train_config().steps if steps is None else steps
     t0 = time.perf_counter()
     _log(
         f"p3 quickstart: {TASK}, {demos} demonstrations, {baseline_steps} training steps for the baseline and {steps} for the "
@@ -143,13 +145,12 @@ def run(
     train_dir = generate(TASK, demos, "train", root / "demos-train", render="cameras", progress=False)
     test_dir = generate(TASK, test, "test", root / "demos-test", render="cameras", progress=False)
     _log(f"  demonstrations written ({time.perf_counter() - t0:.0f} s)")
-    ours, baseline = recipes.get("p3"), recipes.get("baseline")
     short = {"lr": ours.train_config().lr, "ema": ours.train_config().ema}
     # name -> (recipe, training overrides, inference, directory); the p3 recipe is evaluated without
     # and then with its turned view, to show what the second look adds.
     runs = {
         f"baseline (ic-cr, discrete training and inference), {baseline_steps} steps": (baseline, {**short, "steps": baseline_steps}, baseline.inference, "discrete"),
-        f"p3 recipe (ic-qr, exact training, iterative inference s=4), {steps} steps": (ours, {"steps": steps}, ours.inference_config(turned_view=False), "exact"),
+        f"p3-fast recipe (ic-qr, exact training, iterative inference s=4), {steps} steps": (ours, {"steps": steps}, ours.inference_config(turned_view=False), "exact"),
     }
     results = {}
     for name, (recipe, overrides, inference, method) in runs.items():

@@ -9,6 +9,10 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
   is on because it helped wherever it was measured, also on fresh test episodes (a 1000-step model:
   45% plain, 70% turned on 40 new episodes), though by less than on the 20 usual ones; it doubles the
   inference.
+- `p3-fast`: the `p3` recipe trained for 1000 steps with a cosine learning rate (warmed up over 100
+  steps) and 11 random place negatives instead of 35 (1.47x cheaper steps): what the quickstart
+  trains. On the cube from 10 demonstrations about what the `p3` recipe has at 1000 steps, short of its
+  5000 (RESULTS.md, "Fewer steps").
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.
@@ -83,6 +87,16 @@ RECIPES: Mapping[str, Recipe] = _recipes(
         preset="cpu",
         model=dict(attention="ic", transport="qr", place_anchor="crop"),
         train=dict(method="exact", steps=5000, batch_size=1, lr=1e-3, position_sigma=0.5, ema=0.999),
+        inference=InferenceConfig.iterative(4, 4, turned_view=True),
+    ),
+    Recipe(
+        "p3-fast",
+        "the p3 recipe in a fifth of the steps: 1000, cosine learning rate, 11 place negatives",
+        preset="cpu",
+        model=dict(attention="ic", transport="qr", place_anchor="crop"),
+        train=dict(
+            method="exact", steps=1000, batch_size=1, lr=1e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11, position_sigma=0.5, ema=0.999
+        ),
         inference=InferenceConfig.iterative(4, 4, turned_view=True),
     ),
     Recipe(

@@ -56,7 +56,7 @@ KEYS = {
     "methods": f"a non-empty list of training methods {TRAINING_METHODS}",
     "test_episodes": "an integer >= 1",
     "validation_episodes": "an integer >= 1 (held-out training-stream seeds on which p3 tables chooses the best configuration)",
-    "recipe": "a recipe name (p3, paper, baseline): the settings every unit starts from",
+    "recipe": f"a recipe name ({', '.join(recipes.RECIPES)}): the settings every unit starts from",
     "batch_size": "an integer >= 1",
     "lr": "a positive number",
     "position_sigma": "a number >= 0 (pixels)",
