@@ -40,10 +40,12 @@ class Bottleneck(nn.Module):
         self.final_relu = final_relu
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = F.relu(self.conv1(x))
-        y = F.relu(self.conv2(y))
-        y = self.conv3(y) + self.shortcut(x)
-        return F.relu(y) if self.final_relu else y
+        # In place where autograd allows it (a convolution's backward needs its input, not its output;
+        # ReLU's needs only its output): fewer full-size temporaries, the same numbers.
+        y = F.relu(self.conv1(x), inplace=True)
+        y = F.relu(self.conv2(y), inplace=True)
+        y = self.conv3(y).add_(self.shortcut(x))
+        return F.relu(y, inplace=True) if self.final_relu else y
 
 
 def _stage(cin: int, f: int, stride: int, out: int | None = None, final_relu: bool = True, group: int = 1) -> tuple[nn.Sequential, int]:
@@ -106,7 +108,7 @@ class ResNet43(nn.Module):
             ph, pw = (1 - h) % 8, (1 - w) % 8
         if ph or pw:
             x = F.pad(x, (pw // 2, pw - pw // 2, ph // 2, ph - ph // 2))
-        y = F.relu(self.conv1(x))
+        y = F.relu(self.conv1(x), inplace=True)
         encoded = []  # stage outputs at 1, 1/2, 1/4, 1/8, 1/8 of the input size
         for stage in self.down:
             y = stage(y)
