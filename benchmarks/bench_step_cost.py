@@ -17,11 +17,13 @@ from contextlib import contextmanager
 
 import torch
 from _common import machine
+from torch.nn import functional as F
 
 from p3 import recipes
 from p3.data import Demonstrations, generate
 from p3.model import Transporter
 from p3.networks import transport as transport_module
+from p3.networks.backbone import Bottleneck
 from p3.training import LabelledSteps, TrainingState, bf16_supported, train_step
 
 
@@ -32,6 +34,24 @@ def conjugate_correlate(keys: torch.Tensor, queries: torch.Tensor, h: int, w: in
     fk = torch.fft.rfft2(keys, s=(hp, wp))
     fq = torch.fft.rfft2(queries, s=(hp, wp))
     return torch.fft.irfft2((fk[:, None] * fq.conj()).sum(dim=2), s=(hp, wp))[..., :h, :w]
+
+
+def out_of_place_forward(self, x: torch.Tensor) -> torch.Tensor:
+    """The bottleneck block as p3 computed it before: every ReLU and the residual sum out of place."""
+    y = F.relu(self.conv1(x))
+    y = F.relu(self.conv2(y))
+    y = self.conv3(y) + self.shortcut(x)
+    return F.relu(y) if self.final_relu else y
+
+
+@contextmanager
+def blocks(forward):
+    today = Bottleneck.forward
+    Bottleneck.forward = forward
+    try:
+        yield
+    finally:
+        Bottleneck.forward = today
 
 
 @contextmanager
@@ -70,12 +90,14 @@ def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, f
     demos = Demonstrations(data_root)
     rows = []
     variants = (
-        ("today's step", {}, {}, None),
-        ("the conjugate correlation (before)", {}, {}, conjugate_correlate),
-        ("C4 backbone", {"backbone": "c4"}, {}, None),
-        ("11 place negatives (of 35)", {}, {"place_negatives": 11}, None),
+        ("today's step", {}, {}, None, None),
+        ("the conjugate correlation (before)", {}, {}, conjugate_correlate, None),
+        ("out-of-place ReLUs and sums (before)", {}, {}, None, out_of_place_forward),
+        ("both as before", {}, {}, conjugate_correlate, out_of_place_forward),
+        ("C4 backbone", {"backbone": "c4"}, {}, None, None),
+        ("11 place negatives (of 35)", {}, {"place_negatives": 11}, None, None),
     )
-    for name, model_over, train_over, corr in variants:
+    for name, model_over, train_over, corr, forward in variants:
         model_cfg = recipe.model_config(**model_over)
         train_cfg = recipe.train_config(**train_over)
         data = LabelledSteps(demos, model_cfg)
@@ -86,14 +108,14 @@ def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, f
         state = TrainingState.new(model, train_cfg)
         if precision == "bf16" and state.averaged is not None:
             state.averaged.to_channels_last()
-        with correlation(corr or transport_module._fft_correlate):
+        with correlation(corr or transport_module._fft_correlate), blocks(forward or Bottleneck.forward):
             rows.append((name, median_time(lambda: train_step(state, data, train_cfg, torch.device("cpu"), precision), repeats)))
     return rows
 
 
 def latency_rows(precisions: list[str], repeats: int) -> list[tuple[str, str, float, float]]:
     """`p3.Policy.act` of the `p3` recipe's ic-qr model (iterative search), plain and with the turned
-    view: (view, precision, seconds with the conjugate correlation, seconds with today's)."""
+    view: (view, precision, seconds as before this issue, seconds today)."""
     import p3
     from p3.config import InferenceConfig
 
@@ -105,8 +127,8 @@ def latency_rows(precisions: list[str], repeats: int) -> list[tuple[str, str, fl
         for precision in precisions:
             policy = p3.Policy(Transporter.new(cfg), InferenceConfig.iterative(turned_view=turned), precision=precision)
             times = []
-            for corr in (conjugate_correlate, transport_module._fft_correlate):
-                with correlation(corr):
+            for corr, forward in ((conjugate_correlate, out_of_place_forward), (transport_module._fft_correlate, Bottleneck.forward)):
+                with correlation(corr), blocks(forward):
                     times.append(median_time(lambda: policy.act(obs.height, obs.color), repeats))
             rows.append(("turned view" if turned else "plain", precision, *times))
     return rows
@@ -127,7 +149,7 @@ def main() -> None:
     rows = correlation_rows(args.repeats)
     for name, t in rows:
         print(f"| {name} | {1000 * t:.1f} | {rows[0][1] / t:.2f}x |")
-    print("\n| `p3.Policy.act`, ic-qr, `cpu` preset, iterative 3 x 6 / 3 x 12 | precision | conjugate correlation (before) | today | ratio |\n|---|---|---|---|---|")
+    print("\n| `p3.Policy.act`, ic-qr, `cpu` preset, iterative 3 x 6 / 3 x 12 | precision | before (conjugate correlation, out-of-place blocks) | today | ratio |\n|---|---|---|---|---|")
     for view, precision, before, today in latency_rows(precisions, args.repeats):
         print(f"| {view} | {precision} | {1000 * before:.0f} ms | {1000 * today:.0f} ms | {before / today:.2f}x |", flush=True)
     root = args.data
