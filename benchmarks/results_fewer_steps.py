@@ -35,7 +35,8 @@ from p3.files import atomic_write
 from p3.model import load_checkpoint
 from p3.training import train
 
-# name -> settings over the `p3` recipe (model and training fields alike).
+# name -> settings over the `p3` recipe (model and training fields alike). p3-cos1000-neg11 is the
+# `p3-fast` recipe.
 CANDIDATES = {
     "p3-cos1500": dict(steps=1500, lr_schedule="cosine", warmup_steps=100),
     "c4-cos1500": dict(backbone="c4", steps=1500, lr_schedule="cosine", warmup_steps=100),
@@ -43,6 +44,7 @@ CANDIDATES = {
     "c4-cos1500-lr2e-3": dict(backbone="c4", steps=1500, lr=2e-3, lr_schedule="cosine", warmup_steps=100),
     "p3-cos1000": dict(steps=1000, lr_schedule="cosine", warmup_steps=100),
     "p3-cos1000-neg11": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
+    "p3-cos1000-neg11-lr2e-3": dict(steps=1000, lr=2e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
     "c4-cos1000-near6": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
     "p3-cos1000-near6": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
 }
