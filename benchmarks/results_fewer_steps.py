@@ -2,7 +2,7 @@
 against the `p3` recipe's learning curve (results/policies/crop: 1000 to 5000 steps, three seeds).
 
 Each candidate is the `p3` recipe with some settings changed (CANDIDATES). A unit is (task, candidate,
-seed): trained on 10 demonstrations (timed: `train-seconds.json`), evaluated on the 20 validation
+seed): trained on 10 demonstrations (or fewer, `demos`) (timed: `train-seconds.json`), evaluated on the 20 validation
 episodes (the usual test split, which every earlier choice was made on) with plain inference and with
 the turned view; `--final` also evaluates on fresh test episodes (seeds from 40001, odd, never used to
 choose anything). Resumable: a finished training or evaluation is not redone.
@@ -35,8 +35,8 @@ from p3.files import atomic_write
 from p3.model import load_checkpoint
 from p3.training import train
 
-# name -> settings over the `p3` recipe (model and training fields alike). p3-cos1000-neg11 is the
-# `p3-fast` recipe.
+# name -> settings over the `p3` recipe (model and training fields alike; `demos`: how many of the
+# 10 training demonstrations, default all). p3-cos1000-neg11 is the `p3-fast` recipe.
 CANDIDATES = {
     "p3-cos1500": dict(steps=1500, lr_schedule="cosine", warmup_steps=100),
     "c4-cos1500": dict(backbone="c4", steps=1500, lr_schedule="cosine", warmup_steps=100),
@@ -45,6 +45,7 @@ CANDIDATES = {
     "p3-cos1000": dict(steps=1000, lr_schedule="cosine", warmup_steps=100),
     "p3-cos1000-neg11": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
     "p3-cos1000-neg11-lr2e-3": dict(steps=1000, lr=2e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
+    "p3-fast-1demo": dict(demos=1, steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
     "c4-cos1000-near6": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
     "p3-cos1000-near6": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
 }
@@ -55,9 +56,9 @@ MODEL_FIELDS = {f.name for f in dataclasses.fields(ModelConfig)}
 TRAIN_FIELDS = {f.name for f in dataclasses.fields(TrainConfig)}
 
 
-def data_dir(root: Path, task: str, split: str) -> Path:
-    if split == "train":
-        return generate(TASKS[task], 10, "train", root / f"{task}-train", progress=False)
+def data_dir(root: Path, task: str, split: str, demos: int = 10) -> Path:
+    if split == "train":  # the first `demos` of the same training stream
+        return generate(TASKS[task], demos, "train", root / (f"{task}-train" if demos == 10 else f"{task}-train{demos}"), progress=False)
     name, first, n = SPLITS[split]
     return generate(TASKS[task], n, name, root / f"{task}-{split}", seed_start=first, progress=False)
 
@@ -74,7 +75,7 @@ def run_unit(root: Path, out: Path, task: str, name: str, seed: int, splits: lis
     final = run_dir / f"step-{train_cfg.steps:06d}.pt"
     if not final.is_file():
         t0 = time.perf_counter()
-        train(data_dir(root, task, "train"), run_dir, model_cfg, train_cfg, progress=False, recipe=recipe.name, inference=recipe.inference)
+        train(data_dir(root, task, "train", settings.get("demos", 10)), run_dir, model_cfg, train_cfg, progress=False, recipe=recipe.name, inference=recipe.inference)
         seconds = time.perf_counter() - t0
         if not timing.exists():  # a resumed run's time is only its last part: not recorded
             record = {"seconds": seconds, "steps": train_cfg.steps, "threads": int(os.environ.get("OMP_NUM_THREADS", "0")) or None, "processor": machine()}
@@ -147,7 +148,7 @@ def figure(rows: list[dict], out: Path, seconds_per_step: float) -> None:
     tasks = [t for t in TASKS if any(r["task"] == t for r in rows) or any(OLD_TASKS[r["task"]] == t for r in old)]
     fig, axes = plt.subplots(len(tasks), 2, figsize=(11, 3.6 * len(tasks)), squeeze=False, constrained_layout=True)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    names = sorted({r["candidate"] for r in rows})
+    names = sorted({r["candidate"] for r in rows if CANDIDATES[r["candidate"]].get("demos", 10) == 10})  # the old curve's 10 demonstrations
     for t, task in enumerate(tasks):
         for v, turned in enumerate((False, True)):
             ax = axes[t][v]
