@@ -104,13 +104,13 @@ def test_the_transport_finds_the_rotation_and_position_of_the_place(transport, d
 
 def test_fft_correlation_equals_the_grouped_convolution_and_batches_are_independent():
     torch.manual_seed(0)
-    keys, queries = torch.randn(3, 2, 30, 24), torch.randn(3, 5, 2, 9, 9)
+    keys, queries = torch.randn(3, 2, 31, 25), torch.randn(3, 5, 2, 9, 9)  # odd sides: irfft2 needs its output size
     torch.testing.assert_close(correlate(keys, queries, fft=True), correlate(keys, queries, fft=False), atol=1e-4, rtol=1e-4)
     # and so are the gradients, which training follows
     grads = []
     for fft in (True, False):
         k, q = keys.clone().requires_grad_(), queries.clone().requires_grad_()
-        (correlate(k, q, fft=fft) * torch.linspace(-1, 1, 22 * 16).view(22, 16)).sum().backward()
+        (correlate(k, q, fft=fft) * torch.linspace(-1, 1, 23 * 17).view(23, 17)).sum().backward()
         grads.append((k.grad, q.grad))
     for fft_grad, conv_grad in zip(*grads):
         torch.testing.assert_close(fft_grad, conv_grad, atol=1e-4, rtol=1e-4)

@@ -30,10 +30,19 @@ def test_every_update_uses_the_scheduled_rate(tmp_path):
     cfg = TrainConfig(method="exact", steps=6, batch_size=1, lr=1e-3, lr_schedule="cosine", warmup_steps=2)
     state = TrainingState.new(Transporter.new(model_cfg), cfg)
     data = LabelledSteps(cube, model_cfg)
+    used = []  # the rate each optimiser has when it steps
+    for opt in (state.opt_attention, state.opt_transport):
+        step_of = opt.step
+        opt.step = lambda *a, _opt=opt, _step=step_of, **k: (used.append(_opt.param_groups[0]["lr"]), _step(*a, **k))[1]
     for step in range(cfg.steps):
         train_step(state, data, cfg, torch.device("cpu"))
-        for opt in (state.opt_attention, state.opt_transport):
-            assert opt.param_groups[0]["lr"] == pytest.approx(cfg.lr_at(step))
+        assert used[-2:] == pytest.approx([cfg.lr_at(step)] * 2)
+    assert len(used) == 2 * cfg.steps
+
+
+def test_a_warm_up_longer_than_a_tenth_of_the_run_shrinks_with_it():
+    short = TrainConfig(steps=50, lr=1.0, warmup_steps=100)  # a recipe's 100 warm-up steps, a 50-step run
+    assert short.lr_at(0) == pytest.approx(1 / 5) and short.lr_at(4) == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize("bad", [dict(lr_schedule="linear"), dict(warmup_steps=-1), dict(warmup_steps=1.5)])

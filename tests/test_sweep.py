@@ -178,6 +178,7 @@ def test_a_store_written_before_a_grid_key_existed_resumes_while_the_key_is_unse
     older = {k: v for k, v in now.items() if k not in ("near_negatives", "backbone")}
     assert same_grid(older, now) and same_grid(now, now)
     assert not same_grid(older, {**now, "backbone": "c4"})  # set now: not what the store's units used
+    assert not same_grid({**now, "backbone": "c4"}, now)  # set in the store, unset now
     assert not same_grid({**older, "demos": [1]}, now)
 
 

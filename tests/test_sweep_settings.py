@@ -44,6 +44,13 @@ def test_units_start_from_the_grids_recipe_and_take_its_settings(tmp_path):
     assert _model_config(grid, unit)[0].place_anchor == "crop"  # the p3 recipe's
 
 
+def test_settings_that_clash_fail_when_the_grid_is_read(tmp_path):
+    with pytest.raises(GridError, match="near_negatives"):
+        load_grid(grid_file(tmp_path, "near_negatives = 4\nsymmetric_labels = true\n"))
+    with pytest.raises(GridError, match="near_negatives"):
+        load_grid(grid_file(tmp_path, "near_negatives = 20\n"))  # more than the pick's 17 negatives
+
+
 @pytest.mark.parametrize(
     "extra, match",
     [('recipe = "fast"\n', "key 'recipe'"), ("ema = 1.0\n", "key 'ema'"), ('place_anchor = "centre"\n', "key 'place_anchor'"), ('augment = "yes"\n', "key 'augment'"), ("validation_episodes = 0\n", "key 'validation_episodes'")],

@@ -354,3 +354,21 @@ def test_p3_teach_runs_a_robot_adapter_from_a_file(tmp_path, capsys):
         assert message in capsys.readouterr().err
     assert main([*argv[:5], "--robot", "no_such_module:Robot", "--quiet"]) == 2
     assert "no_such_module" in capsys.readouterr().err
+    # The poses stored are the recorded ones (the replay operator's corrections).
+    from p3.recordings import read_cameras, read_episode
+
+    workspace, names, cameras = read_cameras(recordings)
+    recorded = read_episode(sorted(recordings.glob("episode_*"))[0], workspace, names, cameras)
+    np.testing.assert_allclose(samples[0].pick, recorded["pick"], atol=1e-9)
+    np.testing.assert_allclose(samples[0].place, recorded["place"], atol=1e-9)
+    # A broken adapter file, a wrong argument count, something that is no robot, a test the simulator cannot run: one line each.
+    broken = tmp_path / "broken.py"
+    broken.write_text("raise RuntimeError('no arm connected')\n")
+    for robot, extra, message in (
+        (f"{broken}:Robot", [], "no arm connected"),
+        (f"{adapter}:RecordedRobot", [], "argument"),
+        (f"{adapter}:ReplayOperator", ["--robot-arg", "x"], "lacks"),
+        (f"{adapter}:RecordedRobot", ["--robot-arg", str(recordings), "--test", "2"], "--test"),
+    ):
+        assert main([*argv[:5], "--robot", robot, *extra, "--quiet"]) == 2
+        assert message in capsys.readouterr().err

@@ -85,9 +85,11 @@ class ModelConfig:
       not learn place rotations; `False` is Transporter Networks' plain hourglass).
     - `backbone`: "resnet43", the plain ResNet43-8s of Transporter Networks, or "c4", the same
       network made of C4 group convolutions (`p3.networks.equivariant`): the attention's position
-      network, the transport's key and query networks turn their outputs with a quarter turn of the
-      scene by construction (Equivariant Transporter Networks' idea, with the paper's exact training
-      and iterative inference between the group's angles); same tensor widths, a quarter of the weights.
+      network, the transport's key and query networks turn their outputs with a quarter turn of their
+      input by construction (Equivariant Transporter Networks' idea, with the paper's exact training
+      and iterative inference between the group's angles) exactly on odd sides (the query crops), only
+      approximately on the even workspace images (the stride-2 stages; see `p3.networks.ResNet43`);
+      same tensor widths, a quarter of the weights.
     - `bounds`, `data_pixel_size`: the workspace of the observations the model works on (its training
       data's, `p3.data.Demonstrations.workspace`; stored in the checkpoint and checked where an
       observation meets the model). The extents must be whole multiples of `data_pixel_size`, and the
@@ -208,7 +210,8 @@ class TrainConfig:
     (`p3.training.turn_objects`; not in the paper): new object-to-slot arrangements for the transport.
     `lr_schedule`: "constant" keeps `lr`; "cosine" decays it along half a cosine to 0 at `steps` (a
     run continued to more steps than it was started with jumps back up the curve). `warmup_steps`:
-    the learning rate rises linearly from lr / warmup_steps over the first this many steps (0: none).
+    the learning rate rises linearly from lr / warmup_steps over the first this many steps (0: none;
+    at most a tenth of `steps`, so that a recipe's warm-up shrinks with a shortened run).
     `near_negatives`: exact training: how many of the pick's and of the place's random negatives are
     drawn near the label's rotation instead of anywhere, between 1 degree and `near_negative_deg`
     to either side, so that the rotation scores learn to tell small turns apart (not in the paper;
@@ -270,8 +273,9 @@ class TrainConfig:
     def lr_at(self, step: int) -> float:
         """The learning rate of the update that follows `step` finished steps."""
         rate = self.lr
-        if self.warmup_steps and step < self.warmup_steps:
-            rate *= (step + 1) / self.warmup_steps
+        warmup = min(self.warmup_steps, self.steps // 10)  # a shortened run shortens its warm-up
+        if warmup and step < warmup:
+            rate *= (step + 1) / warmup
         if self.lr_schedule == "cosine":
             rate *= 0.5 * (1 + math.cos(math.pi * min(step, self.steps) / self.steps))
         return rate

@@ -10,7 +10,9 @@ from pathlib import Path
 
 from ._core import InvalidParameterError
 
-__all__ = ["load_object"]
+__all__ = ["load_object", "make"]
+
+_loaded: dict[Path, object] = {}  # one module per file, however many options name it
 
 
 def load_object(spec: str, what: str) -> object:
@@ -20,14 +22,21 @@ def load_object(spec: str, what: str) -> object:
     if not sep or not source or not name.isidentifier():
         raise InvalidParameterError(f"{what} {spec!r}: expected FILE.py:NAME or MODULE:NAME")
     if source.endswith(".py"):
-        path = Path(source)
+        path = Path(source).resolve()
         if not path.is_file():
             raise InvalidParameterError(f"{what} {spec!r}: no file {path}")
-        module_name = f"p3_user_{path.stem}"
-        loader = importlib.util.spec_from_file_location(module_name, path)
-        module = importlib.util.module_from_spec(loader)
-        sys.modules[module_name] = module  # dataclasses and pickling look modules up by name
-        loader.loader.exec_module(module)
+        if path not in _loaded:
+            module_name = f"p3_user_{path.stem}"
+            loader = importlib.util.spec_from_file_location(module_name, path)
+            module = importlib.util.module_from_spec(loader)
+            sys.modules[module_name] = module  # dataclasses and pickling look modules up by name
+            try:
+                loader.loader.exec_module(module)
+            except Exception as e:  # the user's code: any error, named with its file
+                del sys.modules[module_name]
+                raise InvalidParameterError(f"{what} {spec!r}: running {path} failed: {type(e).__name__}: {e}") from e
+            _loaded[path] = module
+        module = _loaded[path]
     else:
         try:
             module = importlib.import_module(source)
@@ -36,3 +45,14 @@ def load_object(spec: str, what: str) -> object:
     if not hasattr(module, name):
         raise InvalidParameterError(f"{what} {spec!r}: {source} has no {name!r}")
     return getattr(module, name)
+
+
+def make(spec: str, what: str, *args: object) -> object:
+    """`NAME(*args)` for the callable `spec` names (`load_object`); its failure is an error naming it."""
+    factory = load_object(spec, what)
+    if not callable(factory):
+        raise InvalidParameterError(f"{what} {spec!r}: {type(factory).__name__} is not callable (a class or a function that returns the object)")
+    try:
+        return factory(*args)
+    except Exception as e:  # the user's constructor
+        raise InvalidParameterError(f"{what} {spec!r}: calling it with {len(args)} argument(s) failed: {type(e).__name__}: {e}") from e

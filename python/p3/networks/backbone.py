@@ -65,8 +65,12 @@ class ResNet43(nn.Module):
     about the same cost), and group pooling at the output, so that turning the input by a quarter
     turn turns the output maps and changes nothing else. Exactly so for odd sides: the input is
     padded to 8k + 1 pixels, whose stride-2 lattices (every other pixel, from the first) and
-    corner-aligned x2 upsamplings (n to 2n - 1) are symmetric under the turn; an even side is padded
-    by one pixel more on one edge, where the lattice is symmetric up to that pixel."""
+    corner-aligned x2 upsamplings (n to 2n - 1) are symmetric under the turn. Not so for even sides
+    (the workspace images, 320 x 160, and the transport's padded keys): a turn about the image centre
+    maps the kept pixels of a stride-2 stage onto the dropped ones, so the turned input is sampled
+    elsewhere and the logits differ (about a quarter of their size, measured with random weights at
+    64 x 64), as a strided network is equivariant to shifts of 8 pixels only. Exact there are the
+    query network on its odd crops and turns about points of the stride-8 lattice."""
 
     def __init__(self, cin: int, cout: int, width: float = 1.0, skips: bool = False, group: int = 1) -> None:
         super().__init__()

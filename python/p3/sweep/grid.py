@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import recipes
-from .._core import P3Error
+from .._core import InvalidParameterError, P3Error
 from ..files import read_grid_file
 from ..config import (
     ATTENTION_VARIANTS,
@@ -249,7 +249,15 @@ def load_grid(path: str | os.PathLike) -> Grid:
         if not isinstance(inf, dict) or set(inf) - set(MODULES):
             _fail(path, "inference", KEYS["inference"], inf)
         kw["inference"] = {m: _searches(path, m, inf.get(m, PAPER_INFERENCE[m])) for m in MODULES}
-    return Grid(**kw)
+    grid = Grid(**kw)
+    # Settings that are each valid may not be together (near negatives beside symmetric labels): every
+    # unit's configuration is built now, so that the grid fails here and not unit by unit.
+    for unit in grid.units():
+        try:
+            grid.train_config(unit, _model_config(grid, unit)[1])
+        except InvalidParameterError as e:
+            raise GridError(f"{path}: {e}") from None
+    return grid
 
 
 def _inference(module: str, search: dict) -> tuple[str, InferenceConfig]:

@@ -44,6 +44,7 @@ def _negatives(label: torch.Tensor, count: int, period: float, cfg: TrainConfig,
     offset = lo + torch.rand(b, cfg.near_negatives, generator=generator).to(dev) * (hi - lo)
     side = torch.rand(b, cfg.near_negatives, generator=generator).to(dev).lt(0.5).to(label.dtype) * 2 - 1
     near = torch.remainder(label[:, None] + side * offset, period)
+    near = torch.where(near >= period, near - period, near)  # fp32 rounds a tiny negative's remainder up to the period
     return torch.cat([anywhere, near], dim=1)
 
 
