@@ -97,6 +97,7 @@ def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, f
         ("C4 backbone", {"backbone": "c4"}, {}, None, None),
         ("11 place negatives (of 35)", {}, {"place_negatives": 11}, None, None),
     )
+    steps = []
     for name, model_over, train_over, corr, forward in variants:
         model_cfg = recipe.model_config(**model_over)
         train_cfg = recipe.train_config(**train_over)
@@ -108,8 +109,21 @@ def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, f
         state = TrainingState.new(model, train_cfg)
         if precision == "bf16" and state.averaged is not None:
             state.averaged.to_channels_last()
-        with correlation(corr or transport_module._fft_correlate), blocks(forward or Bottleneck.forward):
-            rows.append((name, median_time(lambda: train_step(state, data, train_cfg, torch.device("cpu"), precision), repeats)))
+
+        def step(state=state, data=data, train_cfg=train_cfg, corr=corr, forward=forward) -> None:
+            with correlation(corr or transport_module._fft_correlate), blocks(forward or Bottleneck.forward):
+                train_step(state, data, train_cfg, torch.device("cpu"), precision)
+
+        step()  # warm-up
+        steps.append((name, step))
+    # Round-robin: each repeat runs every variant once, so that a slow spell of the machine hits all.
+    times = {name: [] for name, _ in steps}
+    for _ in range(repeats):
+        for name, step in steps:
+            t0 = time.perf_counter()
+            step()
+            times[name].append(time.perf_counter() - t0)
+    rows = [(name, sorted(t)[len(t) // 2]) for name, t in times.items()]
     return rows
 
 
