@@ -140,7 +140,7 @@ def run(
     t0 = time.perf_counter()
     _log(
         f"p3 quickstart: {TASK}, {demos} demonstrations, {baseline_steps} training steps for the baseline and {steps} for the "
-        f"p3 recipe, preset {preset!r}, writing to {root}/"
+        f"p3-fast recipe, preset {preset!r}, writing to {root}/"
     )
     train_dir = generate(TASK, demos, "train", root / "demos-train", render="cameras", progress=False)
     test_dir = generate(TASK, test, "test", root / "demos-test", render="cameras", progress=False)
