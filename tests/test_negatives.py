@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from p3 import InvalidParameterError
-from p3.config import TrainConfig
+from p3.config import ModelConfig, TrainConfig
 from p3.training.losses import _negatives
 
 
@@ -34,3 +34,30 @@ def test_near_negatives_lie_between_one_degree_and_the_range_on_both_sides(perio
 def test_bad_near_negatives_are_refused_by_name(bad):
     with pytest.raises(InvalidParameterError, match="near_negative"):
         TrainConfig(method="exact", **bad)
+
+
+def test_the_losses_draw_near_negatives_about_their_own_labels():
+    # The pick's about its angle mod pi, the place's about the turn from pick to place mod 2 pi.
+    from p3.model import Transporter
+    from p3.training import Batch, attention_loss, transport_loss
+
+    cfg = ModelConfig.preset("tiny", transport="qr")
+    model = Transporter.new(cfg)
+    h, w = cfg.image_shape
+    g = torch.Generator().manual_seed(1)
+    batch = Batch(
+        obs=torch.rand(3, 4, h, w, generator=g), pick_px=torch.tensor([[h // 2, w // 2]] * 3), place_px=torch.tensor([[h // 3, w // 3]] * 3),
+        pick_theta=torch.tensor([0.2, 2.9, 4.0]), place_theta=torch.tensor([6.2, 1.0, 4.1]),
+    )
+    seen = {}
+    rotation_logits, logits = model.attention.rotation_logits, model.transport.logits
+    model.attention.rotation_logits = lambda maps, px, angles: (seen.setdefault("pick", angles), rotation_logits(maps, px, angles))[1]
+    model.transport.logits = lambda obs, px, rotations: (seen.setdefault("place", rotations), logits(obs, px, rotations))[1]
+    cfg_train = TrainConfig(method="exact", near_negatives=5)
+    attention_loss(model, batch, cfg_train, g)
+    transport_loss(model, batch, cfg_train, g)
+    for which, label, period in (("pick", torch.remainder(batch.pick_theta, math.pi), math.pi), ("place", torch.remainder(batch.place_theta - batch.pick_theta, 2 * math.pi), 2 * math.pi)):
+        angles = seen[which]
+        assert torch.allclose(angles[:, 0], label)  # the positive first
+        gap = torch.rad2deg(torch.remainder(angles[:, -5:] - label[:, None] + period / 2, period) - period / 2).abs()
+        assert bool(((gap >= 1 - 1e-4) & (gap <= 10 + 1e-4)).all()), (which, gap)
