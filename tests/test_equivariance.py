@@ -43,6 +43,10 @@ def test_lifting_and_group_convolutions_turn_and_shift_their_fields():
     for f, out in ((lift, y), (lambda t: conv(lift(t)), z)):
         assert torch.allclose(f(turn(x)), turn(shift(out)), atol=1e-12)
     assert torch.allclose(group_pool(conv(lift(turn(x)))), turn(group_pool(z)), atol=1e-12)
+    # The kernel follows the free weights at every call (what training updates), nothing cached.
+    before = conv.kernel().clone()
+    conv.weight.add_(1.0)
+    assert torch.equal(conv.kernel(), before + 1.0)
 
 
 @pytest.mark.parametrize("shape", [(33, 41), (65, 65), (17, 9)])
@@ -101,3 +105,24 @@ def test_the_plain_modules_are_not_equivariant():
     obs, px, rotations = torch.rand(1, 4, 37, 37), torch.tensor([[15, 21]]), torch.tensor([[0.0, 0.7]])
     logits = module.logits(obs, px, rotations)
     assert not torch.allclose(module.logits(turn(obs), turn_pixel(px, 37), rotations), turn(logits), atol=1e-2 * float(logits.abs().max()))
+
+
+def test_equivariance_holds_after_training_steps_and_through_a_checkpoint(tmp_path):
+    # The kernels are expanded from the free weights at every call: an update keeps the law, and a
+    # saved c4 model comes back as one.
+    from p3.config import TrainConfig
+    from p3.data import generate
+    from p3.model import load_checkpoint
+    from p3.training import train
+
+    with torch.enable_grad():
+        torch.set_default_dtype(torch.float32)  # training runs in fp32
+        data = generate("block-insertion-cube", 1, "train", tmp_path / "cube", render="ortho", progress=False)
+        cfg = ModelConfig.preset("tiny", transport="qr", backbone="c4")
+        ckpt = train(data, tmp_path / "run", cfg, TrainConfig(method="exact", steps=3, batch_size=1, lr=1e-2), progress=False, precision="fp32")
+    model, saved = load_checkpoint(ckpt, averaged=False)
+    assert model.cfg.backbone == "c4" and saved["step"] == 3
+    net = model.attention.position.double()
+    x = torch.rand(1, 4, 33, 25, dtype=torch.float64)
+    y = net(x)
+    assert torch.allclose(net(turn(x)), turn(y), atol=1e-10 * float(y.abs().max()))

@@ -98,6 +98,8 @@ def test_the_backbone_reaches_every_unit_and_a_bad_one_names_the_key(tmp_path):
     grid = load_grid(grid_file(tmp_path, 'backbone = "c4"\n'))
     assert {_model_config(grid, unit)[0].backbone for unit in grid.units()} == {"c4"}
     assert {_model_config(load_grid(grid_file(tmp_path)), unit)[0].backbone for unit in grid.units()} == {"resnet43"}
+    combined = load_grid(grid_file(tmp_path, 'backbone = "c4"\nmodules = []\ncombined = ["ic-qr"]\n'))
+    assert [_model_config(combined, unit)[0].backbone for unit in combined.units()] == ["c4"] * len(combined.units()) and combined.units()
     with pytest.raises(GridError, match="key 'backbone'"):
         load_grid(grid_file(tmp_path, 'backbone = "c8"\n'))
 
