@@ -103,12 +103,9 @@ def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, f
         train_cfg = recipe.train_config(**train_over)
         data = LabelledSteps(demos, model_cfg)
         torch.manual_seed(0)
-        model = Transporter.new(model_cfg)
+        state = TrainingState.new(Transporter.new(model_cfg), train_cfg)
         if precision == "bf16":
-            model.to_channels_last()
-        state = TrainingState.new(model, train_cfg)
-        if precision == "bf16" and state.averaged is not None:
-            state.averaged.to_channels_last()
+            state.to_channels_last()
 
         def step(state=state, data=data, train_cfg=train_cfg, corr=corr, forward=forward) -> None:
             with correlation(corr or transport_module._fft_correlate), blocks(forward or Bottleneck.forward):

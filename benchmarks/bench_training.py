@@ -25,12 +25,9 @@ from p3.training import LabelledSteps, TrainingState, bf16_supported, train_step
 
 def seconds_per_step(data: LabelledSteps, cfg: ModelConfig, train_cfg: TrainConfig, precision: str, repeats: int) -> float:
     torch.manual_seed(0)
-    model = Transporter.new(cfg)
+    state = TrainingState.new(Transporter.new(cfg), train_cfg)
     if precision == "bf16":
-        model.to_channels_last()
-    state = TrainingState.new(model, train_cfg)
-    if precision == "bf16" and state.averaged is not None:
-        state.averaged.to_channels_last()
+        state.to_channels_last()
     cpu = torch.device("cpu")
     train_step(state, data, train_cfg, cpu, precision)  # warm-up: allocations, kernel selection
     t0 = time.perf_counter()

@@ -185,19 +185,14 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
-def _task_names() -> tuple[str, ...]:
-    from p3.sim import task_names
-
-    return tuple(task_names())
-
-
 def _teach(args: argparse.Namespace) -> int:
     from p3._core import InvalidParameterError
+    from p3.sim import task_names
     from p3.teach import SimRobot, SimulatedOperator, TeachConfig, evaluate_teaching, format_corrections, session_inference, teach, training_status
 
     if args.test is None:  # the end-of-session test runs in the simulator, which knows no other robot's task
         args.test = 0 if args.robot else 20
-    if args.test and args.robot and args.task not in _task_names():
+    if args.test and args.robot and args.task not in task_names():
         raise InvalidParameterError(f"--test runs set-ups of the simulator's task, and {args.task!r} is none of them; with --robot use --test 0 (the default)")
     if not args.evaluate:
         if args.robot:
@@ -205,8 +200,8 @@ def _teach(args: argparse.Namespace) -> int:
             from p3.teach import Robot
 
             robot = make(args.robot, "--robot", *args.robot_arg)
-            if not isinstance(robot, Robot):  # the protocol's members, by name
-                missing = [m for m in ("workspace", "set_up", "observe", "move_to_pre_pose", "servo", "grasp", "place", "release") if not hasattr(robot, m)]
+            if not isinstance(robot, Robot):
+                missing = [m for m in vars(Robot) if not m.startswith("_") and not hasattr(robot, m)]  # the protocol's members
                 raise InvalidParameterError(f"--robot {args.robot!r}: not a p3.teach.Robot, it lacks {', '.join(missing)} (README: A robot adapter)")
         else:
             robot = SimRobot(args.task, render=args.render)

@@ -35,7 +35,7 @@ def estimate(grid: Grid, repeats: int = 3) -> list[tuple[Unit, float]]:
             cfg = dataclasses.replace(grid.train_config(u, modules), steps=repeats + 2, snapshots=())
             state = TrainingState.new(Transporter.new(model_cfg), cfg)
             if precision == "bf16":
-                state.model.to_channels_last()
+                state.to_channels_last()  # the average too, as training does
             data = LabelledSteps(demos, model_cfg)
             for _ in range(2):  # warm-up: the first steps build the kernels
                 train_step(state, data, cfg, device, precision)

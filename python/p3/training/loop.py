@@ -104,11 +104,7 @@ def train(
         torch.manual_seed(train_cfg.seed)
         state = TrainingState.new(Transporter.new(model_cfg).to(dev), train_cfg)
     if precision == "bf16":
-        # NHWC is what makes bf16 fast on AMX; in fp32 it gains little, and torch 2.15's oneDNN crashes
-        # in the backward pass of some small fp32 NHWC convolutions.
-        state.model.to_channels_last()
-        if state.averaged is not None:
-            state.averaged.to_channels_last()
+        state.to_channels_last()
     steps = LabelledSteps(demos, model_cfg, episodes)
     if train_cfg.turn_objects and torch.isnan(steps.object_radius).any():
         raise InvalidParameterError("turn_objects needs the picked objects' shapes and poses, which recordings without a scene do not have; train without it")

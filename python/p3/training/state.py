@@ -75,6 +75,15 @@ class TrainingState:
             averaged=copy.deepcopy(model) if train_cfg.ema > 0 else None,
         )
 
+    def to_channels_last(self) -> TrainingState:
+        """NHWC weights for the model and its average: what bf16 training on AMX wants (in fp32 it
+        gains little, and torch 2.15's oneDNN crashes in the backward pass of some small fp32 NHWC
+        convolutions)."""
+        for model in (self.model, self.averaged):
+            if model is not None:
+                model.to_channels_last()
+        return self
+
     @torch.no_grad()
     def update_average(self, ema: float) -> None:
         """Moves the average towards the weights after step `self.step`, with the warmed-up decay."""
