@@ -36,12 +36,26 @@ def conjugate_correlate(keys: torch.Tensor, queries: torch.Tensor, h: int, w: in
     return torch.fft.irfft2((fk[:, None] * fq.conj()).sum(dim=2), s=(hp, wp))[..., :h, :w]
 
 
-def out_of_place_forward(self, x: torch.Tensor) -> torch.Tensor:
-    """The bottleneck block as p3 computed it before: every ReLU and the residual sum out of place."""
-    y = F.relu(self.conv1(x))
-    y = F.relu(self.conv2(y))
-    y = self.conv3(y) + self.shortcut(x)
-    return F.relu(y) if self.final_relu else y
+def block_forward(inplace: bool, strided: bool):
+    """The bottleneck block as p3 computed it before: with `inplace` False every ReLU and the residual
+    sum out of place; with `strided` the 1x1 convolutions of stride 2 on the whole input in place of
+    stride-1 ones on its subsampled pixels (the same weights)."""
+
+    def conv(module, x: torch.Tensor, stride: int) -> torch.Tensor:
+        return F.conv2d(x, module.weight, module.bias, stride) if strided else module(x)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        s = self.stride
+        if s != 1 and not strided:
+            x = x[..., ::s, ::s]
+        s = s if strided else 1
+        shortcut = x if isinstance(self.shortcut, torch.nn.Identity) else conv(self.shortcut, x, s)
+        y = F.relu(conv(self.conv1, x, s), inplace=inplace)
+        y = F.relu(self.conv2(y), inplace=inplace)
+        y = self.conv3(y).add_(shortcut) if inplace else self.conv3(y) + shortcut
+        return F.relu(y, inplace=inplace) if self.final_relu else y
+
+    return forward
 
 
 @contextmanager
@@ -92,8 +106,9 @@ def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, f
     variants = (
         ("today's step", {}, {}, None, None),
         ("the conjugate correlation (before)", {}, {}, conjugate_correlate, None),
-        ("out-of-place ReLUs and sums (before)", {}, {}, None, out_of_place_forward),
-        ("both as before", {}, {}, conjugate_correlate, out_of_place_forward),
+        ("out-of-place ReLUs and sums (before)", {}, {}, None, block_forward(inplace=False, strided=False)),
+        ("stride-2 1x1 convolutions (before)", {}, {}, None, block_forward(inplace=True, strided=True)),
+        ("all three as before", {}, {}, conjugate_correlate, block_forward(inplace=False, strided=True)),
         ("C4 backbone", {"backbone": "c4"}, {}, None, None),
         ("11 place negatives (of 35)", {}, {"place_negatives": 11}, None, None),
     )
@@ -138,7 +153,7 @@ def latency_rows(precisions: list[str], repeats: int) -> list[tuple[str, str, fl
         for precision in precisions:
             policy = p3.Policy(Transporter.new(cfg), InferenceConfig.iterative(turned_view=turned), precision=precision)
             times = []
-            for corr, forward in ((conjugate_correlate, out_of_place_forward), (transport_module._fft_correlate, Bottleneck.forward)):
+            for corr, forward in ((conjugate_correlate, block_forward(inplace=False, strided=True)), (transport_module._fft_correlate, Bottleneck.forward)):
                 with correlation(corr), blocks(forward):
                     times.append(median_time(lambda: policy.act(obs.height, obs.color), repeats))
             rows.append(("turned view" if turned else "plain", precision, *times))
@@ -160,7 +175,7 @@ def main() -> None:
     rows = correlation_rows(args.repeats)
     for name, t in rows:
         print(f"| {name} | {1000 * t:.1f} | {rows[0][1] / t:.2f}x |")
-    print("\n| `p3.Policy.act`, ic-qr, `cpu` preset, iterative 3 x 6 / 3 x 12 | precision | before (conjugate correlation, out-of-place blocks) | today | ratio |\n|---|---|---|---|---|")
+    print("\n| `p3.Policy.act`, ic-qr, `cpu` preset, iterative 3 x 6 / 3 x 12 | precision | before (conjugate correlation, out-of-place blocks, stride-2 1x1 convolutions) | today | ratio |\n|---|---|---|---|---|")
     for view, precision, before, today in latency_rows(precisions, args.repeats):
         print(f"| {view} | {precision} | {1000 * before:.0f} ms | {1000 * today:.0f} ms | {before / today:.2f}x |", flush=True)
     root = args.data

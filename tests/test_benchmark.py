@@ -8,7 +8,7 @@ import sqlite3
 
 import pytest
 
-from p3.benchmark import ANCHORS, BenchmarkError, load_benchmark, read_rows, run_benchmark, table_markdown
+from p3.benchmark import ANCHORS, BenchmarkError, load_benchmark, plot_success, read_rows, run_benchmark, table_latex, table_markdown
 from p3.cli import main
 
 
@@ -60,6 +60,62 @@ def test_the_table_gives_mean_and_sample_sd_over_seeds_and_the_anchors():
     assert "Transporter Networks (published, loose) | - / 78.6% (published)" in table
 
 
+def kits_rows():
+    return [
+        {"task": "assembling-kits", "demos": n, "recipe": "p3", "seed": s, "success": v, "loose_success": l, "execution_mm": 1.0, "execution_deg": 2.0, "steps": 5000, "train_seconds": 60.0 * m, "test_episodes": 100}
+        for n in (1, 10) for s, v, l, m in ((0, 0.2, 0.9, 30), (1, 0.4, 0.7, 40))
+    ]
+
+
+def test_the_latex_table_has_a_strict_and_a_loose_column_per_demo_count_and_the_anchors():
+    tex = table_latex(kits_rows())
+    assert tex.startswith("\\begin{tabular}{llrrrrrrr}") and "\\bottomrule\n\\end{tabular}" in tex
+    row = next(line for line in tex.splitlines() if line.startswith("assembling-kits & p3 &"))
+    assert row == "assembling-kits & p3 & 30 $\\pm$ 14\\% (n = 2) & 80 $\\pm$ 14\\% (n = 2) & 30 $\\pm$ 14\\% (n = 2) & 80 $\\pm$ 14\\% (n = 2) & 1.00 / 2.00 & 5000 & 35 \\\\"
+    published = ANCHORS["Equivariant Transporter"]["assembling-kits"]
+    assert f"\\textit{{Equivariant Transporter}} (published) & -- & \\textit{{{published[0]:g}\\%}} & -- & \\textit{{{published[1]:g}\\%}} " in tex
+    # the second header row and every body row have 2 + 2 per demo count + 3 cells
+    lines = tex.splitlines()
+    for line in lines[3:4] + lines[lines.index("\\midrule") + 1 :]:
+        if line.endswith("\\\\"):
+            assert line.count("&") == 2 + 2 * 2 + 3 - 1, line
+
+
+def test_the_plot_draws_one_panel_per_task_with_both_tests_and_the_anchors(tmp_path):
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    rows = kits_rows() + [dict(r, task="block-insertion-cube") for r in kits_rows()]
+    seen = {}
+    real_savefig = plt.Figure.savefig
+
+    def ydata(handle):  # a plotted line, or the data line of an error-bar container
+        return tuple(float(v) for v in (handle.get_ydata() if hasattr(handle, "get_ydata") else handle.lines[0].get_ydata()))
+
+    def spy(fig, *args, **kwargs):  # the figure's own artists, as drawn
+        drawn = [(ax.get_title(), ax.get_legend_handles_labels()) for ax in fig.axes if ax.axison]
+        seen["panels"] = [(title, sorted(labels)) for title, (_, labels) in drawn]
+        seen["points"] = {title: {label: tuple(round(v, 6) for v in ydata(h)) for h, label in zip(handles, labels)} for title, (handles, labels) in drawn}
+        return real_savefig(fig, *args, **kwargs)
+
+    plt.Figure.savefig = spy
+    try:
+        path = plot_success(rows, tmp_path / "success.png")
+    finally:
+        plt.Figure.savefig = real_savefig
+    with Image.open(path) as image:
+        assert image.format == "PNG" and not list(tmp_path.glob(".*.tmp"))
+    titles = [t for t, _ in seen["panels"]]
+    assert titles == ["assembling-kits", "block-insertion-cube"]
+    for _, labels in seen["panels"]:
+        assert {"p3, strict", "p3, loose", "Equivariant Transporter (published, loose)", "Transporter Networks (published, loose)"} <= set(labels)
+    kits = seen["points"]["assembling-kits"]
+    assert kits["p3, strict"] == (30.0, 30.0) and kits["p3, loose"] == (80.0, 80.0)  # means over seeds at 1 and 10 demonstrations
+    assert kits["Equivariant Transporter (published, loose)"] == ANCHORS["Equivariant Transporter"]["assembling-kits"][:2]  # at 1 and 10
+    with pytest.raises(BenchmarkError, match="no benchmark rows"):
+        plot_success([], tmp_path / "none.png")
+
+
 @pytest.mark.parametrize(
     "text, match",
     [("demos = [1]\n", "missing key 'tasks'"), ('tasks = ["no-such-task"]\n', "key 'tasks'"), ('tasks = ["block-insertion-l"]\nrecipes = ["fast"]\n', "key 'recipes'"),
@@ -72,9 +128,11 @@ def test_bad_grids_name_the_key(tmp_path, text, match):
 
 def test_the_cli_prints_and_writes_the_table_of_what_is_done(store, tmp_path, capsys):
     path, root = store
-    assert main(["benchmark", str(grid_file(root, SMALL)), "--out", str(root / "out"), "--table-only", "--markdown", str(tmp_path / "t.md")]) == 0
+    args = ["--table-only", "--markdown", str(tmp_path / "t.md"), "--latex", str(tmp_path / "t.tex"), "--plot", str(tmp_path / "t.png")]
+    assert main(["benchmark", str(grid_file(root, SMALL)), "--out", str(root / "out"), *args]) == 0
     out = capsys.readouterr().out
     assert "| block-insertion-cube | baseline |" in out and "(n = 2)" in out and (tmp_path / "t.md").read_text().startswith("| task | model |")
+    assert "block-insertion-cube & baseline &" in (tmp_path / "t.tex").read_text() and (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     with sqlite3.connect(path) as db:
         assert db.execute("SELECT COUNT(*) FROM units WHERE status = 'done'").fetchone() == (2,)
 

@@ -123,6 +123,32 @@ def test_fft_correlation_equals_the_grouped_convolution_and_batches_are_independ
         torch.testing.assert_close(batched[i : i + 1], model.transport.logits(obs[i : i + 1], px[i : i + 1], rot[i : i + 1]), atol=1e-4, rtol=1e-4)
 
 
+@pytest.mark.parametrize("memory_format", [torch.contiguous_format, torch.channels_last])
+def test_a_stride_2_block_equals_its_1x1_convolutions_of_stride_2(memory_format):
+    """The stride-2 bottleneck subsamples its input before its 1x1 convolutions: the same output and
+    gradients as convolving the whole input with stride 2 (what the weights were trained as), in
+    both memory formats; odd sides keep their last row, as a stride-2 convolution does."""
+    from torch.nn import functional as F
+
+    from p3.networks.backbone import Bottleneck
+
+    torch.manual_seed(0)
+    block = Bottleneck(4, (8, 8, 16), stride=2).double().to(memory_format=memory_format)
+    x = torch.randn(3, 4, 17, 10, dtype=torch.float64).contiguous(memory_format=memory_format).requires_grad_()
+    xs = x.detach().clone().requires_grad_()
+    y = block(x)
+    ref = F.relu(F.conv2d(xs, block.conv1.weight, block.conv1.bias, 2))
+    ref = F.relu(block.conv2(ref))
+    ref = F.relu(block.conv3(ref) + F.conv2d(xs, block.shortcut.weight, block.shortcut.bias, 2))
+    assert y.shape == ref.shape == (3, 16, 9, 5)
+    torch.testing.assert_close(y, ref, rtol=1e-12, atol=1e-12)
+    g = torch.randn_like(y)
+    (wy,) = torch.autograd.grad(y, block.conv1.weight, g, retain_graph=True)
+    (wr,) = torch.autograd.grad(ref, block.conv1.weight, g, retain_graph=True)
+    torch.testing.assert_close(wy, wr, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(torch.autograd.grad(y, x, g)[0], torch.autograd.grad(ref, xs, g)[0], rtol=1e-12, atol=1e-12)
+
+
 def test_iterative_angles_follow_the_paper():
     s = RotationSearch("iterative", 6, 3, 4)
     first = candidate_angles(s, math.pi, 0, 0.0)

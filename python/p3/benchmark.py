@@ -32,7 +32,7 @@ from .config import PRESETS
 from .files import atomic_write, read_grid_file
 from .progress import bar
 
-__all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "load_benchmark", "read_rows", "run_benchmark", "table_markdown"]
+__all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "load_benchmark", "plot_success", "read_rows", "run_benchmark", "table_latex", "table_markdown"]
 
 # Published success rates (%) at 1 / 10 / 100 demonstrations, all under ravens' loose test (kits: the
 # mean fraction of objects matched): Transporter Networks (Zeng et al., CoRL 2020) and Equivariant
@@ -235,48 +235,149 @@ def read_rows(path: str | os.PathLike) -> list[dict]:
         return [dict(r) for r in db.execute("SELECT * FROM results ORDER BY task, recipe, demos, seed")]
 
 
-def _cell(values: list[float]) -> str:
+def _cell(values: list[float], percent: str = "%") -> str:
     """Mean ± sample standard deviation in percent, with the number of seeds."""
     if not values:
         return "-"
     v = 100 * np.array(values)
-    return f"{v.mean():.0f}% (n = 1)" if len(v) == 1 else f"{v.mean():.0f} ± {v.std(ddof=1):.0f}% (n = {len(v)})"
+    return f"{v.mean():.0f}{percent} (n = 1)" if len(v) == 1 else f"{v.mean():.0f} ± {v.std(ddof=1):.0f}{percent} (n = {len(v)})"
 
 
 def _anchor_family(task: str) -> str | None:
     return "assembling-kits" if task.startswith("assembling-kits") else "block-insertion" if task.startswith("block-insertion") else None
 
 
-def table_markdown(rows: list[dict]) -> str:
-    """Per task and recipe, success at each number of demonstrations under both tests (mean ± sample
-    standard deviation over seeds), execution error, steps and training time; the published anchors
-    in their own rows (loose test, marked)."""
+@dataclass(frozen=True)
+class _Line:
+    """One line of the table: a measured recipe (cells of strict and loose success per number of
+    demonstrations, None where not measured) or a published anchor (loose cells only)."""
+
+    task: str
+    model: str
+    cells: list[tuple[list[float], list[float]] | None]
+    published: bool = False
+    execution: tuple[float, float] | None = None
+    steps: int | None = None
+    minutes: float | None = None
+
+
+def _lines(rows: list[dict]) -> tuple[list[int], list[_Line]]:
     demos = sorted({r["demos"] for r in rows}) or list(ANCHOR_DEMOS)
-    head = "| task | model | " + " | ".join(f"{n} demos: strict / loose" for n in demos) + " | execution mm / deg | steps | training (min) |"
-    lines = [head, "|" + "---|" * (5 + len(demos))]
+    lines = []
     for task in sorted({r["task"] for r in rows}):
         for recipe in [r for r in recipes.RECIPES if any(x["task"] == task and x["recipe"] == r for x in rows)]:
             mine = [r for r in rows if r["task"] == task and r["recipe"] == recipe]
             cells = []
             for n in demos:
                 at = [r for r in mine if r["demos"] == n]
-                cells.append(f"{_cell([r['success'] for r in at])} / {_cell([r['loose_success'] for r in at])}" if at else "-")
+                cells.append(([r["success"] for r in at], [r["loose_success"] for r in at]) if at else None)
             last = [r for r in mine if r["demos"] == max(r2["demos"] for r2 in mine)]
-            mm = np.nanmean([r["execution_mm"] for r in last])
-            deg = np.nanmean([r["execution_deg"] for r in last])
-            minutes = np.mean([r["train_seconds"] for r in last]) / 60
-            lines.append(f"| {task} | {recipe} | " + " | ".join(cells) + f" | {mm:.2f} / {deg:.2f} | {last[0]['steps']} | {minutes:.0f} |")
+            execution = (float(np.nanmean([r["execution_mm"] for r in last])), float(np.nanmean([r["execution_deg"] for r in last])))
+            lines.append(_Line(task, recipe, cells, execution=execution, steps=last[0]["steps"], minutes=float(np.mean([r["train_seconds"] for r in last])) / 60))
         family = _anchor_family(task)
         for name, published in ANCHORS.items():
             if family in published:
-                cells = [f"- / {published[family][ANCHOR_DEMOS.index(n)]:g}% (published)" if n in ANCHOR_DEMOS else "-" for n in demos]
-                lines.append(f"| {task} | {name} (published, loose) | " + " | ".join(cells) + " | - | - | - |")
+                cells = [([], [published[family][ANCHOR_DEMOS.index(n)] / 100]) if n in ANCHOR_DEMOS else None for n in demos]
+                lines.append(_Line(task, name, cells, published=True))
+    return demos, lines
+
+
+def _caption(rows: list[dict]) -> str:
     episodes = sorted({r["test_episodes"] for r in rows})
-    lines += [
-        "",
+    return (
         f"Strict: p3's physical test (every object flat in its slot); loose: ravens' test (within 1 cm and 15 degrees of a target, "
         f"modulo the object's symmetry; kits: the fraction of objects). {'/'.join(map(str, episodes))} test episodes per unit; mean ± sample "
         "standard deviation over training seeds. Published rows are the papers' numbers under the loose test (block insertion there: "
-        "ravens' L block), not measured here. Execution error and training time at the largest number of demonstrations.",
+        "ravens' L block), not measured here. Execution error and training time at the largest number of demonstrations."
+    )
+
+
+def table_markdown(rows: list[dict]) -> str:
+    """Per task and recipe, success at each number of demonstrations under both tests (mean ± sample
+    standard deviation over seeds), execution error, steps and training time; the published anchors
+    in their own rows (loose test, marked)."""
+    demos, lines = _lines(rows)
+    head = "| task | model | " + " | ".join(f"{n} demos: strict / loose" for n in demos) + " | execution mm / deg | steps | training (min) |"
+    out = [head, "|" + "---|" * (5 + len(demos))]
+    for line in lines:
+        if line.published:
+            cells = [f"- / {100 * c[1][0]:g}% (published)" if c else "-" for c in line.cells]
+            out.append(f"| {line.task} | {line.model} (published, loose) | " + " | ".join(cells) + " | - | - | - |")
+        else:
+            cells = [f"{_cell(c[0])} / {_cell(c[1])}" if c else "-" for c in line.cells]
+            mm, deg = line.execution
+            out.append(f"| {line.task} | {line.model} | " + " | ".join(cells) + f" | {mm:.2f} / {deg:.2f} | {line.steps} | {line.minutes:.0f} |")
+    return "\n".join(out) + "\n\n" + _caption(rows) + "\n"
+
+
+def table_latex(rows: list[dict]) -> str:
+    """The table of `table_markdown` as a LaTeX tabular (booktabs): one strict and one loose column
+    per number of demonstrations, published rows in italics, the caption as a comment."""
+    demos, lines = _lines(rows)
+    tex = lambda s: s.replace("%", "\\%").replace("±", "$\\pm$")  # noqa: E731
+    out = [
+        "\\begin{tabular}{ll" + "rr" * len(demos) + "rrr}",
+        "\\toprule",
+        "Task & Model & " + " & ".join(f"\\multicolumn{{2}}{{c}}{{{n} demos}}" for n in demos) + " & Execution & Steps & Training \\\\",
+        " & & " + " & ".join(["strict & loose"] * len(demos)) + " & mm / deg & & min \\\\",
+        "\\midrule",
     ]
-    return "\n".join(lines) + "\n"
+    for line in lines:
+        if line.published:
+            cells = [f"-- & \\textit{{{100 * c[1][0]:g}\\%}}" if c else "-- & --" for c in line.cells]
+            out.append(f"{line.task} & \\textit{{{line.model}}} (published) & " + " & ".join(cells) + " & -- & -- & -- \\\\")
+        else:
+            cells = [f"{tex(_cell(c[0]))} & {tex(_cell(c[1]))}" if c else "-- & --" for c in line.cells]
+            mm, deg = line.execution
+            out.append(f"{line.task} & {line.model} & " + " & ".join(cells) + f" & {mm:.2f} / {deg:.2f} & {line.steps} & {line.minutes:.0f} \\\\")
+    out += ["\\bottomrule", "\\end{tabular}", "% " + _caption(rows)]
+    return "\n".join(out) + "\n"
+
+
+def plot_success(rows: list[dict], path: str | os.PathLike) -> Path:
+    """Success against demonstrations, one panel per task: each recipe's strict (solid) and loose
+    (dashed) success, mean with the seeds' sample standard deviation as bars, and the published
+    anchors (loose, hollow markers). Written atomically as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    demos, lines = _lines(rows)
+    tasks = sorted({line.task for line in lines})
+    if not tasks:
+        raise BenchmarkError("no benchmark rows to plot (no unit is done yet)")
+    cols = min(3, len(tasks))
+    fig, axes = plt.subplots((len(tasks) + cols - 1) // cols, cols, figsize=(4.2 * cols, 3.2 * ((len(tasks) + cols - 1) // cols)), squeeze=False, sharey=True)
+    colours = {name: f"C{i}" for i, name in enumerate([*recipes.RECIPES, *ANCHORS])}
+    for ax, task in zip(axes.flat, tasks):
+        for line in (x for x in lines if x.task == task):
+            for test, style in ((0, "-"), (1, "--")):
+                points = [(n, 100 * np.mean(c[test]), 100 * np.std(c[test], ddof=1) if len(c[test]) > 1 else 0.0) for n, c in zip(demos, line.cells) if c and c[test]]
+                if not points:
+                    continue
+                x, y, e = map(np.array, zip(*points))
+                if line.published:
+                    ax.plot(x, y, "o" + style, color=colours[line.model], mfc="none", label=f"{line.model} (published, loose)")
+                else:
+                    ax.errorbar(x, y, yerr=e, fmt="o" + style, color=colours[line.model], capsize=3, label=f"{line.model}, {('strict', 'loose')[test]}")
+        ax.set_xscale("log")
+        ax.set_xticks(demos, [str(n) for n in demos])
+        ax.set_xlim(min(demos) / 1.6, max(demos) * 1.6)
+        ax.set_ylim(-4, 104)
+        ax.set_title(task, fontsize=10)
+        ax.set_xlabel("demonstrations")
+        ax.grid(alpha=0.3)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("success (%)")
+    for ax in list(axes.flat)[len(tasks):]:
+        ax.axis("off")
+    handles = {}
+    for ax in axes.flat:
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, h)
+    fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.04 + 0.03 * ((len(handles) + 2) // 3), 1, 1))
+    out = atomic_write(Path(path), lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+    return out

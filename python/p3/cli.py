@@ -275,17 +275,21 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _benchmark(args: argparse.Namespace) -> int:
-    from p3.benchmark import load_benchmark, read_rows, run_benchmark, table_markdown
+    from p3.benchmark import load_benchmark, plot_success, read_rows, run_benchmark, table_latex, table_markdown
     from p3.files import atomic_write
 
     grid = load_benchmark(args.grid)
     if not args.table_only:
         run_benchmark(grid, args.out, workers=args.workers, use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.quiet)
-    table = table_markdown(read_rows(args.out))
+    rows = read_rows(args.out)
+    table = table_markdown(rows)
     print(table, end="")
-    if args.markdown:
-        atomic_write(Path(args.markdown), lambda p: p.write_text(table))
-        print(f"wrote {args.markdown}")
+    for path, text in ((args.markdown, table), (args.latex, table_latex(rows) if args.latex else None)):
+        if path:
+            atomic_write(Path(path), lambda p, text=text: p.write_text(text))
+            print(f"wrote {path}")
+    if args.plot:
+        print(f"wrote {plot_success(rows, args.plot)}")
     return 0
 
 
@@ -438,6 +442,8 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the units as Ray tasks (on the cluster at ADDRESS, else a local Ray; default: the local pool)")
     bm.add_argument("--table-only", action="store_true", help="run nothing: the table of the units done so far")
     bm.add_argument("--markdown", help="also write the table to this file (default: print only)")
+    bm.add_argument("--latex", help="also write the table as LaTeX (booktabs) to this file (default: none)")
+    bm.add_argument("--plot", help="also plot success against demonstrations per task to this PNG (default: none)")
     bm.add_argument("--quiet", action="store_true", help="no progress bar")
     bm.set_defaults(func=_benchmark)
 

@@ -18,11 +18,11 @@ from torch.nn import functional as F
 from .equivariant import ORDER, C4Conv, fields, group_pool
 
 
-def _conv(group: int, cin: int, cout: int, k: int, stride: int = 1, padding: int = 0, lifting: bool = False) -> nn.Module:
+def _conv(group: int, cin: int, cout: int, k: int, padding: int = 0, lifting: bool = False) -> nn.Module:
     """A plain convolution (group 1, channel counts) or a C4 one (group 4, field counts)."""
     if group == 1:
-        return nn.Conv2d(cin, cout, k, stride=stride, padding=padding)
-    return C4Conv(cin, cout, k, stride=stride, padding=padding, lifting=lifting)
+        return nn.Conv2d(cin, cout, k, padding=padding)
+    return C4Conv(cin, cout, k, padding=padding, lifting=lifting)
 
 
 class Bottleneck(nn.Module):
@@ -33,13 +33,20 @@ class Bottleneck(nn.Module):
     def __init__(self, cin: int, filters: tuple[int, int, int], stride: int = 1, final_relu: bool = True, group: int = 1) -> None:
         super().__init__()
         f1, f2, f3 = filters
-        self.conv1 = _conv(group, cin, f1, 1, stride=stride)
+        # The stride is taken by subsampling the input (every other pixel, from the first) before the
+        # two 1x1 convolutions that see it: the same numbers as 1x1 convolutions of stride 2, whose
+        # fp32 backward is 1.3-2.7x slower in NCHW and never finishes in oneDNN's NHWC for some
+        # batched shapes (BENCHMARKS.md, "Cheaper steps"). The weights are those of stride 2.
+        self.stride = stride
+        self.conv1 = _conv(group, cin, f1, 1)
         self.conv2 = _conv(group, f1, f2, 3, padding=1)
         self.conv3 = _conv(group, f2, f3, 1)
-        self.shortcut = _conv(group, cin, f3, 1, stride=stride) if (stride != 1 or cin != f3) else nn.Identity()
+        self.shortcut = _conv(group, cin, f3, 1) if (stride != 1 or cin != f3) else nn.Identity()
         self.final_relu = final_relu
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.stride != 1:
+            x = x[..., :: self.stride, :: self.stride]
         # In place where autograd allows it (a convolution's backward needs its input, not its output;
         # ReLU's needs only its output): fewer full-size temporaries, the same numbers.
         y = F.relu(self.conv1(x), inplace=True)
