@@ -1,9 +1,10 @@
 """What a training step costs and what makes it cheaper, side by side in one run: the FFT correlation
 of the transport (today's against the one before it, which multiplied by the conjugate query spectra),
 forward and backward at the `cpu` preset's shapes; the latency of one action (`p3.Policy.act`) with
-each; then the whole ic-qr exact step (`p3.training.
-train_step`, the `p3` recipe's settings) with the earlier correlation, with today's, with the C4
-backbone, and with fewer place negatives; in bf16 where the CPU has it and in fp32.
+each; then the whole ic-qr exact step (`p3.training.train_step`, the `p3` recipe's settings) today
+and with each earlier choice (the conjugate correlation, out-of-place blocks, 1x1 convolutions of
+stride 2, NCHW in fp32), with the C4 backbone and with fewer place negatives; in bf16 where the CPU
+has it and in fp32.
 
     python benchmarks/bench_step_cost.py              # both precisions, 2 threads
     python benchmarks/bench_step_cost.py --threads 1 --precisions fp32
@@ -25,6 +26,7 @@ from p3.model import Transporter
 from p3.networks import transport as transport_module
 from p3.networks.backbone import Bottleneck
 from p3.training import LabelledSteps, TrainingState, bf16_supported, train_step
+from p3.training import loop as loop_module
 
 
 def conjugate_correlate(keys: torch.Tensor, queries: torch.Tensor, h: int, w: int) -> torch.Tensor:
@@ -99,31 +101,51 @@ def correlation_rows(repeats: int) -> list[tuple[str, float]]:
     return rows
 
 
+@contextmanager
+def nhwc(on: bool | None):
+    """Training's choice of NHWC weights and inputs (None), or forced on or off."""
+    today = loop_module.channels_last
+    if on is not None:
+        loop_module.channels_last = lambda precision, device: on
+    try:
+        yield
+    finally:
+        loop_module.channels_last = today
+
+
 def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, float]]:
     recipe = recipes.get("p3")
     demos = Demonstrations(data_root)
     rows = []
-    variants = (
-        ("today's step", {}, {}, None, None),
-        ("the conjugate correlation (before)", {}, {}, conjugate_correlate, None),
-        ("out-of-place ReLUs and sums (before)", {}, {}, None, block_forward(inplace=False, strided=False)),
-        ("stride-2 1x1 convolutions (before)", {}, {}, None, block_forward(inplace=True, strided=True)),
-        ("all three as before", {}, {}, conjugate_correlate, block_forward(inplace=False, strided=True)),
-        ("C4 backbone", {"backbone": "c4"}, {}, None, None),
-        ("11 place negatives (of 35)", {}, {"place_negatives": 11}, None, None),
-    )
+    # name, model settings, training settings, correlation, block forward, NHWC (None: as training does)
+    variants = [
+        ("today's step", {}, {}, None, None, None),
+        ("the conjugate correlation (before)", {}, {}, conjugate_correlate, None, None),
+        ("out-of-place ReLUs and sums (before)", {}, {}, None, block_forward(inplace=False, strided=False), None),
+        ("stride-2 1x1 convolutions (before)", {}, {}, None, block_forward(inplace=True, strided=True), None),
+        ("C4 backbone", {"backbone": "c4"}, {}, None, None, None),
+        ("11 place negatives (of 35)", {}, {"place_negatives": 11}, None, None, None),
+    ]
+    if precision == "fp32":  # bf16 always trained NHWC; fp32 on a CPU did not before
+        variants += [
+            ("NCHW weights and inputs (before)", {}, {}, None, None, False),
+            ("all four as before", {}, {}, conjugate_correlate, block_forward(inplace=False, strided=True), False),
+        ]
+    else:
+        variants.append(("all three as before", {}, {}, conjugate_correlate, block_forward(inplace=False, strided=True), None))
     steps = []
-    for name, model_over, train_over, corr, forward in variants:
+    for name, model_over, train_over, corr, forward, layout in variants:
         model_cfg = recipe.model_config(**model_over)
         train_cfg = recipe.train_config(**train_over)
         data = LabelledSteps(demos, model_cfg)
         torch.manual_seed(0)
         state = TrainingState.new(Transporter.new(model_cfg), train_cfg)
-        if precision == "bf16":
-            state.to_channels_last()
+        with nhwc(layout):
+            if loop_module.channels_last(precision, torch.device("cpu")):
+                state.to_channels_last()
 
-        def step(state=state, data=data, train_cfg=train_cfg, corr=corr, forward=forward) -> None:
-            with correlation(corr or transport_module._fft_correlate), blocks(forward or Bottleneck.forward):
+        def step(state=state, data=data, train_cfg=train_cfg, corr=corr, forward=forward, layout=layout) -> None:
+            with correlation(corr or transport_module._fft_correlate), blocks(forward or Bottleneck.forward), nhwc(layout):
                 train_step(state, data, train_cfg, torch.device("cpu"), precision)
 
         step()  # warm-up

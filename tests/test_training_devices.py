@@ -211,6 +211,40 @@ def test_predictions_move_to_a_known_peak_between_pixel_centres_only_with_subpix
     assert place_plain.theta == place_refined.theta
 
 
+def test_fp32_training_on_a_cpu_is_nhwc_and_learns_what_nchw_learns(tmp_path, monkeypatch):
+    """NHWC in fp32 on a CPU changes the convolutions' kernels, not the numbers beyond float rounding;
+    batch 4 of the tiny preset is a shape whose 1x1 stride-2 NHWC backward never finished in oneDNN."""
+    from p3.training import loop, precision
+
+    cpu = torch.device("cpu")
+    assert precision.channels_last("fp32", cpu) and precision.channels_last("bf16", cpu) and not precision.channels_last("fp32", torch.device("cuda"))
+    demos = p3.data.Demonstrations(p3.data.generate("block-insertion-l", 2, "train", tmp_path / "d", render="ortho", progress=False))
+    tc = TrainConfig(steps=3, batch_size=4, method="exact", seed=3)
+    runs = {}
+    for nhwc in (False, True):
+        monkeypatch.setattr(loop, "channels_last", lambda p, d, nhwc=nhwc: nhwc)
+        torch.manual_seed(0)
+        state = TrainingState.new(Transporter.new(CFG), tc)
+        if nhwc:
+            state.to_channels_last()
+        data = LabelledSteps(demos, CFG)
+        batch = data.batch(torch.tensor([0, 1, 1, 0]))
+        batch.obs = batch.obs.contiguous(memory_format=torch.channels_last if nhwc else torch.contiguous_format)
+        grads = []
+        for module, loss_of in ((state.model.attention, attention_loss), (state.model.transport, transport_loss)):
+            loss_of(state.model, batch, tc, torch.Generator().manual_seed(1)).backward()
+            grads += [p.grad.clone() for p in module.parameters()]
+        state.model.attention.zero_grad(), state.model.transport.zero_grad()
+        losses = [train_step(state, data, tc, cpu, "fp32") for _ in range(3)]
+        runs[nhwc] = losses, grads, [p for p in state.model.transport.parameters()]
+    assert any(p.is_contiguous(memory_format=torch.channels_last) and not p.is_contiguous() for p in runs[True][2])
+    assert all(p.is_contiguous() for p in runs[False][2])
+    np.testing.assert_allclose(runs[True][0], runs[False][0], rtol=1e-4)  # three steps' losses
+    scale = max(float(g.abs().max()) for g in runs[False][1])  # (a logit's bias has gradient 0 up to rounding)
+    for a, b in zip(runs[True][1], runs[False][1]):  # the first gradients
+        torch.testing.assert_close(a, b, rtol=1e-3, atol=1e-5 * scale)
+
+
 def test_two_steps_and_a_resumed_one_equal_three_steps(tmp_path):
     demos = p3.data.generate("block-insertion-l", 2, "train", tmp_path / "d", render="ortho", progress=False)
     tc = TrainConfig(steps=3, batch_size=2, method="exact", seed=5)

@@ -17,6 +17,7 @@ def estimate(grid: Grid, repeats: int = 3) -> list[tuple[Unit, float]]:
 
     from ..data import Demonstrations, generate
     from ..training import LabelledSteps, TrainingState, resolve_precision, train_step
+    from ..training.precision import channels_last
     from ..model import Transporter
 
     # The step time depends on the module, variant, method and preset, not on the task (all share the
@@ -34,7 +35,7 @@ def estimate(grid: Grid, repeats: int = 3) -> list[tuple[Unit, float]]:
             model_cfg, modules = _model_config(grid, u)
             cfg = dataclasses.replace(grid.train_config(u, modules), steps=repeats + 2, snapshots=())
             state = TrainingState.new(Transporter.new(model_cfg), cfg)
-            if precision == "bf16":
+            if channels_last(precision, device):
                 state.to_channels_last()  # the average too, as training does
             data = LabelledSteps(demos, model_cfg)
             for _ in range(2):  # warm-up: the first steps build the kernels

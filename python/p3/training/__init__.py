@@ -6,7 +6,7 @@ processor supports it, snapshots and resuming.
 - `labels`: `LabelledSteps` and its `Batch`es, position labels, the crop anchor's label;
 - `augmentation`: rigid motions of the scene, objects turned in place;
 - `losses`: the attention's and the transport's cross-entropies;
-- `precision`: bf16 autocast where native;
+- `precision`: bf16 autocast where native, and when weights and inputs are NHWC;
 - `state`: the training state and its checkpoints;
 - `average`: the check of the weights' moving average;
 - `loop`: `train_step` and `train`.

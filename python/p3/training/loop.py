@@ -20,7 +20,7 @@ from .augmentation import augment, turn_objects
 from .average import _record_average_check, check_average
 from .labels import LabelledSteps
 from .losses import attention_loss, transport_loss
-from .precision import autocast, resolve_precision
+from .precision import autocast, channels_last, resolve_precision
 from .state import RESUME_FILE, TrainingState, data_fingerprint, latest_checkpoint
 
 
@@ -34,7 +34,7 @@ def train_step(state: TrainingState, data: LabelledSteps, cfg: TrainConfig, devi
     if cfg.augment:
         batch = augment(batch, state.generator)
     batch = batch.to(device)
-    if precision == "bf16":
+    if channels_last(precision, device):
         batch.obs = batch.obs.contiguous(memory_format=torch.channels_last)
     rate = cfg.lr_at(state.step)
     losses = []
@@ -103,7 +103,7 @@ def train(
     else:
         torch.manual_seed(train_cfg.seed)
         state = TrainingState.new(Transporter.new(model_cfg).to(dev), train_cfg)
-    if precision == "bf16":
+    if channels_last(precision, dev):
         state.to_channels_last()
     steps = LabelledSteps(demos, model_cfg, episodes)
     if train_cfg.turn_objects and torch.isnan(steps.object_radius).any():

@@ -37,6 +37,14 @@ def resolve_precision(precision: str, device: torch.device) -> str:
     return precision
 
 
+def channels_last(precision: str, device: torch.device) -> bool:
+    """Whether training keeps weights and inputs in NHWC: under bf16 (what AMX wants) and in fp32 on a
+    CPU, where oneDNN's NHWC convolutions make the ic-qr step 1.14-1.21x faster on an AVX2 EPYC
+    (BENCHMARKS.md, "Cheaper steps"; the stride-2 blocks subsample so that no 1x1 convolution of
+    stride 2 reaches oneDNN's NHWC backward, which never finished on some batched shapes)."""
+    return precision == "bf16" or device.type == "cpu"
+
+
 def autocast(precision: str, device: torch.device) -> AbstractContextManager:
     """The autocast context of a resolved precision: bf16 convolutions, fp32 elsewhere (the losses and the
     FFT correlation cast to fp32 themselves)."""

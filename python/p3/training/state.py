@@ -76,9 +76,8 @@ class TrainingState:
         )
 
     def to_channels_last(self) -> TrainingState:
-        """NHWC weights for the model and its average: what bf16 training on AMX wants (in fp32 it
-        gains little, and torch 2.15's oneDNN crashes in the backward pass of some small fp32 NHWC
-        convolutions)."""
+        """NHWC weights for the model and its average: what bf16 training on AMX wants, and faster in
+        fp32 on a CPU too (`p3.training.precision.channels_last` says when training uses it)."""
         for model in (self.model, self.averaged):
             if model is not None:
                 model.to_channels_last()
