@@ -113,8 +113,8 @@ def nhwc(on: bool | None):
         loop_module.channels_last = today
 
 
-def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, float]]:
-    recipe = recipes.get("p3")
+def step_rows(data_root: str, precision: str, repeats: int, recipe_name: str = "p3", layouts: bool = False) -> list[tuple[str, float]]:
+    recipe = recipes.get(recipe_name)
     demos = Demonstrations(data_root)
     rows = []
     # name, model settings, training settings, correlation, block forward, NHWC (None: as training does)
@@ -129,10 +129,13 @@ def step_rows(data_root: str, precision: str, repeats: int) -> list[tuple[str, f
     if precision == "fp32":  # bf16 always trained NHWC; fp32 on a CPU did not before
         variants += [
             ("NCHW weights and inputs (before)", {}, {}, None, None, False),
+            ("NCHW and stride-2 1x1 convolutions (before)", {}, {}, None, block_forward(inplace=True, strided=True), False),
             ("all four as before", {}, {}, conjugate_correlate, block_forward(inplace=False, strided=True), False),
         ]
     else:
         variants.append(("all three as before", {}, {}, conjugate_correlate, block_forward(inplace=False, strided=True), None))
+    if layouts:  # today's step against the memory layouts and strides only
+        variants = [v for v in variants if v[0] == "today's step" or "stride-2" in v[0] and "all" not in v[0] or v[0].startswith("NCHW")]
     steps = []
     for name, model_over, train_over, corr, forward, layout in variants:
         model_cfg = recipe.model_config(**model_over)
@@ -188,11 +191,15 @@ def main() -> None:
     parser.add_argument("--precisions", default=None, help="comma-separated, of fp32 and bf16 (default: both where bf16 is native, else fp32)")
     parser.add_argument("--repeats", type=int, default=9)
     parser.add_argument("--data", default=None, help="demonstrations to train on (default: 2 generated cube episodes)")
+    parser.add_argument("--recipe", default="p3", help="the recipe whose step is timed (default: p3)")
+    parser.add_argument("--layouts", action="store_true", help="only the whole steps, today's against the memory layouts and strides of before")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     precisions = args.precisions.split(",") if args.precisions else (["fp32", "bf16"] if bf16_supported(torch.device("cpu")) else ["fp32"])
     print(f"{machine()}, {torch.get_num_threads()} threads, median of {args.repeats}")
+    if args.layouts:
+        return steps_table(args, precisions)
     print("\n| the transport's correlation, forward + backward, 36 rotations x 3 channels, 384 x 224 keys, 65 x 65 queries | ms | ratio |\n|---|---|---|")
     rows = correlation_rows(args.repeats)
     for name, t in rows:
@@ -200,14 +207,18 @@ def main() -> None:
     print("\n| `p3.Policy.act`, ic-qr, `cpu` preset, iterative 3 x 6 / 3 x 12 | precision | before (conjugate correlation, out-of-place blocks, stride-2 1x1 convolutions) | today | ratio |\n|---|---|---|---|---|")
     for view, precision, before, today in latency_rows(precisions, args.repeats):
         print(f"| {view} | {precision} | {1000 * before:.0f} ms | {1000 * today:.0f} ms | {before / today:.2f}x |", flush=True)
+    steps_table(args, precisions)
+
+
+def steps_table(args, precisions: list[str]) -> None:
     root = args.data
     if root is None:
         import tempfile
 
         root = str(generate("block-insertion-cube", 2, "train", tempfile.mkdtemp() + "/cube", render="ortho", progress=False))
     for precision in precisions:
-        print(f"\n| whole step, ic-qr exact, `p3` recipe, `cpu` preset, batch 1, {precision} | s | ratio to today's |\n|---|---|---|")
-        rows = step_rows(root, precision, args.repeats)
+        print(f"\n| whole step, ic-qr exact, `{args.recipe}` recipe, `cpu` preset, batch 1, {precision} | s | ratio to today's |\n|---|---|---|")
+        rows = step_rows(root, precision, args.repeats, args.recipe, args.layouts)
         for name, t in rows:
             print(f"| {name} | {t:.3f} | {rows[0][1] / t:.2f}x |")
 

@@ -32,7 +32,7 @@ from .config import PRESETS
 from .files import atomic_write, read_grid_file
 from .progress import bar
 
-__all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "load_benchmark", "plot_success", "read_rows", "run_benchmark", "table_latex", "table_markdown"]
+__all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "episodes_csv", "load_benchmark", "plot_success", "read_rows", "run_benchmark", "table_latex", "table_markdown"]
 
 # Published success rates (%) at 1 / 10 / 100 demonstrations, all under ravens' loose test (kits: the
 # mean fraction of objects matched): Transporter Networks (Zeng et al., CoRL 2020) and Equivariant
@@ -233,6 +233,16 @@ def read_rows(path: str | os.PathLike) -> list[dict]:
     with sqlite3.connect(path) as db:
         db.row_factory = sqlite3.Row
         return [dict(r) for r in db.execute("SELECT * FROM results ORDER BY task, recipe, demos, seed")]
+
+
+def episodes_csv(rows: list[dict]) -> str:
+    """Every test episode behind the table, one CSV line each: the unit, its episode's seed, how many
+    pick-and-places it took, and both success tests."""
+    out = ["unit,task,demos,recipe,seed,episode_seed,steps,success,loose"]
+    for r in rows:
+        for e in json.loads(r["episodes"]):
+            out.append(f"{r['unit']},{r['task']},{r['demos']},{r['recipe']},{r['seed']},{e['seed']},{e['steps']},{int(e['success'])},{float(e['loose']):.4g}")
+    return "\n".join(out) + "\n"
 
 
 def _cell(values: list[float], percent: str = "%") -> str:

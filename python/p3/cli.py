@@ -275,7 +275,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _benchmark(args: argparse.Namespace) -> int:
-    from p3.benchmark import load_benchmark, plot_success, read_rows, run_benchmark, table_latex, table_markdown
+    from p3.benchmark import episodes_csv, load_benchmark, plot_success, read_rows, run_benchmark, table_latex, table_markdown
     from p3.files import atomic_write
 
     grid = load_benchmark(args.grid)
@@ -284,7 +284,7 @@ def _benchmark(args: argparse.Namespace) -> int:
     rows = read_rows(args.out)
     table = table_markdown(rows)
     print(table, end="")
-    for path, text in ((args.markdown, table), (args.latex, table_latex(rows) if args.latex else None)):
+    for path, text in ((args.markdown, table), (args.latex, table_latex(rows) if args.latex else None), (args.episodes, episodes_csv(rows))):
         if path:
             atomic_write(Path(path), lambda p, text=text: p.write_text(text))
             print(f"wrote {path}")
@@ -444,6 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--markdown", help="also write the table to this file (default: print only)")
     bm.add_argument("--latex", help="also write the table as LaTeX (booktabs) to this file (default: none)")
     bm.add_argument("--plot", help="also plot success against demonstrations per task to this PNG (default: none)")
+    bm.add_argument("--episodes", help="also write every test episode (unit, seed, both tests) to this CSV (default: none)")
     bm.add_argument("--quiet", action="store_true", help="no progress bar")
     bm.set_defaults(func=_benchmark)
 
