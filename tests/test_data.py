@@ -168,3 +168,27 @@ def test_episode_files_do_not_depend_on_when_they_were_written(tmp_path):
 def test_bad_worker_counts_are_named(tmp_path, workers):
     with pytest.raises(p3.P3Error, match="workers"):
         generate("block-insertion-cube", 1, "train", tmp_path, render="ortho", progress=False, workers=workers)
+
+
+def test_atomic_writes_get_the_umask_mode_or_keep_the_replaced_files(tmp_path):
+    """Atomic writes go through a private temporary file; what lands has the mode a plain write would
+    give it (the umask's for a new file, the old file's for a replaced one), and a failed write
+    leaves the old file and no temporary file."""
+    import os
+    import stat
+
+    from p3.files import _UMASK, atomic_write
+
+    new = atomic_write(tmp_path / "new.txt", lambda p: p.write_text("a"))
+    assert stat.S_IMODE(new.stat().st_mode) == 0o666 & ~_UMASK
+    os.chmod(new, 0o640)
+    atomic_write(new, lambda p: p.write_text("b"))
+    assert stat.S_IMODE(new.stat().st_mode) == 0o640 and new.read_text() == "b"
+
+    def fail(p):
+        p.write_text("half")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        atomic_write(new, fail)
+    assert new.read_text() == "b" and not list(tmp_path.glob(".*.tmp"))
