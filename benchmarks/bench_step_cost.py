@@ -24,7 +24,7 @@ from p3 import recipes
 from p3.data import Demonstrations, generate
 from p3.model import Transporter
 from p3.networks import transport as transport_module
-from p3.networks.backbone import Bottleneck
+from p3.networks.backbone import Bottleneck, ResNet43
 from p3.training import LabelledSteps, TrainingState, bf16_supported, train_step
 from p3.training import loop as loop_module
 
@@ -164,6 +164,38 @@ def step_rows(data_root: str, precision: str, repeats: int, recipe_name: str = "
     return rows
 
 
+def compile_rows(data_root: str, repeats: int, recipe_name: str) -> list[tuple[str, float]]:
+    """The fp32 step of `recipe_name` eager and with its three ResNet43s under `torch.compile`
+    (inductor, static shapes): the compiled one's first steps (compilation), then both round-robin."""
+    recipe = recipes.get(recipe_name)
+    model_cfg, train_cfg = recipe.model_config(), recipe.train_config()
+    data = LabelledSteps(Demonstrations(data_root), model_cfg)
+    cpu = torch.device("cpu")
+    states = {}
+    for name in ("eager", "torch.compile"):
+        torch.manual_seed(0)
+        state = TrainingState.new(Transporter.new(model_cfg), train_cfg).to_channels_last()
+        if name == "torch.compile":
+            for owner in (state.model.attention, state.model.transport):
+                for attr, child in list(owner.named_children()):
+                    if isinstance(child, ResNet43):
+                        setattr(owner, attr, torch.compile(child, dynamic=False))
+        states[name] = state
+    rows = []
+    t0 = time.perf_counter()
+    for _ in range(3):  # compilation, and the recompilations the first steps trigger
+        train_step(states["torch.compile"], data, train_cfg, cpu, "fp32")
+    rows.append(("torch.compile: its first 3 steps (compilation)", time.perf_counter() - t0))
+    train_step(states["eager"], data, train_cfg, cpu, "fp32")
+    times = {name: [] for name in states}
+    for _ in range(repeats):
+        for name, state in states.items():
+            t0 = time.perf_counter()
+            train_step(state, data, train_cfg, cpu, "fp32")
+            times[name].append(time.perf_counter() - t0)
+    return rows + [(f"{name}: a step, median", sorted(t)[len(t) // 2]) for name, t in times.items()]
+
+
 def latency_rows(precisions: list[str], repeats: int) -> list[tuple[str, str, float, float]]:
     """`p3.Policy.act` of the `p3` recipe's ic-qr model (iterative search), plain and with the turned
     view: (view, precision, seconds as before this issue, seconds today)."""
@@ -193,6 +225,7 @@ def main() -> None:
     parser.add_argument("--data", default=None, help="demonstrations to train on (default: 2 generated cube episodes)")
     parser.add_argument("--recipe", default="p3", help="the recipe whose step is timed (default: p3)")
     parser.add_argument("--layouts", action="store_true", help="only the whole steps, today's against the memory layouts and strides of before")
+    parser.add_argument("--compile", action="store_true", help="only the fp32 step eager against torch.compile (minutes of compilation)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -200,6 +233,12 @@ def main() -> None:
     print(f"{machine()}, {torch.get_num_threads()} threads, median of {args.repeats}")
     if args.layouts:
         return steps_table(args, precisions)
+    if args.compile:
+        root = args.data or str(generate("block-insertion-cube", 2, "train", __import__("tempfile").mkdtemp() + "/cube", render="ortho", progress=False))
+        print(f"\n| `{args.recipe}` recipe, fp32, NHWC | s |\n|---|---|")
+        for name, t in compile_rows(root, args.repeats, args.recipe):
+            print(f"| {name} | {t:.3f} |", flush=True)
+        return None
     print("\n| the transport's correlation, forward + backward, 36 rotations x 3 channels, 384 x 224 keys, 65 x 65 queries | ms | ratio |\n|---|---|---|")
     rows = correlation_rows(args.repeats)
     for name, t in rows:

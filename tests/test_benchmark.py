@@ -61,19 +61,25 @@ def test_the_table_gives_mean_and_sample_sd_over_seeds_and_the_anchors():
 
 
 def kits_rows():
+    """Two seeds at 1 and 10 demonstrations: at 1, 30 ± 14% strict and 80 ± 14% loose; at 10, 50 ± 0%
+    strict and 95 ± 7% loose."""
     return [
         {"task": "assembling-kits", "demos": n, "recipe": "p3", "seed": s, "success": v, "loose_success": l, "execution_mm": 1.0, "execution_deg": 2.0, "steps": 5000, "train_seconds": 60.0 * m, "test_episodes": 100}
-        for n in (1, 10) for s, v, l, m in ((0, 0.2, 0.9, 30), (1, 0.4, 0.7, 40))
+        for n, seeds in ((1, ((0, 0.2, 0.9, 30), (1, 0.4, 0.7, 40))), (10, ((0, 0.5, 1.0, 30), (1, 0.5, 0.9, 40))))
+        for s, v, l, m in seeds
     ]
 
 
 def test_the_latex_table_has_a_strict_and_a_loose_column_per_demo_count_and_the_anchors():
     tex = table_latex(kits_rows())
     assert tex.startswith("\\begin{tabular}{llrrrrrrr}") and "\\bottomrule\n\\end{tabular}" in tex
+    assert "Task & Model & \\multicolumn{2}{c}{1 demos} & \\multicolumn{2}{c}{10 demos} & Execution & Steps & Training \\\\" in tex
     row = next(line for line in tex.splitlines() if line.startswith("assembling-kits & p3 &"))
-    assert row == "assembling-kits & p3 & 30 $\\pm$ 14\\% (n = 2) & 80 $\\pm$ 14\\% (n = 2) & 30 $\\pm$ 14\\% (n = 2) & 80 $\\pm$ 14\\% (n = 2) & 1.00 / 2.00 & 5000 & 35 \\\\"
+    assert row == "assembling-kits & p3 & 30 $\\pm$ 14\\% (n = 2) & 80 $\\pm$ 14\\% (n = 2) & 50 $\\pm$ 0\\% (n = 2) & 95 $\\pm$ 7\\% (n = 2) & 1.00 / 2.00 & 5000 & 35 \\\\"
     published = ANCHORS["Equivariant Transporter"]["assembling-kits"]
     assert f"\\textit{{Equivariant Transporter}} (published) & -- & \\textit{{{published[0]:g}\\%}} & -- & \\textit{{{published[1]:g}\\%}} " in tex
+    odd = table_latex([dict(r, task="kits_&_100%", recipe="p3") for r in kits_rows()])
+    assert "kits\\_\\&\\_100\\% & p3 &" in odd  # names escaped as the cells are
     # the second header row and every body row have 2 + 2 per demo count + 3 cells
     lines = tex.splitlines()
     for line in lines[3:4] + lines[lines.index("\\midrule") + 1 :]:
@@ -89,13 +95,16 @@ def test_the_plot_draws_one_panel_per_task_with_both_tests_and_the_anchors(tmp_p
     seen = {}
     real_savefig = plt.Figure.savefig
 
-    def ydata(handle):  # a plotted line, or the data line of an error-bar container
-        return tuple(float(v) for v in (handle.get_ydata() if hasattr(handle, "get_ydata") else handle.lines[0].get_ydata()))
+    def data(handle):  # (x, y, error-bar half-lengths) of a plotted line or an error-bar container
+        line = handle if hasattr(handle, "get_ydata") else handle.lines[0]
+        bars = [] if line is handle else [float(seg[1, 1] - seg[0, 1]) / 2 for seg in handle.lines[2][0].get_segments()]
+        rounded = lambda values: tuple(round(float(v), 6) for v in values)  # noqa: E731
+        return rounded(line.get_xdata()), rounded(line.get_ydata()), rounded(bars)
 
     def spy(fig, *args, **kwargs):  # the figure's own artists, as drawn
         drawn = [(ax.get_title(), ax.get_legend_handles_labels()) for ax in fig.axes if ax.axison]
         seen["panels"] = [(title, sorted(labels)) for title, (_, labels) in drawn]
-        seen["points"] = {title: {label: tuple(round(v, 6) for v in ydata(h)) for h, label in zip(handles, labels)} for title, (handles, labels) in drawn}
+        seen["points"] = {title: {label: data(h) for h, label in zip(handles, labels)} for title, (handles, labels) in drawn}
         return real_savefig(fig, *args, **kwargs)
 
     plt.Figure.savefig = spy
@@ -110,8 +119,10 @@ def test_the_plot_draws_one_panel_per_task_with_both_tests_and_the_anchors(tmp_p
     for _, labels in seen["panels"]:
         assert {"p3, strict", "p3, loose", "Equivariant Transporter (published, loose)", "Transporter Networks (published, loose)"} <= set(labels)
     kits = seen["points"]["assembling-kits"]
-    assert kits["p3, strict"] == (30.0, 30.0) and kits["p3, loose"] == (80.0, 80.0)  # means over seeds at 1 and 10 demonstrations
-    assert kits["Equivariant Transporter (published, loose)"] == ANCHORS["Equivariant Transporter"]["assembling-kits"][:2]  # at 1 and 10
+    sd = lambda a, b: round(abs(a - b) / 2**0.5, 6)  # noqa: E731  (the sample sd of two values)
+    assert kits["p3, strict"] == ((1.0, 10.0), (30.0, 50.0), (sd(20, 40), 0.0))  # at the demonstration counts, mean ± sample sd
+    assert kits["p3, loose"] == ((1.0, 10.0), (80.0, 95.0), (sd(90, 70), sd(100, 90)))
+    assert kits["Equivariant Transporter (published, loose)"] == ((1.0, 10.0), ANCHORS["Equivariant Transporter"]["assembling-kits"][:2], ())
     with pytest.raises(BenchmarkError, match="no benchmark rows"):
         plot_success([], tmp_path / "none.png")
 
@@ -149,3 +160,16 @@ def test_the_example_grids_load():
 
     for path in sorted((Path(__file__).parents[1] / "examples" / "benchmarks").glob("*.toml")):
         assert load_benchmark(path).units(), path
+
+
+def test_an_empty_store_says_so_and_writes_nothing(tmp_path, capsys):
+    from p3.benchmark import SCHEMA
+
+    out = tmp_path / "out"
+    out.mkdir()
+    with sqlite3.connect(out / "benchmark.sqlite") as db:
+        db.executescript(SCHEMA)
+    grid = grid_file(tmp_path, SMALL)
+    assert main(["benchmark", str(grid), "--out", str(out), "--table-only", "--markdown", str(tmp_path / "t.md"), "--plot", str(tmp_path / "t.png")]) == 0
+    assert "no unit is done yet" in capsys.readouterr().out
+    assert not (tmp_path / "t.md").exists() and not (tmp_path / "t.png").exists()

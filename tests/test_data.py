@@ -177,10 +177,12 @@ def test_atomic_writes_get_the_umask_mode_or_keep_the_replaced_files(tmp_path):
     import os
     import stat
 
-    from p3.files import _UMASK, atomic_write
+    from p3.files import atomic_write
 
+    plain = tmp_path / "plain.txt"
+    plain.write_text("a")
     new = atomic_write(tmp_path / "new.txt", lambda p: p.write_text("a"))
-    assert stat.S_IMODE(new.stat().st_mode) == 0o666 & ~_UMASK
+    assert stat.S_IMODE(new.stat().st_mode) == stat.S_IMODE(plain.stat().st_mode)
     os.chmod(new, 0o640)
     atomic_write(new, lambda p: p.write_text("b"))
     assert stat.S_IMODE(new.stat().st_mode) == 0o640 and new.read_text() == "b"

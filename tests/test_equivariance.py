@@ -126,3 +126,22 @@ def test_equivariance_holds_after_training_steps_and_through_a_checkpoint(tmp_pa
     x = torch.rand(1, 4, 33, 25, dtype=torch.float64)
     y = net(x)
     assert torch.allclose(net(turn(x)), turn(y), atol=1e-10 * float(y.abs().max()))
+
+
+@pytest.mark.parametrize("group", [1, 4])
+def test_nhwc_inputs_stay_nhwc_through_every_block_with_either_backbone(group):
+    """NHWC (what bf16 and fp32 CPU training use) survives the stride-2 blocks' subsampling: a C4
+    convolution reads a subsampled NHWC view as NHWC, so no block falls back to NCHW."""
+    from p3.networks.backbone import Bottleneck, ResNet43
+
+    torch.manual_seed(0)
+    net = ResNet43(4, 3, 8, True, group)
+    for m in net.modules():
+        if isinstance(m, torch.nn.Conv2d):
+            m.to(memory_format=torch.channels_last)
+    nhwc = []
+    for m in net.modules():
+        if isinstance(m, Bottleneck):
+            m.register_forward_hook(lambda m, i, o: nhwc.append(o.is_contiguous(memory_format=torch.channels_last) and not o.is_contiguous()))
+    net(torch.randn(1, 4, 33, 33).contiguous(memory_format=torch.channels_last))
+    assert len(nhwc) == 16 and all(nhwc), nhwc

@@ -239,6 +239,10 @@ def test_fp32_training_on_a_cpu_is_nhwc_and_learns_what_nchw_learns(tmp_path, mo
         runs[nhwc] = losses, grads, [p for p in state.model.transport.parameters()]
     assert any(p.is_contiguous(memory_format=torch.channels_last) and not p.is_contiguous() for p in runs[True][2])
     assert all(p.is_contiguous() for p in runs[False][2])
+    monkeypatch.undo()  # and `train` itself, with training's own choice, trains NHWC (torch.save keeps the strides)
+    saved = torch.load(train(demos, tmp_path / "run", CFG, TrainConfig(steps=1, batch_size=2), precision="fp32", progress=False), weights_only=True)
+    convs = [v for v in saved["transport"].values() if v.dim() == 4 and v.shape[-1] > 1]
+    assert convs and all(v.is_contiguous(memory_format=torch.channels_last) and not v.is_contiguous() for v in convs)
     np.testing.assert_allclose(runs[True][0], runs[False][0], rtol=1e-4)  # three steps' losses
     scale = max(float(g.abs().max()) for g in runs[False][1])  # (a logit's bias has gradient 0 up to rounding)
     for a, b in zip(runs[True][1], runs[False][1]):  # the first gradients

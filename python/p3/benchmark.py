@@ -324,7 +324,8 @@ def table_latex(rows: list[dict]) -> str:
     """The table of `table_markdown` as a LaTeX tabular (booktabs): one strict and one loose column
     per number of demonstrations, published rows in italics, the caption as a comment."""
     demos, lines = _lines(rows)
-    tex = lambda s: s.replace("%", "\\%").replace("±", "$\\pm$")  # noqa: E731
+    special = {"\\": "\\textbackslash{}", "&": "\\&", "%": "\\%", "$": "\\$", "#": "\\#", "_": "\\_", "{": "\\{", "}": "\\}", "~": "\\textasciitilde{}", "^": "\\textasciicircum{}"}
+    tex = lambda s: "".join(special.get(c, c) for c in s).replace("±", "$\\pm$")  # noqa: E731
     out = [
         "\\begin{tabular}{ll" + "rr" * len(demos) + "rrr}",
         "\\toprule",
@@ -335,11 +336,11 @@ def table_latex(rows: list[dict]) -> str:
     for line in lines:
         if line.published:
             cells = [f"-- & \\textit{{{100 * c[1][0]:g}\\%}}" if c else "-- & --" for c in line.cells]
-            out.append(f"{line.task} & \\textit{{{line.model}}} (published) & " + " & ".join(cells) + " & -- & -- & -- \\\\")
+            out.append(f"{tex(line.task)} & \\textit{{{tex(line.model)}}} (published) & " + " & ".join(cells) + " & -- & -- & -- \\\\")
         else:
             cells = [f"{tex(_cell(c[0]))} & {tex(_cell(c[1]))}" if c else "-- & --" for c in line.cells]
             mm, deg = line.execution
-            out.append(f"{line.task} & {line.model} & " + " & ".join(cells) + f" & {mm:.2f} / {deg:.2f} & {line.steps} & {line.minutes:.0f} \\\\")
+            out.append(f"{tex(line.task)} & {tex(line.model)} & " + " & ".join(cells) + f" & {mm:.2f} / {deg:.2f} & {line.steps} & {line.minutes:.0f} \\\\")
     out += ["\\bottomrule", "\\end{tabular}", "% " + _caption(rows)]
     return "\n".join(out) + "\n"
 

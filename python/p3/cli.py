@@ -282,10 +282,14 @@ def _benchmark(args: argparse.Namespace) -> int:
     if not args.table_only:
         run_benchmark(grid, args.out, workers=args.workers, use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.quiet)
     rows = read_rows(args.out)
+    if not rows:
+        print(f"{args.out}: no unit is done yet; nothing to tabulate or plot")
+        return 0
     table = table_markdown(rows)
     print(table, end="")
-    for path, text in ((args.markdown, table), (args.latex, table_latex(rows) if args.latex else None), (args.episodes, episodes_csv(rows))):
+    for path, make in ((args.markdown, lambda: table), (args.latex, lambda: table_latex(rows)), (args.episodes, lambda: episodes_csv(rows))):
         if path:
+            text = make()
             atomic_write(Path(path), lambda p, text=text: p.write_text(text))
             print(f"wrote {path}")
     if args.plot:

@@ -5,28 +5,30 @@ grid files of sweeps and benchmarks (TOML), with one error for every way one can
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from collections.abc import Callable
 from pathlib import Path
 
 __all__ = ["atomic_write", "read_grid_file"]
 
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)  # read once, at import: os.umask can only be read by setting it
-
-
 def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path:
     """Writes through `write(tmp)` into a temporary file beside `path`, then renames it over `path`. A
     failing `write` leaves `path` as it was and no temporary file behind. The file gets the mode of the
-    one it replaces, or what the umask gives a new file (not the temporary file's private 0600)."""
+    one it replaces, or what a plain write would give a new one (the umask's)."""
     path = Path(path)
-    mode = path.stat().st_mode & 0o7777 if path.exists() else 0o666 & ~_UMASK
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    mode = path.stat().st_mode & 0o7777 if path.exists() else None
+    while True:  # created as open() creates files (0666 less the umask), not mkstemp's private 0600
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            break
+        except FileExistsError:
+            continue
     try:
         write(Path(tmp))
-        os.chmod(tmp, mode)
+        if mode is not None:
+            os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

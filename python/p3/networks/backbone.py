@@ -46,7 +46,10 @@ class Bottleneck(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if self.stride != 1:
+            nhwc = x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
             x = x[..., :: self.stride, :: self.stride]
+            if nhwc:  # a dense NHWC copy: a strided view would turn the C4 convolutions' outputs NCHW
+                x = x.contiguous(memory_format=torch.channels_last)
         # In place where autograd allows it (a convolution's backward needs its input, not its output;
         # ReLU's needs only its output): fewer full-size temporaries, the same numbers.
         y = F.relu(self.conv1(x), inplace=True)
