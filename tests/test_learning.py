@@ -64,10 +64,12 @@ def test_the_transport_learns_place_rotations_that_generalise():
 def test_the_plain_hourglass_memorises_instead():
     """The diagnosis of RESULTS.md, pinned: without skips the same training fits its scenes and stays
     near chance on new ones. Fitting is measured against the same model untrained, which is at chance
-    on its training scenes as well."""
+    on its training scenes as well. 600 steps, not the 300 of the test above: at 300 the fit depends
+    on the processor (14 degrees on a Xeon, 30 on an AMD EPYC, both in fp32), at 600 it is clear on both."""
     untrained_deg, _ = train_transport(skips=False, steps=0)
-    train_deg, test_deg = train_transport(skips=False)
-    # Measured: untrained 81 degrees on the training scenes; trained 14 on them and 74 on new ones.
+    train_deg, test_deg = train_transport(skips=False, steps=600)
+    # Measured on the EPYC: untrained 81 degrees on the training scenes; after 600 steps 9 on them and
+    # 91 on new ones (after 300: 30 and 84; on the Xeon after 300: 14 and 74).
     assert untrained_deg > 60.0, untrained_deg
     assert train_deg < 30.0 and train_deg < untrained_deg / 3, (train_deg, untrained_deg)
     assert test_deg > 45.0, test_deg
