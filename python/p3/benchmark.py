@@ -371,7 +371,7 @@ def plot_success(rows: list[dict], path: str | os.PathLike) -> Path:
                 if line.published:
                     ax.plot(x, y, "o" + style, color=colours[line.model], mfc="none", label=f"{line.model} (published, loose)")
                 else:
-                    ax.errorbar(x, y, yerr=e, fmt="o" + style, color=colours[line.model], capsize=3, label=f"{line.model}, {('strict', 'loose')[test]}")
+                    ax.errorbar(x, y, yerr=e, fmt=("o", "s")[test] + style, color=colours[line.model], capsize=3, label=f"{line.model}, {('strict', 'loose')[test]}")
         ax.set_xscale("log")
         ax.set_xticks(demos, [str(n) for n in demos])
         ax.set_xlim(min(demos) / 1.6, max(demos) * 1.6)
