@@ -11,6 +11,7 @@ trains two runs side by side (one thread each); a run's rows land in `rows.json`
     python benchmarks/results_policies.py --out runs/policies                      # everything
     python benchmarks/results_policies.py --tasks block-insertion-cube --models baseline,ic-qr --seeds 0
     python benchmarks/results_policies.py --out runs/policies --table-only   # what is evaluated so far
+    python benchmarks/results_policies.py --out results/policies/crop --from-rows   # table.md from rows.json
 """
 
 from __future__ import annotations
@@ -171,9 +172,17 @@ def main() -> None:
     )
     parser.add_argument("--out", default="runs/policies")
     parser.add_argument("--table-only", action="store_true", help="train nothing: tabulate every snapshot evaluated under --out so far, finished runs or not")
+    parser.add_argument("--from-rows", action="store_true", help="train nothing: rewrite --out's table.md from its rows.json (a committed results directory)")
     args = parser.parse_args()
     check_models_and_workers(parser, args, MODELS)
     root = Path(args.out)
+    if args.from_rows:
+        if not (root / "rows.json").exists():
+            parser.error(f"{root}: no rows.json")
+        rows = json.loads((root / "rows.json").read_text())
+        atomic_write(root / "table.md", lambda p: p.write_text(table(rows) + "\n"))
+        print(table(rows))
+        return
     if args.table_only:
         rows = rows_on_disk(root)
         if not rows:
