@@ -211,6 +211,9 @@ def test_predictions_move_to_a_known_peak_between_pixel_centres_only_with_subpix
     assert place_plain.theta == place_refined.theta
 
 
+# The hang this guards against sits in oneDNN's C++, where no signal reaches Python: the thread
+# method ends the whole run with every thread's stack instead of letting CI wait out its limit.
+@pytest.mark.timeout(900, method="thread")
 def test_fp32_training_on_a_cpu_is_nhwc_and_learns_what_nchw_learns(tmp_path, monkeypatch):
     """NHWC in fp32 on a CPU changes the convolutions' kernels, not the numbers beyond float rounding;
     batch 4 of the tiny preset is a shape whose 1x1 stride-2 NHWC backward never finished in oneDNN."""
