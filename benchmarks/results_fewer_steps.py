@@ -46,6 +46,8 @@ CANDIDATES = {
     "p3-cos1000-neg11": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
     "p3-cos1000-neg11-lr2e-3": dict(steps=1000, lr=2e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
     "p3-fast-sym": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True),
+    "p3-fast-sym-1demo": dict(demos=1, steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True),
+    "p3-cos2000-neg11": dict(steps=2000, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
     "p3-fast-1demo": dict(demos=1, steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
     "c4-cos1000-near6": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
     "p3-cos1000-near6": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),

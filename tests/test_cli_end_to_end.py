@@ -63,4 +63,4 @@ def test_quickstart_runs_the_whole_pipeline(tmp_path):
     assert json.loads((out / "eval-exact.json").read_text())["inference"]["pick"]["method"] == "iterative"
     assert json.loads((out / "eval-exact-turned.json").read_text())["inference"]["turned_view"] is True
     ckpt = torch.load(out / "model-exact" / "step-000003.pt", map_location="cpu", weights_only=True)
-    assert ckpt["recipe"] == "p3-fast" and (ckpt["train"]["lr_schedule"], ckpt["train"]["place_negatives"]) == ("cosine", 11)
+    assert ckpt["recipe"] == "p3-fast" and (ckpt["train"]["lr_schedule"], ckpt["train"]["place_negatives"], ckpt["train"]["symmetric_labels"]) == ("cosine", 11, True)

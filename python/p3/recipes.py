@@ -91,11 +91,14 @@ RECIPES: Mapping[str, Recipe] = _recipes(
     ),
     Recipe(
         "p3-fast",
-        "the p3 recipe in a fifth of the steps: 1000, cosine learning rate, 11 place negatives",
+        "the p3 recipe in a fifth of the steps: 1000, cosine learning rate, 11 place negatives, symmetric labels",
         preset="cpu",
         model=dict(attention="ic", transport="qr", place_anchor="crop"),
+        # Symmetric labels: a cube from one demonstration 41 +- 20% against 12-18% without (RESULTS.md,
+        # "Fewer steps"); objects without symmetry train as before.
         train=dict(
-            method="exact", steps=1000, batch_size=1, lr=1e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11, position_sigma=0.5, ema=0.999
+            method="exact", steps=1000, batch_size=1, lr=1e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True,
+            position_sigma=0.5, ema=0.999,
         ),
         inference=InferenceConfig.iterative(4, 4, turned_view=True),
     ),
