@@ -157,6 +157,32 @@ def test_symmetric_labels_reward_every_equivalent_place(method):
     assert float(symmetric) < 1.0 and float(plain) > 10.0
 
 
+@pytest.mark.parametrize("method", ["discrete", "exact"])
+def test_with_symmetric_labels_an_object_without_symmetry_trains_as_without_them(method):
+    """Data with symmetric objects gives every step equivalent places; where none is valid (the
+    object has no symmetry) the loss is the plain one, soft position labels and negatives alike."""
+    cfg = ModelConfig.preset("tiny", place_anchor="crop")
+    h, w = cfg.image_shape
+    torch.manual_seed(0)
+    model = Transporter.new(cfg)
+    batch = Batch(
+        obs=torch.rand(1, 4, h, w),
+        pick_px=torch.tensor([[30, 16]]),
+        place_px=torch.tensor([[10, 12]]),
+        pick_theta=torch.tensor([0.3]),
+        place_theta=torch.tensor([1.2]),
+        equivalent_px=torch.zeros(1, 3, 2, dtype=torch.long),
+        equivalent_rotations=torch.tensor([[2 * math.pi, 4 * math.pi, 6 * math.pi]]),
+        equivalent_valid=torch.zeros(1, 3, dtype=torch.bool),
+    )
+    tc = dict(method=method, place_negatives=11, position_sigma=0.5)
+    symmetric = transport_loss(model, batch, TrainConfig(symmetric_labels=True, **tc), torch.Generator().manual_seed(2))
+    plain = transport_loss(model, batch, TrainConfig(**tc), torch.Generator().manual_seed(2))
+    assert torch.equal(symmetric, plain)
+    batch.equivalent_valid[0, 0] = True  # one valid equivalent place: the symmetric loss, which differs
+    assert not torch.equal(transport_loss(model, batch, TrainConfig(symmetric_labels=True, **tc), torch.Generator().manual_seed(2)), plain)
+
+
 def test_the_crop_anchored_place_label_is_where_the_object_motion_takes_the_crop_centre(l_demos):
     """With `place_anchor="crop"` the transport's label is where the rigid motion pick -> place of
     the gripper takes the centre of the pick's pixel (where the query crop is cut): the place composed

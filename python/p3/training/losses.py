@@ -73,8 +73,9 @@ def transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator
     """Cross-entropy over (rotation, row, col) of the place: the rotations are `place_bins` bins spanning
     2*pi (discrete), or the exact rotation from pick to place and `place_negatives` random ones (exact).
     With `cfg.symmetric_labels` (and a batch that carries its equivalent places) see
-    `_symmetric_transport_loss`."""
-    if cfg.symmetric_labels and batch.equivalent_px is not None and batch.equivalent_px.shape[1] > 0:
+    `_symmetric_transport_loss`; a batch none of whose objects has symmetry (a kit's asymmetric
+    shapes among symmetric ones) trains as without them, soft position labels and negatives alike."""
+    if cfg.symmetric_labels and batch.equivalent_px is not None and batch.equivalent_px.shape[1] > 0 and bool(batch.equivalent_valid.any()):
         return _symmetric_transport_loss(model, batch, cfg, generator)
     b, _, h, w = batch.obs.shape
     dev = batch.obs.device
