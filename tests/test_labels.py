@@ -15,6 +15,7 @@ from p3.config import ModelConfig, TrainConfig
 from p3.model import Transporter
 from p3.networks import rotated_crops
 from p3.training import Batch, LabelledSteps, augment, equivalent_places, transport_loss, turn_objects
+from p3.training.losses import _symmetric_transport_loss
 
 CFG = ModelConfig(downsample=2, crop_size=33)  # 6.25 mm: an L block is 11 px across
 
@@ -179,8 +180,42 @@ def test_with_symmetric_labels_an_object_without_symmetry_trains_as_without_them
     symmetric = transport_loss(model, batch, TrainConfig(symmetric_labels=True, **tc), torch.Generator().manual_seed(2))
     plain = transport_loss(model, batch, TrainConfig(**tc), torch.Generator().manual_seed(2))
     assert torch.equal(symmetric, plain)
-    batch.equivalent_valid[0, 0] = True  # one valid equivalent place: the symmetric loss, which differs
-    assert not torch.equal(transport_loss(model, batch, TrainConfig(symmetric_labels=True, **tc), torch.Generator().manual_seed(2)), plain)
+    batch.equivalent_valid[0, 0] = True  # one valid equivalent place: the symmetric loss
+    cfg = TrainConfig(symmetric_labels=True, **tc)
+    chosen = transport_loss(model, batch, cfg, torch.Generator().manual_seed(2))
+    assert torch.equal(chosen, _symmetric_transport_loss(model, batch, cfg, torch.Generator().manual_seed(2))) and not torch.equal(chosen, plain)
+
+
+def test_an_object_of_lower_order_than_the_data_reaches_zero_loss_with_exact_training():
+    """In data of order-4 objects an order-2 one has equivalents j = 1..3 of which j = 2 and 3 are
+    invalid and repeat its own turns (2 pi, 3 pi): they must leave the softmax, or a transport that
+    is sure of the right place could not score better than log 2."""
+    cfg = ModelConfig.preset("tiny")
+    h, w = cfg.image_shape
+    target, delta = (10, 12), 0.7
+
+    class Sure(torch.nn.Module):  # all mass on the demonstrated turn at the demonstrated pixel
+        def logits(self, obs, pick_px, rotations):
+            out = torch.full((obs.shape[0], rotations.shape[1], h, w), -50.0)
+            off = torch.remainder(rotations - delta + math.pi, 2 * math.pi) - math.pi
+            for bi, ri in (off.abs() < 1e-4).nonzero().tolist():
+                out[bi, ri, target[0], target[1]] = 50.0
+            return out
+
+    model = Transporter.new(cfg)
+    model.transport = Sure()
+    batch = Batch(
+        obs=torch.zeros(1, 4, h, w),
+        pick_px=torch.tensor([[30, 16]]),
+        place_px=torch.tensor([target]),
+        pick_theta=torch.zeros(1),
+        place_theta=torch.tensor([delta]),
+        equivalent_px=torch.tensor([[(20, 5), target, (20, 5)]]),
+        equivalent_rotations=torch.tensor([[math.pi, 2 * math.pi, 3 * math.pi]]),
+        equivalent_valid=torch.tensor([[True, False, False]]),
+    )
+    loss = transport_loss(model, batch, TrainConfig(method="exact", symmetric_labels=True, place_negatives=11), torch.Generator().manual_seed(0))
+    assert float(loss) < 1e-6
 
 
 def test_the_crop_anchored_place_label_is_where_the_object_motion_takes_the_crop_centre(l_demos):

@@ -66,9 +66,16 @@ def test_switching_the_search_method_starts_from_its_defaults():
         resolved("--inference", "discrete", "--pick-scale", "3")
 
 
-@pytest.mark.parametrize("argv", [("--recipe", "baseline", "--place-negatives", "11"), ("--method", "discrete", "--near-negatives", "2")])
-def test_negatives_with_discrete_training_are_refused_not_ignored(argv):
-    with pytest.raises(SystemExit, match="apply to exact training only"):
+@pytest.mark.parametrize(
+    "argv, named",
+    [
+        (("--recipe", "baseline", "--place-negatives", "11"), "--place-negatives"),
+        (("--method", "discrete", "--near-negatives", "2"), "--near-negatives"),
+        (("--recipe", "p3-fast", "--method", "discrete", "--near-negatives", "2"), "--near-negatives"),  # not the symmetric labels' complaint
+    ],
+)
+def test_negatives_with_discrete_training_are_refused_not_ignored(argv, named):
+    with pytest.raises(SystemExit, match=f"{named} apply to exact training only"):
         resolved(*argv)
     _, _, cfg, _ = resolved("--recipe", "baseline", "--method", "exact", "--place-negatives", "11")
     assert (cfg.method, cfg.place_negatives) == ("exact", 11)

@@ -102,12 +102,12 @@ def _train_configs(args: argparse.Namespace, steps: int | None = None, workspace
         train["steps"] = steps
     if getattr(args, "snapshots", ()):
         train["snapshots"] = args.snapshots
-    cfg = recipe.train_config(**train)
-    if cfg.method == "discrete":  # discrete training scores every bin: negatives would be ignored, not used
+    if train.get("method", recipe.train_config().method) == "discrete":  # every bin is scored: negatives would be ignored
         given = [f"--{name.replace('_', '-')}" for name in ("place_negatives", "near_negatives") if name in train]
         if given:
-            raise SystemExit(f"p3 {args.command}: error: {', '.join(given)} apply to exact training only, and this run trains discretely (recipe {recipe.name!r}; --method exact uses them)")
-    return recipe, recipe.model_config(args.preset, workspace, **model), cfg
+            command = getattr(args, "command", "train")
+            raise SystemExit(f"p3 {command}: error: {', '.join(given)} apply to exact training only, and this run trains discretely (recipe {recipe.name!r}; --method exact uses them)")
+    return recipe, recipe.model_config(args.preset, workspace, **model), recipe.train_config(**train)
 
 
 def _train(args: argparse.Namespace) -> int:

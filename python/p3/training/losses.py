@@ -74,7 +74,9 @@ def transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator
     2*pi (discrete), or the exact rotation from pick to place and `place_negatives` random ones (exact).
     With `cfg.symmetric_labels` (and a batch that carries its equivalent places) see
     `_symmetric_transport_loss`; a batch none of whose objects has symmetry (a kit's asymmetric
-    shapes among symmetric ones) trains as without them, soft position labels and negatives alike."""
+    shapes among symmetric ones) trains as without them, soft position labels and negatives alike
+    (in a larger batch that mixes them, the asymmetric rows take the symmetric loss with no
+    equivalents: one-hot positions, negatives 5 degrees from the label)."""
     if cfg.symmetric_labels and batch.equivalent_px is not None and batch.equivalent_px.shape[1] > 0 and bool(batch.equivalent_valid.any()):
         return _symmetric_transport_loss(model, batch, cfg, generator)
     b, _, h, w = batch.obs.shape
@@ -139,6 +141,11 @@ def _symmetric_transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig
         bins = torch.arange(1 + j, device=dev).expand(b, 1 + j)
     logits = model.transport.logits(batch.obs, batch.pick_px, rotations).float()  # (B, R, H, W)
     r = rotations.shape[1]
+    if cfg.method != "discrete":
+        # An object of lower order than the data's highest has invalid equivalents whose turns repeat
+        # its valid ones (2*pi*j/k for j >= k): out of the softmax, or they would cap its positives.
+        scored = torch.cat([valid, torch.ones(b, r - 1 - j, dtype=torch.bool, device=dev)], dim=1)
+        logits = logits.masked_fill(~scored[:, :, None, None], -math.inf)
     log_p = torch.log_softmax(logits.reshape(b, r * h * w), dim=1)
     targets = bins * h * w + _pixel_targets(positives_px.reshape(-1, 2), w).view(b, 1 + j)
     picked = log_p.gather(1, targets).masked_fill(~valid, -math.inf)
