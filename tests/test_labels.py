@@ -119,38 +119,45 @@ def test_objects_without_symmetry_have_no_equivalent_places():
     assert pos.shape == (2, 0, 2) and ok.shape == (2, 0)
 
 
+class SureTransport(torch.nn.Module):
+    """A transport that puts all its mass on one turn (radians, mod 2 pi) at one pixel."""
+
+    def __init__(self, shape: tuple[int, int], turn: float, pixel: tuple[int, int]) -> None:
+        super().__init__()
+        self.shape, self.turn, self.pixel = shape, turn, pixel
+
+    def logits(self, obs, pick_px, rotations):
+        out = torch.full((obs.shape[0], rotations.shape[1], *self.shape), -50.0)
+        off = torch.remainder(rotations - self.turn + math.pi, 2 * math.pi) - math.pi
+        for bi, ri in (off.abs() < 1e-4).nonzero().tolist():
+            out[bi, ri, self.pixel[0], self.pixel[1]] = 50.0
+        return out
+
+
+def one_place(shape, place_px, place_theta, equivalent_px, equivalent_rotations, equivalent_valid) -> Batch:
+    """One sample picked at angle 0, with its equivalent places (J of them)."""
+    return Batch(
+        obs=torch.zeros(1, 4, *shape),
+        pick_px=torch.tensor([[30, 16]]),
+        place_px=torch.tensor([place_px]),
+        pick_theta=torch.zeros(1),
+        place_theta=torch.tensor([place_theta]),
+        equivalent_px=torch.tensor([equivalent_px]),
+        equivalent_rotations=torch.tensor([equivalent_rotations]),
+        equivalent_valid=torch.tensor([equivalent_valid]),
+    )
+
+
 @pytest.mark.parametrize("method", ["discrete", "exact"])
 def test_symmetric_labels_reward_every_equivalent_place(method):
     """A transport whose logits put all mass on one equivalent place (not the demonstrated one) has a
     low loss with symmetric labels and a high one without."""
     cfg = ModelConfig.preset("tiny")
-    h, w = cfg.image_shape
-    target = (10, 12)
     other = (20, 5)
-
     delta = math.radians(40.0)  # on a bin of 36, so that +90 degrees is one too
-
-    class Peaked(torch.nn.Module):
-        def logits(self, obs, pick_px, rotations):
-            out = torch.full((obs.shape[0], rotations.shape[1], h, w), -50.0)
-            # High score wherever the rotation is the demonstrated one + 90 degrees, at its pixel.
-            off = torch.remainder(rotations - (delta + math.pi / 2) + math.pi, 2 * math.pi) - math.pi
-            for bi, ri in (off.abs() < 1e-4).nonzero().tolist():
-                out[bi, ri, other[0], other[1]] = 50.0
-            return out
-
     model = Transporter.new(cfg)
-    model.transport = Peaked()
-    batch = Batch(
-        obs=torch.zeros(1, 4, h, w),
-        pick_px=torch.tensor([[30, 16]]),
-        place_px=torch.tensor([target]),
-        pick_theta=torch.zeros(1),
-        place_theta=torch.tensor([delta]),
-        equivalent_px=torch.tensor([[other, (0, 0), (0, 1)]]),
-        equivalent_rotations=torch.tensor([[math.pi / 2, math.pi, 3 * math.pi / 2]]),
-        equivalent_valid=torch.tensor([[True, True, True]]),
-    )
+    model.transport = SureTransport(cfg.image_shape, delta + math.pi / 2, other)  # the demonstrated turn + 90 degrees, at its pixel
+    batch = one_place(cfg.image_shape, (10, 12), delta, [other, (0, 0), (0, 1)], [math.pi / 2, math.pi, 3 * math.pi / 2], [True, True, True])
     g = torch.Generator().manual_seed(0)
     symmetric = transport_loss(model, batch, TrainConfig(method=method, symmetric_labels=True, place_bins=36), g)
     plain = transport_loss(model, batch, TrainConfig(method=method, place_bins=36), g)
@@ -191,29 +198,10 @@ def test_an_object_of_lower_order_than_the_data_reaches_zero_loss_with_exact_tra
     invalid and repeat its own turns (2 pi, 3 pi): they must leave the softmax, or a transport that
     is sure of the right place could not score better than log 2."""
     cfg = ModelConfig.preset("tiny")
-    h, w = cfg.image_shape
     target, delta = (10, 12), 0.7
-
-    class Sure(torch.nn.Module):  # all mass on the demonstrated turn at the demonstrated pixel
-        def logits(self, obs, pick_px, rotations):
-            out = torch.full((obs.shape[0], rotations.shape[1], h, w), -50.0)
-            off = torch.remainder(rotations - delta + math.pi, 2 * math.pi) - math.pi
-            for bi, ri in (off.abs() < 1e-4).nonzero().tolist():
-                out[bi, ri, target[0], target[1]] = 50.0
-            return out
-
     model = Transporter.new(cfg)
-    model.transport = Sure()
-    batch = Batch(
-        obs=torch.zeros(1, 4, h, w),
-        pick_px=torch.tensor([[30, 16]]),
-        place_px=torch.tensor([target]),
-        pick_theta=torch.zeros(1),
-        place_theta=torch.tensor([delta]),
-        equivalent_px=torch.tensor([[(20, 5), target, (20, 5)]]),
-        equivalent_rotations=torch.tensor([[math.pi, 2 * math.pi, 3 * math.pi]]),
-        equivalent_valid=torch.tensor([[True, False, False]]),
-    )
+    model.transport = SureTransport(cfg.image_shape, delta, target)  # the demonstrated turn at the demonstrated pixel
+    batch = one_place(cfg.image_shape, target, delta, [(20, 5), target, (20, 5)], [math.pi, 2 * math.pi, 3 * math.pi], [True, False, False])
     loss = transport_loss(model, batch, TrainConfig(method="exact", symmetric_labels=True, place_negatives=11), torch.Generator().manual_seed(0))
     assert float(loss) < 1e-6
 
