@@ -49,6 +49,47 @@ def test_a_finished_benchmark_recomputes_nothing(store):
         run_benchmark(load_benchmark(grid_file(root, SMALL.replace("steps = 1", "steps = 2"))), root / "out", workers=1, progress=False)
 
 
+def test_a_unit_whose_recipe_changed_since_is_refused_then_retrained_on_request(store, tmp_path):
+    import shutil
+
+    path, root = store
+    out = tmp_path / "out"
+    shutil.copytree(root / "out", out)
+    db_path = out / "benchmark.sqlite"
+    rows = {r["unit"]: r for r in read_rows(db_path)}
+    changed, kept = sorted(rows)
+    old = json.loads(rows[changed]["settings"])
+    assert old["train"]["lr"] == 1e-4 and old["train"]["steps"] == 1 and old["preset"] == "tiny"  # the baseline recipe as the grid resolves it
+    old["train"]["lr"] = 0.5  # as if the recipe had another learning rate when this unit ran
+    with sqlite3.connect(db_path) as db:
+        db.execute("UPDATE results SET settings = ? WHERE unit = ?", (json.dumps(old), changed))
+    before = db_path.read_bytes()
+    grid = load_benchmark(grid_file(tmp_path, SMALL))
+    with pytest.raises(BenchmarkError, match=rf"{changed} \(train.lr: 0.5 -> 0.0001\).*--rerun-changed"):
+        run_benchmark(grid, out, workers=1, progress=False)
+    assert db_path.read_bytes() == before  # nothing ran, nothing was written
+    run_benchmark(grid, out, workers=1, progress=False, rerun_changed=True)
+    after = {r["unit"]: r for r in read_rows(db_path)}
+    assert json.loads(after[changed]["settings"])["train"]["lr"] == 1e-4  # trained again with today's recipe
+    assert after[kept] == rows[kept]  # the unchanged unit was not touched
+    run_benchmark(grid, out, workers=1, progress=False)  # nothing changed any more
+
+
+def test_a_store_of_an_older_p3_without_settings_is_read_and_extended(store, tmp_path):
+    import shutil
+
+    _, root = store
+    out = tmp_path / "out"
+    shutil.copytree(root / "out", out)
+    with sqlite3.connect(out / "benchmark.sqlite") as db:
+        db.execute("ALTER TABLE results DROP COLUMN settings")
+    before = read_rows(out)
+    assert "settings" not in before[0]
+    run_benchmark(load_benchmark(grid_file(tmp_path, SMALL)), out, workers=1, progress=False)  # rows that cannot be checked count as unchanged
+    after = read_rows(out)
+    assert [r["settings"] for r in after] == [None, None] and [r["success"] for r in after] == [r["success"] for r in before]
+
+
 def test_the_table_gives_mean_and_sample_sd_over_seeds_and_the_anchors():
     rows = [
         {"task": "assembling-kits", "demos": 10, "recipe": "p3", "seed": s, "success": v, "loose_success": l, "execution_mm": 1.0, "execution_deg": 2.0, "steps": 5000, "train_seconds": 60.0 * m, "test_episodes": 100}

@@ -17,6 +17,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import shutil
 import sqlite3
 import sys
 import time
@@ -32,7 +33,7 @@ from .config import PRESETS
 from .files import atomic_write, read_grid_file
 from .progress import bar
 
-__all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "episodes_csv", "load_benchmark", "plot_success", "read_rows", "run_benchmark", "table_latex", "table_markdown"]
+__all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "episodes_csv", "load_benchmark", "plot_success", "read_rows", "run_benchmark", "unit_settings", "table_latex", "table_markdown"]
 
 # Published success rates (%) at 1 / 10 / 100 demonstrations, all under ravens' loose test (kits: the
 # mean fraction of objects matched): Transporter Networks (Zeng et al., CoRL 2020) and Equivariant
@@ -131,9 +132,41 @@ CREATE TABLE IF NOT EXISTS units (unit TEXT PRIMARY KEY, status TEXT NOT NULL, e
 CREATE TABLE IF NOT EXISTS results (
     unit TEXT PRIMARY KEY, task TEXT, demos INTEGER, recipe TEXT, seed INTEGER, preset TEXT, steps INTEGER,
     precision TEXT, train_seconds REAL, test_episodes INTEGER, success REAL, loose_success REAL,
-    execution_mm REAL, execution_deg REAL, inference TEXT, episodes TEXT
+    execution_mm REAL, execution_deg REAL, inference TEXT, episodes TEXT, settings TEXT
 );
 """
+
+
+def unit_settings(grid: BenchmarkGrid, unit: BenchmarkUnit) -> dict:
+    """What a unit's row was trained and tested with: its recipe's preset, model, training and
+    inference settings as the grid resolves them, less the workspace (the grid's data's, which the grid
+    fixes). A store keeps it per row, so that a recipe changed since (p3-fast gained symmetric
+    labels) is not mixed into a table with rows of its older self."""
+    recipe = recipes.get(unit.recipe)
+    preset = grid.preset or recipe.preset
+    model = recipe.model_config(preset).to_dict()
+    for key in ("bounds", "data_pixel_size"):  # the data's, not the recipe's
+        model.pop(key, None)
+    settings = {
+        "preset": preset,
+        "model": model,
+        "train": recipe.train_config(seed=unit.seed, **({"steps": grid.steps} if grid.steps else {})).to_dict(),
+        "inference": recipe.inference.to_dict(),
+    }
+    return json.loads(json.dumps(settings))  # as the store holds it (tuples as lists), so that the two compare
+
+
+def _changes(stored: dict, now: dict) -> list[str]:
+    """The settings whose values differ, as 'section.key: old -> new'. Keys only one side has are not
+    changes: a setting added to p3 since a row was written took its default, which is the old behaviour."""
+    changed = []
+    for section in sorted(set(stored) & set(now)):
+        old, new = stored[section], now[section]
+        if isinstance(old, dict) and isinstance(new, dict):
+            changed += [f"{section}.{k}: {old[k]!r} -> {new[k]!r}" for k in sorted(set(old) & set(new)) if old[k] != new[k]]
+        elif old != new:
+            changed.append(f"{section}: {old!r} -> {new!r}")
+    return changed
 
 
 def _data_dirs(grid: BenchmarkGrid, out: Path, task: str) -> tuple[Path, Path]:
@@ -174,6 +207,7 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> di
         "train_seconds": done[str(train_cfg.steps)], "test_episodes": len(result["episodes"]), "success": s["success_rate"],
         "loose_success": s["loose_success_rate"], "execution_mm": s["execution_mm"], "execution_deg": s["execution_deg"],
         "inference": json.dumps(recipe.inference.to_dict()), "episodes": json.dumps(result["episodes"]),
+        "settings": json.dumps(unit_settings(grid, unit)),
     }
 
 
@@ -185,8 +219,34 @@ def _run_unit_safely(grid_dict: dict, unit_dict: dict, out: str, threads: int) -
         return None, f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}", time.perf_counter() - start
 
 
-def run_benchmark(grid: BenchmarkGrid, out: str | os.PathLike, workers: int | None = None, use_ray: bool = False, ray_address: str | None = None, progress: bool = True) -> Path:
-    """Runs every unit not yet done (failed ones again); returns the store's path."""
+def _open_store(path: Path) -> sqlite3.Connection:
+    db = sqlite3.connect(path, timeout=60)
+    db.executescript(SCHEMA)
+    if "settings" not in {row[1] for row in db.execute("PRAGMA table_info(results)")}:  # a store of an older p3
+        db.execute("ALTER TABLE results ADD COLUMN settings TEXT")
+    return db
+
+
+def changed_units(grid: BenchmarkGrid, db: sqlite3.Connection) -> dict[str, list[str]]:
+    """Done units whose recipe has changed since their row was written: key -> the changes. Rows of an
+    older p3 that recorded no settings cannot be checked and count as unchanged."""
+    wanted = {u.key: u for u in grid.units()}
+    changed = {}
+    for key, settings in db.execute("SELECT unit, settings FROM results"):
+        if key in wanted and settings:
+            diff = _changes(json.loads(settings), unit_settings(grid, wanted[key]))
+            if diff:
+                changed[key] = diff
+    return changed
+
+
+def run_benchmark(
+    grid: BenchmarkGrid, out: str | os.PathLike, workers: int | None = None, use_ray: bool = False, ray_address: str | None = None,
+    progress: bool = True, rerun_changed: bool = False,
+) -> Path:
+    """Runs every unit not yet done (failed ones again); returns the store's path. A done unit whose
+    recipe has changed since raises a BenchmarkError naming the changes, before anything runs; with
+    `rerun_changed` such units are trained again from scratch and their rows replaced."""
     from .data import generate
     from .sweep.executors import _run_pool, _run_ray
 
@@ -196,14 +256,22 @@ def run_benchmark(grid: BenchmarkGrid, out: str | os.PathLike, workers: int | No
     grid_file = out / "grid.json"
     if grid_file.exists() and json.loads(grid_file.read_text()) != grid_dict:
         raise BenchmarkError(f"{out}: holds a benchmark of another grid ({grid_file}); use another directory")
+    db_path = out / "benchmark.sqlite"
+    db = _open_store(db_path)
+    changed = changed_units(grid, db)
+    if changed and not rerun_changed:
+        db.close()
+        listed = "; ".join(f"{key} ({', '.join(diff)})" for key, diff in changed.items())
+        raise BenchmarkError(f"{out}: {len(changed)} done unit(s) were trained with other settings of their recipe: {listed}. Rerun them with --rerun-changed (their rows are replaced) or use another directory")
+    for key in changed:  # trained again from step 0: the old run directory would resume the old settings
+        shutil.rmtree(out / "units" / key, ignore_errors=True)
+        with db:
+            db.execute("DELETE FROM units WHERE unit = ?", (key,))
     atomic_write(grid_file, lambda p: p.write_text(json.dumps(grid_dict, indent=2)))
     for task in grid.tasks:
         train_dir, test_dir = _data_dirs(grid, out, task)
         generate(task, max(grid.demos), "train", train_dir, render=grid.render, progress=progress)
         generate(task, grid.test_episodes, "test", test_dir, render=grid.render, progress=progress)
-    db_path = out / "benchmark.sqlite"
-    db = sqlite3.connect(db_path, timeout=60)
-    db.executescript(SCHEMA)
     done = {k for (k,) in db.execute("SELECT unit FROM units WHERE status = 'done'")}
     units = grid.units()
     todo = [u for u in units if u.key not in done]

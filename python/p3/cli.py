@@ -285,7 +285,7 @@ def _benchmark(args: argparse.Namespace) -> int:
 
     grid = load_benchmark(args.grid)
     if not args.table_only:
-        run_benchmark(grid, args.out, workers=args.workers, use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.quiet)
+        run_benchmark(grid, args.out, workers=args.workers, use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.quiet, rerun_changed=args.rerun_changed)
     rows = read_rows(args.out)
     if not rows:
         print(f"{args.out}: no unit is done yet; nothing to tabulate or plot")
@@ -450,6 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
     bm.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the units as Ray tasks (on the cluster at ADDRESS, else a local Ray; default: the local pool)")
     bm.add_argument("--table-only", action="store_true", help="run nothing: the table of the units done so far")
+    bm.add_argument("--rerun-changed", action="store_true", help="train again the done units whose recipe has changed since (default: refuse, naming them)")
     bm.add_argument("--markdown", help="also write the table to this file (default: print only)")
     bm.add_argument("--latex", help="also write the table as LaTeX (booktabs) to this file (default: none)")
     bm.add_argument("--plot", help="also plot success against demonstrations per task to this PNG (default: none)")
