@@ -10,7 +10,7 @@ from torch import nn
 
 import p3
 from p3.config import InferenceConfig, ModelConfig, RotationSearch, TrainConfig
-from p3.inference import candidate_angles, predict, predict_pick, predict_place
+from p3.inference import candidate_angles, predict, predict_pick, predict_place, refine_angle
 from p3.model import CheckpointError, Transporter, load_checkpoint, prepare_observations
 from p3.networks import rotated_crops
 from p3.networks.transport import correlate
@@ -186,6 +186,66 @@ def test_inference_tries_the_angles_of_each_round(pick_s, place_s):
             np.testing.assert_allclose(np.diff(rounds[i]), span / n / s**i, rtol=1e-4)
             # Centred on one of the last round's angles.
             assert np.min(np.abs(np.array(rounds[i - 1]) - np.mean(rounds[i]))) < 1e-5
+
+
+@pytest.mark.parametrize("true", [0.3, -0.0123, 0.049])
+def test_refine_angle_finds_the_vertex_of_a_quadratic_score_within_half_a_step(true):
+    step = math.radians(2.0)
+    angles = torch.arange(-5, 6, dtype=torch.float64) * step  # candidate 5 is angle 0
+    scores = -((angles - true) ** 2)
+    k = int(torch.argmax(scores))
+    offset = refine_angle(scores, k, step, cyclic=False)
+    if abs(true) <= 5 * step:
+        assert float(angles[k]) + offset == pytest.approx(true, abs=1e-12)
+    else:  # the best candidate is the last one: no neighbour beyond it, no offset
+        assert k == 10 and offset == 0.0
+    # A full circle wraps around: the best at candidate 0 is refined with the last one as its neighbour.
+    ring = torch.arange(12, dtype=torch.float64) * (2 * math.pi / 12)
+    wrapped = -(torch.remainder(ring - (-0.1) + math.pi, 2 * math.pi) - math.pi) ** 2  # the true angle -0.1, just before 0
+    assert refine_angle(wrapped, 0, 2 * math.pi / 12, cyclic=True) == pytest.approx(-0.1, abs=1e-12)
+    assert refine_angle(wrapped, 0, 2 * math.pi / 12, cyclic=False) == 0.0
+    assert refine_angle(torch.zeros(5), 2, step, cyclic=False) == 0.0  # flat: no vertex
+
+
+@pytest.mark.parametrize("subangle", [False, True])
+def test_the_searches_refine_their_last_angle_only_when_asked(monkeypatch, subangle):
+    """Scores quadratic in the angle about off-grid truths: with `subangle` both searches land on them
+    (to float32 rounding), without it on the last round's nearest candidate (up to half its step off,
+    1.875 degrees / 2 with the paper's settings)."""
+    import p3.inference as inference
+
+    pick_true, place_true = 1.0123, -2.2345
+    model = Transporter.new(CFG).eval()
+    model.attention.rotation_logits = lambda maps, px, angles: -((angles - pick_true) ** 2)
+    model.transport.queries = lambda base, px, rotations: rotations  # handed to the correlation below
+
+    def correlate(keys, rotations):  # every pixel scores the rotation alike, pixel (20, 10) a little higher
+        wrapped = torch.remainder(rotations[0] - place_true + math.pi, 2 * math.pi) - math.pi
+        logits = -(wrapped**2)[:, None, None].expand(-1, *CFG.image_shape).clone()
+        logits[:, 20, 10] += 1e-3
+        return logits[None]
+
+    monkeypatch.setattr(inference, "correlate", correlate)
+    cfg = InferenceConfig.iterative(4, 4, subangle=subangle)
+    obs = torch.rand(1, 4, *CFG.image_shape, generator=torch.Generator().manual_seed(0))
+    pick, place = predict(model, obs, cfg)
+    pick_error = abs(math.remainder(pick.theta - pick_true, math.pi))
+    place_error = abs(math.remainder(place.theta - pick.theta - place_true, 2 * math.pi))
+    pick_step, place_step = math.pi / 6 / 4**2, 2 * math.pi / 12 / 4**2
+    if subangle:
+        assert pick_error < 1e-5 and place_error < 1e-5
+    else:
+        assert 1e-4 < pick_error <= pick_step / 2 and 1e-4 < place_error <= place_step / 2
+    assert cfg.pick.refine is cfg.place.refine is subangle and InferenceConfig.from_dict(cfg.to_dict()) == cfg
+
+
+def test_inference_settings_of_an_older_p3_read_without_refinement():
+    old = InferenceConfig.iterative(4, 4).to_dict()
+    for search in ("pick", "place"):
+        del old[search]["refine"]
+    assert InferenceConfig.from_dict(old) == InferenceConfig.iterative(4, 4)
+    with pytest.raises(p3.InvalidParameterError, match="invalid refine"):
+        RotationSearch("iterative", 6, 3, 4, refine="yes")
 
 
 @pytest.fixture(scope="module")

@@ -133,7 +133,10 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
     method = args.inference or base.pick.method
     if method != base.pick.method or method != base.place.method:
         fresh = InferenceConfig.discrete() if method == "discrete" else InferenceConfig.iterative()
-        base = dataclasses.replace(fresh, subpixel=base.subpixel, turned_view=base.turned_view)
+        refined = dict(refine=base.pick.refine)
+        base = dataclasses.replace(
+            fresh, pick=dataclasses.replace(fresh.pick, **refined), place=dataclasses.replace(fresh.place, **refined), subpixel=base.subpixel, turned_view=base.turned_view,
+        )
     if method == "discrete":
         given = [f"--{name.replace('_', '-')}" for name in ("iterations", "pick_scale", "place_scale") if getattr(args, name) is not None]
         if given:
@@ -149,6 +152,8 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
         pick = dataclasses.replace(pick, scale=args.pick_scale)
     if args.place_scale is not None:
         place = dataclasses.replace(place, scale=args.place_scale)
+    if args.subangle is not None:
+        pick, place = dataclasses.replace(pick, refine=args.subangle), dataclasses.replace(place, refine=args.subangle)
     subpixel = base.subpixel if args.subpixel is None else args.subpixel
     turned_view = base.turned_view if args.turned_view is None else args.turned_view
     return InferenceConfig(pick, place, subpixel, turned_view)
@@ -158,7 +163,9 @@ def _describe(inference: InferenceConfig) -> str:
     def search(r) -> str:
         return f"{r.n} bins" if r.method == "discrete" else f"{r.iterations} x {r.n}, s={r.scale:g}"
 
-    extras = [name for name, on in (("sub-pixel", inference.subpixel), ("turned view", inference.turned_view)) if on]
+    extras = [
+        name for name, on in (("sub-pixel", inference.subpixel), ("sub-angle", inference.pick.refine or inference.place.refine), ("turned view", inference.turned_view)) if on
+    ]
     return f"{inference.pick.method}: pick {search(inference.pick)}, place {search(inference.place)}" + "".join(f", {e}" for e in extras)
 
 
@@ -411,6 +418,10 @@ def _add_inference_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument(
         "--subpixel", action=argparse.BooleanOptionalAction, default=None,
         help=f"refine positions between pixel centres; --no-subpixel: the paper's plain argmax (default: {default})",
+    )
+    p.add_argument(
+        "--subangle", action=argparse.BooleanOptionalAction, default=None,
+        help=f"refine the best rotation between the last round's candidates (a parabola; not in the paper) (default: {default})",
     )
     p.add_argument(
         "--turned-view", action=argparse.BooleanOptionalAction, default=None,

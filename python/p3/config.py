@@ -288,15 +288,21 @@ class TrainConfig:
 class RotationSearch:
     """One module's rotation search: `discrete` tries `n` angles spread over the whole range; `iterative`
     runs `iterations` rounds of `n` angles, each round's step the last one's divided by `scale`,
-    centred on the last round's best angle."""
+    centred on the last round's best angle. `refine` (not in the paper) moves the best angle of the last
+    round between the candidates, to the vertex of the parabola through its score and its two
+    neighbours' (the rotation's counterpart of sub-pixel peaks; at most half a step, no extra forward
+    pass)."""
 
     method: str = "discrete"
     n: int = 18
     iterations: int = 1
     scale: float = 1.0
+    refine: bool = False
 
     def __post_init__(self) -> None:
         _choice("method", self.method, INFERENCE_METHODS)
+        if not isinstance(self.refine, bool):
+            _fail("refine", "True or False", self.refine)
         _int_at_least("n", self.n, 1)
         _int_at_least("iterations", self.iterations, 1)
         if self.method == "iterative" and not (isinstance(self.scale, (int, float)) and math.isfinite(self.scale) and self.scale > 1):
@@ -321,8 +327,10 @@ class InferenceConfig:
                 _fail(flag, "True or False", getattr(self, flag))
 
     @staticmethod
-    def discrete(pick_bins: int = 18, place_bins: int = 36, subpixel: bool = True, turned_view: bool = False) -> InferenceConfig:
-        return InferenceConfig(RotationSearch("discrete", pick_bins), RotationSearch("discrete", place_bins), subpixel, turned_view)
+    def discrete(pick_bins: int = 18, place_bins: int = 36, subpixel: bool = True, turned_view: bool = False, subangle: bool = False) -> InferenceConfig:
+        return InferenceConfig(
+            RotationSearch("discrete", pick_bins, refine=subangle), RotationSearch("discrete", place_bins, refine=subangle), subpixel, turned_view
+        )
 
     @staticmethod
     def iterative(
@@ -333,11 +341,13 @@ class InferenceConfig:
         place_n: int = 12,
         subpixel: bool = True,
         turned_view: bool = False,
+        subangle: bool = False,
     ) -> InferenceConfig:
-        """The paper's settings: picking 3 x 6 with s in {6, 4, 2}; placing 3 x 12 with s in {12, 8, 4}."""
+        """The paper's settings: picking 3 x 6 with s in {6, 4, 2}; placing 3 x 12 with s in {12, 8, 4}.
+        `subangle` refines both searches' last angle (`RotationSearch.refine`)."""
         return InferenceConfig(
-            RotationSearch("iterative", pick_n, iterations, pick_scale),
-            RotationSearch("iterative", place_n, iterations, place_scale),
+            RotationSearch("iterative", pick_n, iterations, pick_scale, subangle),
+            RotationSearch("iterative", place_n, iterations, place_scale, subangle),
             subpixel,
             turned_view,
         )

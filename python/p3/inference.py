@@ -1,6 +1,7 @@
 """Inference: the pick (position, then rotation) and the place (position and rotation together) of a
 trained model, with discrete rotation bins or the iterative search of the paper, and the argmax of the
-position logits refined between pixel centres. Inference does not need the training method that made
+position logits refined between pixel centres (and, with `RotationSearch.refine`, the best angle
+between the last round's candidates). Inference does not need the training method that made
 the weights; every tensor it builds follows the model's device."""
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from .model import Transporter
 from .networks import pixels_of
 from .networks.transport import correlate
 
-__all__ = ["candidate_angles", "predict", "predict_pick", "predict_place", "refine_peak"]
+__all__ = ["candidate_angles", "predict", "predict_pick", "predict_place", "refine_angle", "refine_peak"]
 
 
 def candidate_angles(search: RotationSearch, span: float, iteration: int, best: float) -> list[float]:
@@ -34,21 +35,38 @@ def _rounds(search: RotationSearch) -> int:
     return search.iterations if search.method == "iterative" else 1
 
 
+def _vertex(a: float, b: float, c: float) -> float:
+    """The offset in [-0.5, 0.5] (in sample steps) of the vertex of the parabola through three equally
+    spaced samples whose middle one `b` is the largest; 0 where it is flat or a neighbour is not finite."""
+    curvature = a - 2 * b + c
+    if not (math.isfinite(a) and math.isfinite(c)) or curvature >= 0:
+        return 0.0
+    return min(max(0.5 * (a - c) / curvature, -0.5), 0.5)
+
+
+def refine_angle(scores: torch.Tensor, k: int, step: float, cyclic: bool) -> float:
+    """The offset (radians, at most half a `step`) of the best angle from candidate `k` of a round of
+    equally spaced candidates `step` apart with `scores` (n,): the parabola's vertex through k and its
+    neighbours. `cyclic` rounds (the first, which spans the whole range) wrap around; the others have
+    no neighbour beyond their ends, where the offset is 0."""
+    n = scores.shape[0]
+    if n < 3 or (not cyclic and not 0 < k < n - 1):
+        return 0.0
+    return step * _vertex(float(scores[(k - 1) % n]), float(scores[k]), float(scores[(k + 1) % n]))
+
+
+def _round_step(search: RotationSearch, span: float, iteration: int) -> float:
+    return span / search.n / search.scale**iteration
+
+
 def refine_peak(logits: torch.Tensor, row: int, col: int) -> tuple[float, float]:
     """Sub-pixel offsets (d_row, d_col), each in [-0.5, 0.5], of the maximum of a logit map (H, W) near
     its argmax pixel (row, col): a parabola through the peak and its two neighbours along each axis
     (exact for logits that are quadratic near the peak, i.e. a Gaussian probability). At the border or
     on a flat or non-finite neighbourhood the offset is 0."""
     h, w = logits.shape
-
-    def vertex(a: float, b: float, c: float) -> float:
-        curvature = a - 2 * b + c
-        if not (math.isfinite(a) and math.isfinite(c)) or curvature >= 0:
-            return 0.0
-        return min(max(0.5 * (a - c) / curvature, -0.5), 0.5)
-
-    d_row = vertex(float(logits[row - 1, col]), float(logits[row, col]), float(logits[row + 1, col])) if 0 < row < h - 1 else 0.0
-    d_col = vertex(float(logits[row, col - 1]), float(logits[row, col]), float(logits[row, col + 1])) if 0 < col < w - 1 else 0.0
+    d_row = _vertex(float(logits[row - 1, col]), float(logits[row, col]), float(logits[row + 1, col])) if 0 < row < h - 1 else 0.0
+    d_col = _vertex(float(logits[row, col - 1]), float(logits[row, col]), float(logits[row, col + 1])) if 0 < col < w - 1 else 0.0
     return d_row, d_col
 
 
@@ -93,10 +111,13 @@ def predict_pick(
     best = 0.0
     for i in range(_rounds(search)):
         angles = torch.tensor([candidate_angles(search, math.pi, i, best)], dtype=torch.float32, device=obs.device)
-        scores = model.attention.rotation_logits(maps, px, angles)[0]
+        scores = model.attention.rotation_logits(maps, px, angles)[0].float()
         if turned_view:
-            scores = scores + model.attention.rotation_logits(turned_maps, _turned_pixels(px, (h, w)), angles)[0]
-        best = float(angles[0, int(torch.argmax(scores))])
+            scores = scores + model.attention.rotation_logits(turned_maps, _turned_pixels(px, (h, w)), angles)[0].float()
+        k = int(torch.argmax(scores))
+        best = float(angles[0, k])
+    if search.refine:
+        best += refine_angle(scores, k, _round_step(search, math.pi, i), cyclic=i == 0)
     x, y = _position(model, logits[0], row, col, subpixel)
     return SE2(x, y, math.remainder(best, math.pi)), logits[0]
 
@@ -129,6 +150,8 @@ def predict_place(
         k = flat // (h * w)
         best = float(rotations[0, k])
         row, col = (flat % (h * w)) // w, flat % w
+    if search.refine:  # the rotation's scores at the best position
+        best += refine_angle(logits[:, row, col].float(), k, _round_step(search, 2 * math.pi, i), cyclic=i == 0)
     x, y = _position(model, logits[k], row, col, subpixel)
     if model.cfg.place_anchor == "crop":
         # (x, y) is where the crop's centre goes; the gripper is the pick's offset from it, turned.
