@@ -75,6 +75,30 @@ def test_a_unit_whose_recipe_changed_since_is_refused_then_retrained_on_request(
     run_benchmark(grid, out, workers=1, progress=False)  # nothing changed any more
 
 
+def test_a_grid_with_more_seeds_adds_its_units_to_the_same_store(store, tmp_path):
+    import shutil
+
+    _, root = store
+    out = tmp_path / "out"
+    shutil.copytree(root / "out", out)
+    before = {r["unit"]: r for r in read_rows(out)}
+    run_benchmark(load_benchmark(grid_file(tmp_path, SMALL.replace("seeds = [0, 1]", "seeds = [0, 1, 2]"))), out, workers=1, progress=False)
+    after = {r["unit"]: r for r in read_rows(out)}
+    assert sorted(after) == sorted([*before, "block-insertion-cube-n1-baseline-s2"])
+    assert all(after[k] == before[k] for k in before)  # the units done are kept, not run again
+    with pytest.raises(BenchmarkError, match=r"test_episodes 2 \(this grid: 3\)"):
+        run_benchmark(load_benchmark(grid_file(tmp_path, SMALL.replace("test_episodes = 2", "test_episodes = 3"))), out, workers=1, progress=False)
+
+
+def test_units_run_seed_by_seed_and_recipe_by_recipe_over_the_tasks():
+    from p3.benchmark import BenchmarkGrid
+
+    grid = BenchmarkGrid(tasks=("a", "b"), demos=(10, 1), recipes=("p3-fast", "baseline"), seeds=(0, 1))
+    keys = [(u.seed, u.demos, u.recipe, u.task) for u in grid.units()]
+    assert keys[:4] == [(0, 10, "p3-fast", "a"), (0, 10, "p3-fast", "b"), (0, 10, "baseline", "a"), (0, 10, "baseline", "b")]
+    assert keys[4] == (0, 1, "p3-fast", "a") and keys[8] == (1, 10, "p3-fast", "a") and len(set(keys)) == len(keys) == 16
+
+
 def test_a_store_of_an_older_p3_without_settings_is_read_and_extended(store, tmp_path):
     import shutil
 

@@ -62,7 +62,17 @@ class BenchmarkGrid:
     precision: str = "auto"
 
     def units(self) -> list[BenchmarkUnit]:
-        return [BenchmarkUnit(*key) for key in itertools.product(self.tasks, self.demos, self.recipes, self.seeds)]
+        """Every unit, in the order that fills the table soonest: the first seed of every cell before
+        the next seed, the demonstration counts and recipes in the grid's order, and each recipe over
+        all tasks before the next recipe."""
+        return [BenchmarkUnit(task, demos, recipe, seed) for seed, demos, recipe, task in itertools.product(self.seeds, self.demos, self.recipes, self.tasks)]
+
+    def unit_settings(self) -> dict:
+        """What every unit of the grid shares (steps, test episodes, preset, render, precision): what a
+        benchmark directory holds one of. The lists (tasks, demos, recipes, seeds) may grow between
+        runs in one directory: more seeds or demonstration counts add units to the same store."""
+        d = asdict(self)
+        return {k: d[k] for k in ("steps", "test_episodes", "preset", "render", "precision")}
 
 
 @dataclass(frozen=True)
@@ -254,8 +264,12 @@ def run_benchmark(
     out.mkdir(parents=True, exist_ok=True)
     grid_dict = json.loads(json.dumps(asdict(grid)))
     grid_file = out / "grid.json"
-    if grid_file.exists() and json.loads(grid_file.read_text()) != grid_dict:
-        raise BenchmarkError(f"{out}: holds a benchmark of another grid ({grid_file}); use another directory")
+    if grid_file.exists():
+        held = json.loads(grid_file.read_text())
+        differ = {k: (held.get(k), v) for k, v in grid.unit_settings().items() if held.get(k) != v}
+        if differ:
+            listed = ", ".join(f"{k} {old!r} (this grid: {new!r})" for k, (old, new) in differ.items())
+            raise BenchmarkError(f"{out}: holds a benchmark of another grid ({grid_file}: {listed}); use another directory")
     db_path = out / "benchmark.sqlite"
     db = _open_store(db_path)
     changed = changed_units(grid, db)
