@@ -57,22 +57,44 @@ def test_a_unit_whose_recipe_changed_since_is_refused_then_retrained_on_request(
     shutil.copytree(root / "out", out)
     db_path = out / "benchmark.sqlite"
     rows = {r["unit"]: r for r in read_rows(db_path)}
-    changed, kept = sorted(rows)
+    kept, changed = sorted(rows)  # seeds 0 and 1
     old = json.loads(rows[changed]["settings"])
     assert old["train"]["lr"] == 1e-4 and old["train"]["steps"] == 1 and old["preset"] == "tiny"  # the baseline recipe as the grid resolves it
     old["train"]["lr"] = 0.5  # as if the recipe had another learning rate when this unit ran
+    older = json.loads(rows[kept]["settings"])
+    del older["inference"]["pick"]["refine"]  # a row from before a setting existed: not a change
     with sqlite3.connect(db_path) as db:
         db.execute("UPDATE results SET settings = ? WHERE unit = ?", (json.dumps(old), changed))
+        db.execute("UPDATE results SET settings = ? WHERE unit = ?", (json.dumps(older), kept))
+    rows = {r["unit"]: r for r in read_rows(db_path)}
+    marker = out / "units" / changed / "left-from-the-old-run"
+    marker.write_text("")
     before = db_path.read_bytes()
     grid = load_benchmark(grid_file(tmp_path, SMALL))
-    with pytest.raises(BenchmarkError, match=rf"{changed} \(train.lr: 0.5 -> 0.0001\).*--rerun-changed"):
-        run_benchmark(grid, out, workers=1, progress=False)
+    (tmp_path / "seed-0").mkdir()
+    only_seed_0 = load_benchmark(grid_file(tmp_path / "seed-0", SMALL.replace("seeds = [0, 1]", "seeds = [0]")))
+    for g in (grid, only_seed_0):  # the store's rows count, also those of units the grid does not list
+        with pytest.raises(BenchmarkError, match=rf"1 done unit\(s\).*: {changed} \(train.lr: 0.5 -> 0.0001\)\. Rerun them with --rerun-changed"):
+            run_benchmark(g, out, workers=1, progress=False)
     assert db_path.read_bytes() == before  # nothing ran, nothing was written
     run_benchmark(grid, out, workers=1, progress=False, rerun_changed=True)
     after = {r["unit"]: r for r in read_rows(db_path)}
     assert json.loads(after[changed]["settings"])["train"]["lr"] == 1e-4  # trained again with today's recipe
+    assert not marker.exists()  # from step 0, in a new run directory
     assert after[kept] == rows[kept]  # the unchanged unit was not touched
     run_benchmark(grid, out, workers=1, progress=False)  # nothing changed any more
+
+
+def test_a_rerun_of_a_changed_unit_the_grid_does_not_list_empties_its_cell(store, tmp_path):
+    import shutil
+
+    _, root = store
+    out = tmp_path / "out"
+    shutil.copytree(root / "out", out)
+    with sqlite3.connect(out / "benchmark.sqlite") as db:
+        db.execute("UPDATE results SET settings = json_set(settings, '$.train.lr', 0.5) WHERE unit LIKE '%-s1'")
+    run_benchmark(load_benchmark(grid_file(tmp_path, SMALL.replace("seeds = [0, 1]", "seeds = [0]"))), out, workers=1, progress=False, rerun_changed=True)
+    assert [r["seed"] for r in read_rows(out)] == [0]  # no stale row left in the table
 
 
 def test_a_grid_with_more_seeds_adds_its_units_to_the_same_store(store, tmp_path):
@@ -109,9 +131,11 @@ def test_a_store_of_an_older_p3_without_settings_is_read_and_extended(store, tmp
         db.execute("ALTER TABLE results DROP COLUMN settings")
     before = read_rows(out)
     assert "settings" not in before[0]
-    run_benchmark(load_benchmark(grid_file(tmp_path, SMALL)), out, workers=1, progress=False)  # rows that cannot be checked count as unchanged
+    # Rows that cannot be checked count as unchanged; the new seed's row lands with its settings.
+    run_benchmark(load_benchmark(grid_file(tmp_path, SMALL.replace("seeds = [0, 1]", "seeds = [0, 1, 2]"))), out, workers=1, progress=False)
     after = read_rows(out)
-    assert [r["settings"] for r in after] == [None, None] and [r["success"] for r in after] == [r["success"] for r in before]
+    assert [r["seed"] for r in after] == [0, 1, 2] and [r["success"] for r in after[:2]] == [r["success"] for r in before]
+    assert after[0]["settings"] is after[1]["settings"] is None and json.loads(after[2]["settings"])["train"]["seed"] == 2
 
 
 def test_the_table_gives_mean_and_sample_sd_over_seeds_and_the_anchors():

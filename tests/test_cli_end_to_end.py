@@ -1,10 +1,11 @@
 """demos -> train a few steps -> eval, through the command line, in seconds."""
 
 import json
-
-import torch
 import subprocess
 import sys
+
+import pytest
+import torch
 
 
 def p3(*args, **kw):
@@ -50,11 +51,14 @@ def test_demos_train_eval(tmp_path):
     assert r.returncode == 2 and "invalid scale" in r.stderr
 
 
-def test_quickstart_runs_the_whole_pipeline(tmp_path):
-    # The real job at a tiny scale: both models, their evaluation, the table and the heatmaps.
+@pytest.mark.parametrize("order", ["--side-by-side", pytest.param("--no-side-by-side", marks=pytest.mark.slow)])
+def test_quickstart_runs_the_whole_pipeline(tmp_path, order):
+    # The real job at a tiny scale: both models, their evaluation, the table and the heatmaps; the
+    # baseline in a worker process beside the p3-fast recipe, or one after the other.
     out = tmp_path / "qs"
-    r = p3("quickstart", "--out", str(out), "--demos", "2", "--steps", "3", "--baseline-steps", "2", "--test", "2", "--preset", "tiny")
+    r = p3("quickstart", "--out", str(out), "--demos", "2", "--steps", "3", "--baseline-steps", "2", "--test", "2", "--preset", "tiny", order)
     assert r.returncode == 0, r.stderr
+    assert ("side by side" if order == "--side-by-side" else "one after the other") in r.stdout
     table = (out / "comparison.md").read_text()
     assert "baseline (ic-cr" in table and "p3-fast recipe (ic-qr" in table and "turned view" in table
     for name in ("eval-discrete.json", "eval-exact.json", "eval-exact-turned.json", "heatmaps.png", "model-exact/step-000003.pt", "model-discrete/step-000002.pt"):

@@ -205,33 +205,48 @@ def test_refine_angle_finds_the_vertex_of_a_quadratic_score_within_half_a_step(t
     assert refine_angle(wrapped, 0, 2 * math.pi / 12, cyclic=True) == pytest.approx(-0.1, abs=1e-12)
     assert refine_angle(wrapped, 0, 2 * math.pi / 12, cyclic=False) == 0.0
     assert refine_angle(torch.zeros(5), 2, step, cyclic=False) == 0.0  # flat: no vertex
+    # Not a parabola: a neighbour almost as high as the best and the other far below puts the vertex
+    # beyond the midpoint, where the offset stops at half a step.
+    assert refine_angle(torch.tensor([1.0 - 1e-6, 1.0, -100.0]), 1, step, cyclic=False) == pytest.approx(-step / 2)
+    assert refine_angle(torch.tensor([float("nan"), 1.0, 0.0]), 1, step, cyclic=False) == 0.0
+    assert refine_angle(torch.tensor([0.0, 1.0]), 1, step, cyclic=True) == 0.0  # too few candidates
 
 
+@pytest.mark.parametrize("search", ["iterative", "discrete"])
 @pytest.mark.parametrize("subangle", [False, True])
-def test_the_searches_refine_their_last_angle_only_when_asked(monkeypatch, subangle):
+def test_the_searches_refine_their_last_angle_only_when_asked(monkeypatch, subangle, search):
     """Scores quadratic in the angle about off-grid truths: with `subangle` both searches land on them
     (to float32 rounding), without it on the last round's nearest candidate (up to half its step off,
-    1.875 degrees / 2 with the paper's settings)."""
+    1.875 degrees / 2 with the recipes' iterative search). The discrete search's truths lie just
+    before 0, so that its best bin is the first and its neighbour the last one (the wrap around)."""
     import p3.inference as inference
 
-    pick_true, place_true = 1.0123, -2.2345
+    pick_true, place_true = (1.0123, -2.2345) if search == "iterative" else (-0.01, -0.02)
     model = Transporter.new(CFG).eval()
-    model.attention.rotation_logits = lambda maps, px, angles: -((angles - pick_true) ** 2)
+
+    def wrapped(angles, true, period):
+        return torch.remainder(angles - true + period / 2, period) - period / 2
+
+    model.attention.rotation_logits = lambda maps, px, angles: -(wrapped(angles, pick_true, math.pi) ** 2)
     model.transport.queries = lambda base, px, rotations: rotations  # handed to the correlation below
 
-    def correlate(keys, rotations):  # every pixel scores the rotation alike, pixel (20, 10) a little higher
-        wrapped = torch.remainder(rotations[0] - place_true + math.pi, 2 * math.pi) - math.pi
-        logits = -(wrapped**2)[:, None, None].expand(-1, *CFG.image_shape).clone()
-        logits[:, 20, 10] += 1e-3
+    def correlate(keys, rotations):
+        # Pixel (20, 10) peaks at the true rotation; every other pixel lower, at another rotation, so
+        # that scores read off the wrong pixel would refine towards the wrong angle.
+        logits = (-(wrapped(rotations[0], place_true + 0.3, 2 * math.pi) ** 2) - 1.0)[:, None, None].expand(-1, *CFG.image_shape).clone()
+        logits[:, 20, 10] = -(wrapped(rotations[0], place_true, 2 * math.pi) ** 2)
         return logits[None]
 
     monkeypatch.setattr(inference, "correlate", correlate)
-    cfg = InferenceConfig.iterative(4, 4, subangle=subangle)
+    cfg = InferenceConfig.iterative(4, 4, subangle=subangle) if search == "iterative" else InferenceConfig.discrete(18, 36, subangle=subangle)
     obs = torch.rand(1, 4, *CFG.image_shape, generator=torch.Generator().manual_seed(0))
     pick, place = predict(model, obs, cfg)
     pick_error = abs(math.remainder(pick.theta - pick_true, math.pi))
     place_error = abs(math.remainder(place.theta - pick.theta - place_true, 2 * math.pi))
-    pick_step, place_step = math.pi / 6 / 4**2, 2 * math.pi / 12 / 4**2
+    if search == "iterative":
+        pick_step, place_step = math.pi / 6 / 4**2, 2 * math.pi / 12 / 4**2
+    else:
+        pick_step, place_step = math.pi / 18, 2 * math.pi / 36
     if subangle:
         assert pick_error < 1e-5 and place_error < 1e-5
     else:

@@ -217,3 +217,20 @@ def test_write_results_keeps_dots_and_drops_a_given_extension(tmp_path):
 def test_recipes_reject_unknown_settings():
     with pytest.raises(recipes.InvalidParameterError, match="unknown train settings"):
         recipes.Recipe("x", "", "cpu", train={"learning_rate": 1})
+
+
+def test_subangle_refines_both_searches_and_survives_a_switch_of_method():
+    from p3.cli import _describe
+
+    _, _, _, inference = resolved("--subangle")
+    assert inference.pick.refine and inference.place.refine and "sub-angle" in _describe(inference)
+    assert inference.pick.iterations == 3 and inference.turned_view  # the rest is the recipe's
+    _, _, _, inference = resolved("--subangle", "--inference", "discrete")
+    assert inference.pick.method == inference.place.method == "discrete" and inference.pick.refine and inference.place.refine
+    args = build_parser().parse_args(["train", "--data", "d", "--out", "o", "--inference", "discrete"])
+    refined = InferenceConfig.iterative(subangle=True)
+    assert _inference(args, refined).place.refine  # a refined base keeps it when the method changes
+    _, _, _, inference = resolved("--no-subangle")
+    assert not inference.pick.refine and not inference.place.refine and "sub-angle" not in _describe(inference)
+    assert not resolved()[3].place.refine  # off by default: no recipe refines
+

@@ -166,16 +166,17 @@ def unit_settings(grid: BenchmarkGrid, unit: BenchmarkUnit) -> dict:
     return json.loads(json.dumps(settings))  # as the store holds it (tuples as lists), so that the two compare
 
 
-def _changes(stored: dict, now: dict) -> list[str]:
-    """The settings whose values differ, as 'section.key: old -> new'. Keys only one side has are not
-    changes: a setting added to p3 since a row was written took its default, which is the old behaviour."""
+def _changes(stored: dict, now: dict, prefix: str = "") -> list[str]:
+    """The settings whose values differ, as 'section.key: old -> new', at any depth. Keys only one side
+    has are not changes: a setting added to p3 since a row was written took its default, which is the
+    old behaviour."""
     changed = []
-    for section in sorted(set(stored) & set(now)):
-        old, new = stored[section], now[section]
+    for key in sorted(set(stored) & set(now)):
+        old, new = stored[key], now[key]
         if isinstance(old, dict) and isinstance(new, dict):
-            changed += [f"{section}.{k}: {old[k]!r} -> {new[k]!r}" for k in sorted(set(old) & set(new)) if old[k] != new[k]]
+            changed += _changes(old, new, f"{prefix}{key}.")
         elif old != new:
-            changed.append(f"{section}: {old!r} -> {new!r}")
+            changed.append(f"{prefix}{key}: {old!r} -> {new!r}")
     return changed
 
 
@@ -238,13 +239,15 @@ def _open_store(path: Path) -> sqlite3.Connection:
 
 
 def changed_units(grid: BenchmarkGrid, db: sqlite3.Connection) -> dict[str, list[str]]:
-    """Done units whose recipe has changed since their row was written: key -> the changes. Rows of an
-    older p3 that recorded no settings cannot be checked and count as unchanged."""
-    wanted = {u.key: u for u in grid.units()}
+    """Done units of the store whose recipe has changed since their row was written: key -> the
+    changes. Every row counts, also those of units the grid does not list (a directory holds one set
+    of unit settings, so the grid resolves them all, and the table shows them all). Rows of an older
+    p3 that recorded no settings, and rows of recipes p3 no longer has, cannot be checked and count as
+    unchanged."""
     changed = {}
-    for key, settings in db.execute("SELECT unit, settings FROM results"):
-        if key in wanted and settings:
-            diff = _changes(json.loads(settings), unit_settings(grid, wanted[key]))
+    for key, task, demos, recipe, seed, settings in db.execute("SELECT unit, task, demos, recipe, seed, settings FROM results"):
+        if settings and recipe in recipes.RECIPES:
+            diff = _changes(json.loads(settings), unit_settings(grid, BenchmarkUnit(task, demos, recipe, seed)))
             if diff:
                 changed[key] = diff
     return changed
@@ -256,7 +259,8 @@ def run_benchmark(
 ) -> Path:
     """Runs every unit not yet done (failed ones again); returns the store's path. A done unit whose
     recipe has changed since raises a BenchmarkError naming the changes, before anything runs; with
-    `rerun_changed` such units are trained again from scratch and their rows replaced."""
+    `rerun_changed` such units lose their rows and are trained again from scratch (a changed unit the
+    grid does not list loses its row and stays empty until a grid that lists it runs)."""
     from .data import generate
     from .sweep.executors import _run_pool, _run_ray
 
@@ -279,8 +283,9 @@ def run_benchmark(
         raise BenchmarkError(f"{out}: {len(changed)} done unit(s) were trained with other settings of their recipe: {listed}. Rerun them with --rerun-changed (their rows are replaced) or use another directory")
     for key in changed:  # trained again from step 0: the old run directory would resume the old settings
         shutil.rmtree(out / "units" / key, ignore_errors=True)
-        with db:
+        with db:  # the old row goes too: a rerun that fails leaves the cell empty, not stale
             db.execute("DELETE FROM units WHERE unit = ?", (key,))
+            db.execute("DELETE FROM results WHERE unit = ?", (key,))
     atomic_write(grid_file, lambda p: p.write_text(json.dumps(grid_dict, indent=2)))
     for task in grid.tasks:
         train_dir, test_dir = _data_dirs(grid, out, task)

@@ -133,9 +133,9 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
     method = args.inference or base.pick.method
     if method != base.pick.method or method != base.place.method:
         fresh = InferenceConfig.discrete() if method == "discrete" else InferenceConfig.iterative()
-        refined = dict(refine=base.pick.refine)
         base = dataclasses.replace(
-            fresh, pick=dataclasses.replace(fresh.pick, **refined), place=dataclasses.replace(fresh.place, **refined), subpixel=base.subpixel, turned_view=base.turned_view,
+            fresh, pick=dataclasses.replace(fresh.pick, refine=base.pick.refine), place=dataclasses.replace(fresh.place, refine=base.place.refine),
+            subpixel=base.subpixel, turned_view=base.turned_view,
         )
     if method == "discrete":
         given = [f"--{name.replace('_', '-')}" for name in ("iterations", "pick_scale", "place_scale") if getattr(args, name) is not None]
@@ -260,7 +260,7 @@ def _teach(args: argparse.Namespace) -> int:
 def _quickstart(args: argparse.Namespace) -> int:
     from p3.quickstart import run
 
-    run(out=args.out, demos=args.demos, steps=args.steps, baseline_steps=args.baseline_steps, preset=args.preset, test=args.test)
+    run(out=args.out, demos=args.demos, steps=args.steps, baseline_steps=args.baseline_steps, preset=args.preset, test=args.test, side_by_side=args.side_by_side)
     return 0
 
 
@@ -576,6 +576,10 @@ def build_parser() -> argparse.ArgumentParser:
     qs.add_argument("--baseline-steps", type=int, default=300, help="training steps of the baseline")
     qs.add_argument("--test", type=int, default=20, help="test episodes")
     qs.add_argument("--preset", choices=tuple(PRESETS), default="cpu", help="resolution and width of both models")
+    qs.add_argument(
+        "--side-by-side", action=argparse.BooleanOptionalAction, default=None,
+        help="train the baseline in a worker process on one thread beside the p3-fast recipe (default: with two or more threads)",
+    )
     qs.set_defaults(func=_quickstart)
     return parser
 

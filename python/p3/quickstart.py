@@ -121,6 +121,18 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
     return out
 
 
+def _train_and_evaluate(recipe_name: str, overrides: dict, inference: dict, preset: str, train_dir: str, test_dir: str, run_dir: str, threads: int | None) -> dict:
+    """One model of the comparison, trained and evaluated: the baseline's, in this process or in a
+    worker process on one thread beside the p3-fast recipe's training."""
+    if threads is not None:
+        torch.set_num_threads(threads)
+    recipe = recipes.get(recipe_name)
+    inference_cfg = InferenceConfig.from_dict(inference)
+    ckpt = train(train_dir, run_dir, recipe.model_config(preset), recipe.train_config(**overrides), progress=False, recipe=recipe.name, inference=inference_cfg)
+    model, _ = load_checkpoint(ckpt)
+    return evaluate(model, test_dir, inference_cfg, progress=False)
+
+
 def run(
     out: str = "p3-quickstart",
     demos: int = 10,
@@ -128,46 +140,87 @@ def run(
     baseline_steps: int = 300,
     preset: str = "cpu",
     test: int = 20,
+    side_by_side: bool | None = None,
 ) -> dict:
     """The `p3-fast` recipe for `steps` (None: its 1000) and the `baseline` recipe for
     `baseline_steps` (`p3.recipes`). The baseline's short run takes the p3 recipe's learning rate and
     weight average (at the paper's 1e-4 it gets nowhere in a few hundred steps; with them it stays at
-    15-25% from 1000 to 4000 steps, RESULTS.md); the p3 recipe reaches about 50% after 1000 steps
-    (75-80% with the turned view). Both at 1000 steps do not fit ten minutes."""
+    15-25% from 1000 to 4000 steps, RESULTS.md).
+
+    `side_by_side` (default: with two or more threads) trains the baseline in a worker process on one
+    thread while the p3-fast recipe trains here on one thread, and gives this process every thread
+    again once the baseline is done: two one-thread trainings get more out of two cores than two
+    two-thread trainings one after the other (BENCHMARKS.md, "The quickstart's two trainings"). The
+    thread count changes float rounding, not the recipe: the two orders agree to rounding, not to
+    the bit."""
+    import concurrent.futures
+    import multiprocessing
+
     root = Path(out)
     ours, baseline = recipes.get("p3-fast"), recipes.get("baseline")
     steps = ours.train_config().steps if steps is None else steps
+    threads = torch.get_num_threads()
+    if side_by_side is None:
+        side_by_side = threads >= 2
     t0 = time.perf_counter()
     _log(
         f"p3 quickstart: {TASK}, {demos} demonstrations, {baseline_steps} training steps for the baseline and {steps} for the "
-        f"p3-fast recipe, preset {preset!r}, writing to {root}/"
+        f"p3-fast recipe, preset {preset!r}, {'side by side' if side_by_side else 'one after the other'}, writing to {root}/"
     )
     train_dir = generate(TASK, demos, "train", root / "demos-train", render="cameras", progress=False)
     test_dir = generate(TASK, test, "test", root / "demos-test", render="cameras", progress=False)
     _log(f"  demonstrations written ({time.perf_counter() - t0:.0f} s)")
     short = {"lr": ours.train_config().lr, "ema": ours.train_config().ema}
-    # name -> (recipe, training overrides, inference, directory); the p3 recipe is evaluated without
-    # and then with its turned view, to show what the second look adds.
-    runs = {
-        f"baseline (ic-cr, discrete training and inference), {baseline_steps} steps": (baseline, {**short, "steps": baseline_steps}, baseline.inference, "discrete"),
-        f"p3-fast recipe (ic-qr, exact training, iterative inference s=4), {steps} steps": (ours, {"steps": steps}, ours.inference_config(turned_view=False), "exact"),
+    names = {
+        "discrete": f"baseline (ic-cr, discrete training and inference), {baseline_steps} steps",
+        "exact": f"p3-fast recipe (ic-qr, exact training, iterative inference s=4), {steps} steps",
     }
+    baseline_job = ("baseline", {**short, "steps": baseline_steps}, baseline.inference.to_dict(), preset, str(train_dir), str(test_dir), str(root / "model-discrete"))
     results = {}
-    for name, (recipe, overrides, inference, method) in runs.items():
-        model_cfg, train_cfg = recipe.model_config(preset), recipe.train_config(**overrides)
-        ckpt = train(train_dir, root / f"model-{method}", model_cfg, train_cfg, progress=sys.stderr.isatty(), recipe=recipe.name, inference=inference)
-        model, _ = load_checkpoint(ckpt)
-        _log(f"  trained {name} ({time.perf_counter() - t0:.0f} s)")
-        result = evaluate(model, test_dir, inference, progress=False)
-        write_results(result, root / f"eval-{method}")
-        results[name] = result
-        if method == "exact":
-            heatmap_png(model, Demonstrations(test_dir), inference, root / "heatmaps.png")
-            # The same weights with p3's turned view: twice the inference, no more training.
-            turned = dataclasses.replace(inference, turned_view=True)
-            result = evaluate(model, test_dir, turned, progress=False)
-            write_results(result, root / f"eval-{method}-turned")
-            results["the same + p3's turned view (scene turned by 180 degrees, logits added)"] = result
+
+    def finish_baseline(result: dict) -> None:
+        write_results(result, root / "eval-discrete")
+        results[names["discrete"]] = result
+        _log(f"  trained and evaluated {names['discrete']} ({time.perf_counter() - t0:.0f} s)")
+
+    pool = pending = None
+    if side_by_side:
+        pool = concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        pending = pool.submit(_train_and_evaluate, *baseline_job, 1)
+        torch.set_num_threads(1)
+    else:
+        finish_baseline(_train_and_evaluate(*baseline_job, None))
+
+    def take_the_cores_back(step: int, total: int, *_losses: float) -> None:
+        if pending is not None and torch.get_num_threads() != threads and pending.done():
+            torch.set_num_threads(threads)  # the baseline is done: this training gets every thread
+            _log(f"  the baseline's worker is done at step {step} of {total} of the p3-fast recipe; {threads} threads from here")
+
+    try:
+        ours_inference = ours.inference_config(turned_view=False)
+        ckpt = train(
+            train_dir, root / "model-exact", ours.model_config(preset), ours.train_config(steps=steps), progress=sys.stderr.isatty(),
+            on_step=take_the_cores_back, recipe=ours.name, inference=ours_inference,
+        )
+        _log(f"  trained {names['exact']} ({time.perf_counter() - t0:.0f} s)")
+        if pending is not None:
+            finish_baseline(pending.result())  # raises what the worker raised
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+        torch.set_num_threads(threads)
+    model, _ = load_checkpoint(ckpt)
+    result = evaluate(model, test_dir, ours_inference, progress=False)
+    write_results(result, root / "eval-exact")
+    heatmap_png(model, Demonstrations(test_dir), ours_inference, root / "heatmaps.png")
+    # The same weights with p3's turned view: twice the inference, no more training.
+    turned_result = evaluate(model, test_dir, dataclasses.replace(ours_inference, turned_view=True), progress=False)
+    write_results(turned_result, root / "eval-exact-turned")
+    results = {
+        names["discrete"]: results[names["discrete"]],
+        names["exact"]: result,
+        "the same + p3's turned view (scene turned by 180 degrees, logits added)": turned_result,
+    }
     table = format_table(results)
     atomic_write(root / "comparison.md", lambda p: p.write_text(table + "\n"))
     _log("")
