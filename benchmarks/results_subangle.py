@@ -39,7 +39,7 @@ def inference_of(base, setting: str, turned: bool):
     return dataclasses.replace(base, pick=pick, place=place, turned_view=turned)
 
 
-def run(task: str, name: str, checkpoint: Path, data: Path, out: Path, splits: list[str]) -> None:
+def run(task: str, name: str, checkpoint: Path, data: Path, out: Path, splits: list[str], settings: tuple[str, ...] = SETTINGS) -> None:
     from p3 import recipes
 
     model, ckpt = load_checkpoint(checkpoint)
@@ -54,7 +54,7 @@ def run(task: str, name: str, checkpoint: Path, data: Path, out: Path, splits: l
         first, n = SPLITS[split]
         test_dir = generate(task, n, "test", data / f"{task}-{split}", seed_start=first, progress=False)
         for turned in (False, True):
-            for setting in SETTINGS:
+            for setting in settings:
                 stem = results / f"eval-{split}-{setting}{'-turned' if turned else ''}"
                 if not stem.with_suffix(".json").is_file():
                     write_results(evaluate(model, test_dir, inference_of(base, setting, turned), progress=False), stem)
@@ -72,11 +72,12 @@ def table(out: Path) -> str:
         for split in SPLITS:
             for turned in ("", "-turned"):
                 runs = {s: unit / f"eval-{split}-{s}{turned}.json" for s in SETTINGS}
-                if not all(p.is_file() for p in runs.values()):
+                runs = {s: p for s, p in runs.items() if p.is_file()}
+                if "search" not in runs:
                     continue
                 data = {s: json.loads(p.read_text()) for s, p in runs.items()}
                 reference = {e["seed"]: e["success"] for e in data["search"]["episodes"]}
-                for s in SETTINGS:
+                for s in data:
                     episodes, summary = data[s]["episodes"], data[s]["summary"]
                     won = sum(e["success"] and not reference[e["seed"]] for e in episodes)
                     lost = sum(reference[e["seed"]] and not e["success"] for e in episodes)
@@ -95,21 +96,22 @@ def main() -> None:
     parser.add_argument("--model", action="append", default=[], metavar="TASK=CHECKPOINT", help="a trained model and its task (repeatable)")
     parser.add_argument("--name", default="p3-fast-s0", help="what the models are called in the table (default: p3-fast-s0)")
     parser.add_argument("--splits", default="val,test", help="val (the usual 20), test (40 fresh), or both (default)")
+    parser.add_argument("--settings", default=",".join(SETTINGS), help=f"which of {', '.join(SETTINGS)} (default: all; 'search' is the reference)")
     parser.add_argument("--data", default="runs/subangle-data", help="where the test episodes are generated")
     parser.add_argument("--out", default="results/subangle", help="per-episode rows and table.md")
     parser.add_argument("--table-only", action="store_true", help="evaluate nothing; the table of what is on disk")
     args = parser.parse_args()
     out = Path(args.out)
     if not args.table_only:
-        splits = args.splits.split(",")
-        bad = [s for s in splits if s not in SPLITS]
+        splits, settings = args.splits.split(","), tuple(args.settings.split(","))
+        bad = [s for s in splits if s not in SPLITS] + [s for s in settings if s not in SETTINGS]
         if bad or not args.model:
-            parser.error(f"unknown splits {bad}" if bad else "give at least one --model TASK=CHECKPOINT")
+            parser.error(f"unknown splits or settings {bad}" if bad else "give at least one --model TASK=CHECKPOINT")
         for spec in args.model:
             task, sep, path = spec.partition("=")
             if not sep or not Path(path).is_file():
                 parser.error(f"--model {spec!r}: expected TASK=CHECKPOINT with an existing checkpoint")
-            run(task, args.name, Path(path), Path(args.data), out, splits)
+            run(task, args.name, Path(path), Path(args.data), out, splits, settings if "search" in settings else ("search", *settings))
     out.mkdir(parents=True, exist_ok=True)
     text = table(out)
     atomic_write(out / "table.md", lambda p: p.write_text(text))
