@@ -49,12 +49,18 @@ def test_a_finished_benchmark_recomputes_nothing(store):
         run_benchmark(load_benchmark(grid_file(root, SMALL.replace("steps = 1", "steps = 2"))), root / "out", workers=1, progress=False)
 
 
-def test_a_unit_whose_recipe_changed_since_is_refused_then_retrained_on_request(store, tmp_path):
+def copy_of(store, tmp_path):
+    """A copy of the module's finished benchmark directory that a test may change."""
     import shutil
 
-    path, root = store
+    _, root = store
     out = tmp_path / "out"
     shutil.copytree(root / "out", out)
+    return out
+
+
+def test_a_unit_whose_recipe_changed_since_is_refused_then_retrained_on_request(store, tmp_path):
+    out = copy_of(store, tmp_path)
     db_path = out / "benchmark.sqlite"
     rows = {r["unit"]: r for r in read_rows(db_path)}
     kept, changed = sorted(rows)  # seeds 0 and 1
@@ -86,11 +92,7 @@ def test_a_unit_whose_recipe_changed_since_is_refused_then_retrained_on_request(
 
 
 def test_a_rerun_of_a_changed_unit_the_grid_does_not_list_empties_its_cell(store, tmp_path):
-    import shutil
-
-    _, root = store
-    out = tmp_path / "out"
-    shutil.copytree(root / "out", out)
+    out = copy_of(store, tmp_path)
     with sqlite3.connect(out / "benchmark.sqlite") as db:
         db.execute("UPDATE results SET settings = json_set(settings, '$.train.lr', 0.5) WHERE unit LIKE '%-s1'")
     run_benchmark(load_benchmark(grid_file(tmp_path, SMALL.replace("seeds = [0, 1]", "seeds = [0]"))), out, workers=1, progress=False, rerun_changed=True)
@@ -98,11 +100,7 @@ def test_a_rerun_of_a_changed_unit_the_grid_does_not_list_empties_its_cell(store
 
 
 def test_a_grid_with_more_seeds_adds_its_units_to_the_same_store(store, tmp_path):
-    import shutil
-
-    _, root = store
-    out = tmp_path / "out"
-    shutil.copytree(root / "out", out)
+    out = copy_of(store, tmp_path)
     before = {r["unit"]: r for r in read_rows(out)}
     run_benchmark(load_benchmark(grid_file(tmp_path, SMALL.replace("seeds = [0, 1]", "seeds = [0, 1, 2]"))), out, workers=1, progress=False)
     after = {r["unit"]: r for r in read_rows(out)}
@@ -122,11 +120,7 @@ def test_units_run_seed_by_seed_and_recipe_by_recipe_over_the_tasks():
 
 
 def test_a_store_of_an_older_p3_without_settings_is_read_and_extended(store, tmp_path):
-    import shutil
-
-    _, root = store
-    out = tmp_path / "out"
-    shutil.copytree(root / "out", out)
+    out = copy_of(store, tmp_path)
     with sqlite3.connect(out / "benchmark.sqlite") as db:
         db.execute("ALTER TABLE results DROP COLUMN settings")
     before = read_rows(out)
