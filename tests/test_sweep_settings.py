@@ -63,14 +63,14 @@ def test_bad_recipe_settings_name_the_key(tmp_path, extra, match):
 def test_combined_models_are_searched_as_p3_eval_searches_the_recipes():
     # The baseline recipe's plain discrete bins, and the p3 recipe's iterative search without its turned view.
     assert COMBINED_INFERENCE["discrete"].to_dict() == {
-        "pick": {"method": "discrete", "n": 18, "iterations": 1, "scale": 1.0},
-        "place": {"method": "discrete", "n": 36, "iterations": 1, "scale": 1.0},
+        "pick": {"method": "discrete", "n": 18, "iterations": 1, "scale": 1.0, "refine": False},
+        "place": {"method": "discrete", "n": 36, "iterations": 1, "scale": 1.0, "refine": False},
         "subpixel": False,
         "turned_view": False,
     }
     assert COMBINED_INFERENCE["iterative"].to_dict() == {
-        "pick": {"method": "iterative", "n": 6, "iterations": 3, "scale": 4},
-        "place": {"method": "iterative", "n": 12, "iterations": 3, "scale": 4},
+        "pick": {"method": "iterative", "n": 6, "iterations": 3, "scale": 4, "refine": False},
+        "place": {"method": "iterative", "n": 12, "iterations": 3, "scale": 4, "refine": False},
         "subpixel": True,
         "turned_view": False,
     }

@@ -221,7 +221,7 @@ def test_p3_teach_runs_the_loop_and_evaluates(tmp_path, capsys):
     result = json.loads((out / "eval.json").read_text())
     assert result["checkpoint"]["step"] == 2 and result["corrections"]["demonstrations"] == 1
     session = result["inference"]
-    assert session["pick"] == {"method": "discrete", "n": 4, "iterations": 1, "scale": 1.0} and session["turned_view"] is True  # the recipe's view
+    assert session["pick"] == {"method": "discrete", "n": 4, "iterations": 1, "scale": 1.0, "refine": False} and session["turned_view"] is True  # the recipe's view
     # --evaluate alone tests with the session's inference, not the default recipe's; a flag overrides one setting.
     assert main(["teach", "--task", TASK, "--out", str(out), "--evaluate", "--test", "1", "--quiet"]) == 0
     assert json.loads((out / "eval.json").read_text())["inference"] == session
