@@ -20,14 +20,17 @@ from .networks.transport import correlate
 __all__ = ["candidate_angles", "predict", "predict_pick", "predict_place", "refine_angle", "refine_peak"]
 
 
+def _round_step(search: RotationSearch, span: float, iteration: int) -> float:
+    """The spacing of a round's candidates: the first round's `span / n`, divided by `scale` each round."""
+    return span / search.n / search.scale**iteration
+
+
 def candidate_angles(search: RotationSearch, span: float, iteration: int, best: float) -> list[float]:
     """Angles of one round: the first spans `[0, span)` in `n` steps; each next one has the step divided
     by `scale` and is centred on the last round's best angle."""
-    n = search.n
-    step = span / n
+    n, step = search.n, _round_step(search, span, iteration)
     if iteration == 0:
         return [k * step for k in range(n)]
-    step /= search.scale**iteration
     return [best + (k - (n - 1) / 2) * step for k in range(n)]
 
 
@@ -53,10 +56,6 @@ def refine_angle(scores: torch.Tensor, k: int, step: float, cyclic: bool) -> flo
     if n < 3 or (not cyclic and not 0 < k < n - 1):
         return 0.0
     return step * _vertex(float(scores[(k - 1) % n]), float(scores[k]), float(scores[(k + 1) % n]))
-
-
-def _round_step(search: RotationSearch, span: float, iteration: int) -> float:
-    return span / search.n / search.scale**iteration
 
 
 def refine_peak(logits: torch.Tensor, row: int, col: int) -> tuple[float, float]:
@@ -111,9 +110,9 @@ def predict_pick(
     best = 0.0
     for i in range(_rounds(search)):
         angles = torch.tensor([candidate_angles(search, math.pi, i, best)], dtype=torch.float32, device=obs.device)
-        scores = model.attention.rotation_logits(maps, px, angles)[0].float()
+        scores = model.attention.rotation_logits(maps, px, angles)[0]
         if turned_view:
-            scores = scores + model.attention.rotation_logits(turned_maps, _turned_pixels(px, (h, w)), angles)[0].float()
+            scores = scores + model.attention.rotation_logits(turned_maps, _turned_pixels(px, (h, w)), angles)[0]
         k = int(torch.argmax(scores))
         best = float(angles[0, k])
     if search.refine:
