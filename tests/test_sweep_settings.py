@@ -112,3 +112,42 @@ def test_every_example_grid_has_its_baseline(path):
         assert any(u.is_baseline for u in units if u.module == module), f"{path.name}: no baseline {module} unit, p3 tables would fail"
         if module != "combined":  # Table I's baseline is evaluated with discrete inference
             assert any(s["method"] == "discrete" for s in grid.inference[module]), f"{path.name}: no discrete {module} search"
+
+
+def _threads_given(grid_dict, unit_dict, out, threads):
+    """A pool job that reports the torch threads its worker was told to use."""
+    return threads
+
+
+def test_the_pool_gives_each_worker_the_threads_asked_for_else_the_cores_split(tmp_path):
+    import os
+
+    from p3.sweep.executors import _run_pool
+
+    units = [Unit("block-insertion-cube", 1, s, "transport", "qr", "exact") for s in range(2)]
+    assert [t for _, t in _run_pool(_threads_given, {}, units, tmp_path, workers=2, threads=1)] == [1, 1]
+    assert [t for _, t in _run_pool(_threads_given, {}, units[:1], tmp_path, workers=1, threads=3)] == [3]
+    assert [t for _, t in _run_pool(_threads_given, {}, units[:1], tmp_path, workers=1)] == [os.cpu_count()]
+
+
+@pytest.mark.parametrize("command", ["sweep", "benchmark"])
+@pytest.mark.parametrize("flag, value, name", [("--threads", "0", "threads per worker"), ("--workers", "0", "workers"), ("--threads", "-2", "threads per worker")])
+def test_worker_and_thread_counts_below_one_are_refused_before_anything_runs(tmp_path, command, flag, value, name):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    grid = ROOT / "examples" / ("grids/tiny.toml" if command == "sweep" else "benchmarks/ten-demos.toml")
+    out = tmp_path / "out"
+    # Its own process group, so that a run that wrongly starts is stopped with its data workers.
+    proc = subprocess.Popen([sys.executable, "-m", "p3.cli", command, str(grid), "--out", str(out), flag, value, "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        _, stderr = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail(f"p3 {command} {flag} {value} was not refused: it started running")
+    assert proc.returncode == 2, stderr
+    assert f"{name} must be a whole number of at least 1, got {value}" in stderr
+    assert not out.exists()  # refused before the directory or its demonstrations were made

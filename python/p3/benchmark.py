@@ -255,15 +255,17 @@ def changed_units(grid: BenchmarkGrid, db: sqlite3.Connection) -> dict[str, list
 
 def run_benchmark(
     grid: BenchmarkGrid, out: str | os.PathLike, workers: int | None = None, use_ray: bool = False, ray_address: str | None = None,
-    progress: bool = True, rerun_changed: bool = False,
+    progress: bool = True, rerun_changed: bool = False, threads: int | None = None,
 ) -> Path:
     """Runs every unit not yet done (failed ones again); returns the store's path. A done unit whose
     recipe has changed since raises a BenchmarkError naming the changes, before anything runs; with
     `rerun_changed` such units lose their rows and are trained again from scratch (a changed unit the
-    grid does not list loses its row and stays empty until a grid that lists it runs)."""
+    grid does not list loses its row and stays empty until a grid that lists it runs). `threads`:
+    torch threads per local worker (default: the cores split between the workers)."""
     from .data import generate
-    from .sweep.executors import _run_pool, _run_ray
+    from .sweep.executors import _run_pool, _run_ray, check_pool
 
+    check_pool(workers, threads)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     grid_dict = json.loads(json.dumps(asdict(grid)))
@@ -295,7 +297,7 @@ def run_benchmark(
     units = grid.units()
     todo = [u for u in units if u.key not in done]
     shown = bar(len(units), "benchmark", "unit", progress, initial=len(units) - len(todo))
-    runs = _run_ray(_run_unit_safely, grid_dict, todo, out, ray_address) if use_ray else _run_pool(_run_unit_safely, grid_dict, todo, out, workers or os.cpu_count() or 1)
+    runs = _run_ray(_run_unit_safely, grid_dict, todo, out, ray_address) if use_ray else _run_pool(_run_unit_safely, grid_dict, todo, out, workers or os.cpu_count() or 1, threads)
     for unit, (row, error, seconds) in runs:
         with db:  # a unit's row and status in one transaction
             if row is not None:

@@ -281,7 +281,7 @@ def _sweep(args: argparse.Namespace) -> int:
         return 0
     if args.out is None:
         raise SystemExit("p3 sweep: error: --out is required unless --dry-run")
-    path = run_sweep(grid, args.out, workers=args.workers, ray_address=args.ray or None, use_ray=args.ray is not None, progress=not args.quiet)
+    path = run_sweep(grid, args.out, workers=args.workers, threads=args.threads, ray_address=args.ray or None, use_ray=args.ray is not None, progress=not args.quiet)
     print(f"results: {path} (pandas: p3.sweep.read_results({str(path)!r}))")
     return 0
 
@@ -292,7 +292,7 @@ def _benchmark(args: argparse.Namespace) -> int:
 
     grid = load_benchmark(args.grid)
     if not args.table_only:
-        run_benchmark(grid, args.out, workers=args.workers, use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.quiet, rerun_changed=args.rerun_changed)
+        run_benchmark(grid, args.out, workers=args.workers, threads=args.threads, use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.quiet, rerun_changed=args.rerun_changed)
     rows = read_rows(args.out)
     if not rows:
         print(f"{args.out}: no unit is done yet; nothing to tabulate or plot")
@@ -450,6 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("grid", help="grid file (TOML; see examples/grids/)")
     sweep.add_argument("--out", help="sweep directory: demonstrations, units, results.sqlite (required unless --dry-run)")
     sweep.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    sweep.add_argument("--threads", type=int, default=None, help="torch threads per local worker (default: the cores split between the workers; 1 leaves a core to a second run beside this one)")
     sweep.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the units as Ray tasks (on the cluster at ADDRESS, else a local Ray; default: the local pool)")
     sweep.add_argument("--dry-run", action="store_true", help="print the units and an estimate of their compute")
     sweep.add_argument("--quiet", action="store_true", help="no progress line")
@@ -459,6 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("grid", help="benchmark grid (TOML; see examples/benchmarks/)")
     bm.add_argument("--out", required=True, help="benchmark directory: demonstrations, units, benchmark.sqlite")
     bm.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    bm.add_argument("--threads", type=int, default=None, help="torch threads per local worker (default: the cores split between the workers; 1 leaves a core to a second run beside this one)")
     bm.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the units as Ray tasks (on the cluster at ADDRESS, else a local Ray; default: the local pool)")
     bm.add_argument("--table-only", action="store_true", help="run nothing: the table of the units done so far")
     bm.add_argument("--rerun-changed", action="store_true", help="train again the done units whose recipe has changed since (default: refuse, naming them)")

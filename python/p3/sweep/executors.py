@@ -14,12 +14,21 @@ from .._core import P3Error
 from .grid import Unit
 
 
-def _run_pool(run: Callable, grid_dict: dict, todo: list[Unit], out: Path, workers: int):
-    """Yields (unit, result) as the units finish on a local process pool (threads split between them)."""
+def check_pool(workers: int | None, threads: int | None) -> None:
+    """Refuses worker and thread counts below one before anything runs."""
+    for name, value in (("workers", workers), ("threads per worker", threads)):
+        if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
+            raise P3Error(f"{name} must be a whole number of at least 1, got {value!r}")
+
+
+def _run_pool(run: Callable, grid_dict: dict, todo: list[Unit], out: Path, workers: int, threads: int | None = None):
+    """Yields (unit, result) as the units finish on a local process pool. Each worker runs torch on
+    `threads` threads, by default the cores split between the workers; a smaller number leaves cores
+    to another sweep or benchmark running beside this one."""
     if not todo:
         return
     workers = min(workers, len(todo))
-    threads = max(1, (os.cpu_count() or 1) // workers)
+    threads = threads or max(1, (os.cpu_count() or 1) // workers)
     context = multiprocessing.get_context("spawn")  # fresh interpreters: the parent holds torch's threads
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
         futures = {pool.submit(run, grid_dict, asdict(u), str(out), threads): u for u in todo}

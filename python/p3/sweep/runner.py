@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .. import recipes
 from ..progress import bar
-from .executors import _run_pool, _run_ray
+from .executors import _run_pool, _run_ray, check_pool
 from .grid import COMBINED_INFERENCE, Grid, GridError, Unit, _inference, _model_config
 from .store import SPLITS, _connect, _record
 
@@ -108,8 +108,10 @@ def same_grid(stored: dict, grid_dict: dict) -> bool:
     return {**{k: None for k, v in grid_dict.items() if v is None}, **stored} == grid_dict
 
 
-def run_sweep(grid: Grid, out: str | os.PathLike, workers: int | None = None, ray_address: str | None = None, progress: bool = True, use_ray: bool = False) -> Path:
-    """Runs every unit not yet done (failed ones are retried) and returns the results store's path."""
+def run_sweep(grid: Grid, out: str | os.PathLike, workers: int | None = None, ray_address: str | None = None, progress: bool = True, use_ray: bool = False, threads: int | None = None) -> Path:
+    """Runs every unit not yet done (failed ones are retried) and returns the results store's path.
+    `threads`: torch threads per local worker (default: the cores split between the workers)."""
+    check_pool(workers, threads)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     grid_file = out / "grid.json"
@@ -130,7 +132,7 @@ def run_sweep(grid: Grid, out: str | os.PathLike, workers: int | None = None, ra
     if use_ray:
         results = _run_ray(_run_unit_safely, grid_dict, todo, out, ray_address)
     else:
-        results = _run_pool(_run_unit_safely, grid_dict, todo, out, workers or os.cpu_count() or 1)
+        results = _run_pool(_run_unit_safely, grid_dict, todo, out, workers or os.cpu_count() or 1, threads)
     for unit, (rows, error, seconds) in results:
         _record(db, unit, rows, error, seconds)
         shown.update(1)
