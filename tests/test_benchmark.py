@@ -110,6 +110,21 @@ def test_a_grid_with_more_seeds_adds_its_units_to_the_same_store(store, tmp_path
         run_benchmark(load_benchmark(grid_file(tmp_path, SMALL.replace("test_episodes = 2", "test_episodes = 3"))), out, workers=1, progress=False)
 
 
+
+def test_the_test_episodes_start_where_the_grid_says_and_a_directory_keeps_its_start(store, tmp_path):
+    out = copy_of(store, tmp_path)
+    grid_json = out / "grid.json"
+    held = json.loads(grid_json.read_text())
+    del held["test_seed_start"]  # a directory written before the key existed: its tests began at seed 0
+    grid_json.write_text(json.dumps(held))
+    run_benchmark(load_benchmark(grid_file(tmp_path, SMALL)), out, workers=1, progress=False)  # the same start: nothing to refuse
+    with pytest.raises(BenchmarkError, match=r"test_seed_start 0 \(this grid: 100\)"):
+        run_benchmark(load_benchmark(grid_file(tmp_path, SMALL + "test_seed_start = 100\n")), out, workers=1, progress=False)
+    fresh = tmp_path / "fresh"
+    run_benchmark(load_benchmark(grid_file(tmp_path, SMALL.replace("seeds = [0, 1]", "seeds = [0]") + "test_seed_start = 100\n")), fresh, workers=1, progress=False)
+    (row,) = read_rows(fresh)
+    assert {e["seed"] for e in json.loads(row["episodes"])} == {101, 103}
+
 def test_units_run_seed_by_seed_and_recipe_by_recipe_over_the_tasks():
     from p3.benchmark import BenchmarkGrid
 
@@ -213,7 +228,7 @@ def test_the_plot_draws_one_panel_per_task_with_both_tests_and_the_anchors(tmp_p
 @pytest.mark.parametrize(
     "text, match",
     [("demos = [1]\n", "missing key 'tasks'"), ('tasks = ["no-such-task"]\n', "key 'tasks'"), ('tasks = ["block-insertion-l"]\nrecipes = ["fast"]\n', "key 'recipes'"),
-     ('tasks = ["block-insertion-l"]\nsteps = 0\n', "key 'steps'"), ('tasks = ["block-insertion-l"]\nwho = 1\n', "unknown key")],
+     ('tasks = ["block-insertion-l"]\nsteps = 0\n', "key 'steps'"), ('tasks = ["block-insertion-l"]\ntest_seed_start = -1\n', "key 'test_seed_start'"), ('tasks = ["block-insertion-l"]\nwho = 1\n', "unknown key")],
 )
 def test_bad_grids_name_the_key(tmp_path, text, match):
     with pytest.raises(BenchmarkError, match=match):

@@ -57,6 +57,7 @@ class BenchmarkGrid:
     seeds: tuple[int, ...] = (0,)
     steps: int | None = None  # None: each recipe's
     test_episodes: int = 100
+    test_seed_start: int = 0  # the test episodes are the first odd seeds from here on
     preset: str | None = None  # None: each recipe's
     render: str = "cameras"
     precision: str = "auto"
@@ -68,11 +69,11 @@ class BenchmarkGrid:
         return [BenchmarkUnit(task, demos, recipe, seed) for seed, demos, recipe, task in itertools.product(self.seeds, self.demos, self.recipes, self.tasks)]
 
     def unit_settings(self) -> dict:
-        """What every unit of the grid shares (steps, test episodes, preset, render, precision): what a
-        benchmark directory holds one of. The lists (tasks, demos, recipes, seeds) may grow between
+        """What every unit of the grid shares (steps, test episodes and their seeds, preset, render,
+        precision): what a benchmark directory holds one of. The lists (tasks, demos, recipes, seeds) may grow between
         runs in one directory: more seeds or demonstration counts add units to the same store."""
         d = asdict(self)
-        return {k: d[k] for k in ("steps", "test_episodes", "preset", "render", "precision")}
+        return {k: d[k] for k in ("steps", "test_episodes", "test_seed_start", "preset", "render", "precision")}
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,7 @@ KEYS = {
     "seeds": "a non-empty list of training seeds >= 0",
     "steps": "an integer >= 1 (default: each recipe's)",
     "test_episodes": "an integer >= 1",
+    "test_seed_start": "an integer >= 0 (the test episodes: the first odd seeds from it on)",
     "preset": f"a preset ({', '.join(PRESETS)}; default: each recipe's)",
     "render": "'cameras' or 'ortho'",
     "precision": "'auto', 'fp32' or 'bf16'",
@@ -124,9 +126,9 @@ def load_benchmark(path: str | os.PathLike) -> BenchmarkGrid:
             if not isinstance(v, list) or not v or not all(ok(x) for x in v) or len(set(v)) != len(v):
                 bad(key)
             kw[key] = tuple(v)
-    for key in ("steps", "test_episodes"):
+    for key, least in (("steps", 1), ("test_episodes", 1), ("test_seed_start", 0)):
         if key in raw:
-            if isinstance(raw[key], bool) or not isinstance(raw[key], int) or raw[key] < 1:
+            if isinstance(raw[key], bool) or not isinstance(raw[key], int) or raw[key] < least:
                 bad(key)
             kw[key] = raw[key]
     for key, options in (("preset", tuple(PRESETS)), ("render", ("cameras", "ortho")), ("precision", ("auto", "fp32", "bf16"))):
@@ -272,7 +274,8 @@ def run_benchmark(
     grid_file = out / "grid.json"
     if grid_file.exists():
         held = json.loads(grid_file.read_text())
-        differ = {k: (held.get(k), v) for k, v in grid.unit_settings().items() if held.get(k) != v}
+        defaults = asdict(BenchmarkGrid(tasks=()))  # a key added to p3 since: its default, the old behaviour
+        differ = {k: (held.get(k, defaults[k]), v) for k, v in grid.unit_settings().items() if held.get(k, defaults[k]) != v}
         if differ:
             listed = ", ".join(f"{k} {old!r} (this grid: {new!r})" for k, (old, new) in differ.items())
             raise BenchmarkError(f"{out}: holds a benchmark of another grid ({grid_file}: {listed}); use another directory")
@@ -292,7 +295,7 @@ def run_benchmark(
     for task in grid.tasks:
         train_dir, test_dir = _data_dirs(grid, out, task)
         generate(task, max(grid.demos), "train", train_dir, render=grid.render, progress=progress)
-        generate(task, grid.test_episodes, "test", test_dir, render=grid.render, progress=progress)
+        generate(task, grid.test_episodes, "test", test_dir, render=grid.render, progress=progress, seed_start=grid.test_seed_start)
     done = {k for (k,) in db.execute("SELECT unit FROM units WHERE status = 'done'")}
     units = grid.units()
     todo = [u for u in units if u.key not in done]
