@@ -8,6 +8,7 @@ has it and in fp32.
 
     python benchmarks/bench_step_cost.py              # both precisions, 2 threads
     python benchmarks/bench_step_cost.py --threads 1 --precisions fp32
+    python benchmarks/bench_step_cost.py --batches 1,2,4,8 --recipe p3-fast   # cost per sample by batch size
 """
 
 from __future__ import annotations
@@ -113,7 +114,7 @@ def nhwc(on: bool | None):
         loop_module.channels_last = today
 
 
-def step_rows(data_root: str, precision: str, repeats: int, recipe_name: str = "p3", layouts: bool = False) -> list[tuple[str, float]]:
+def step_rows(data_root: str, precision: str, repeats: int, recipe_name: str = "p3", layouts: bool = False, batches: list[int] | None = None) -> list[tuple[str, float]]:
     recipe = recipes.get(recipe_name)
     demos = Demonstrations(data_root)
     rows = []
@@ -134,6 +135,8 @@ def step_rows(data_root: str, precision: str, repeats: int, recipe_name: str = "
         ]
     else:
         variants.append(("all three as before", {}, {}, conjugate_correlate, block_forward(inplace=False, strided=True), None))
+    if batches:  # today's step at each batch size only (the step's samples share one correlation call)
+        variants = [(f"batch {b}", {}, {"batch_size": b}, None, None, None) for b in batches]
     if layouts:  # today's step against the memory layouts and strides only
         variants = [v for v in variants if v[0] == "today's step" or "stride-2" in v[0] and "all" not in v[0] or v[0].startswith("NCHW")]
     steps = []
@@ -226,6 +229,7 @@ def main() -> None:
     parser.add_argument("--recipe", default="p3", help="the recipe whose step is timed (default: p3)")
     parser.add_argument("--layouts", action="store_true", help="only the whole steps, today's against the memory layouts and strides of before")
     parser.add_argument("--compile", action="store_true", help="only the fp32 step eager against torch.compile (minutes of compilation)")
+    parser.add_argument("--batches", default=None, help="comma-separated batch sizes: only today's whole step at each, per step and per sample")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -233,6 +237,8 @@ def main() -> None:
     print(f"{machine()}, {torch.get_num_threads()} threads, median of {args.repeats}")
     if args.layouts:
         return steps_table(args, precisions)
+    if args.batches:
+        return batches_table(args, precisions, [int(b) for b in args.batches.split(",")])
     if args.compile:
         root = args.data or str(generate("block-insertion-cube", 2, "train", __import__("tempfile").mkdtemp() + "/cube", render="ortho", progress=False))
         print(f"\n| `{args.recipe}` recipe, fp32, NHWC | s |\n|---|---|")
@@ -260,6 +266,20 @@ def steps_table(args, precisions: list[str]) -> None:
         rows = step_rows(root, precision, args.repeats, args.recipe, args.layouts)
         for name, t in rows:
             print(f"| {name} | {t:.3f} | {rows[0][1] / t:.2f}x |")
+
+
+def batches_table(args, precisions: list[str], batches: list[int]) -> None:
+    root = args.data
+    if root is None:
+        import tempfile
+
+        root = str(generate("block-insertion-cube", 2, "train", tempfile.mkdtemp() + "/cube", render="ortho", progress=False))
+    for precision in precisions:
+        print(f"\n| whole step, ic-qr exact, `{args.recipe}` recipe, `cpu` preset, {precision} | s per step | s per sample | samples per second, ratio to batch {batches[0]} |\n|---|---|---|---|")
+        rows = step_rows(root, precision, args.repeats, args.recipe, batches=batches)
+        first = rows[0][1] / batches[0]
+        for (name, t), b in zip(rows, batches):
+            print(f"| {name} | {t:.3f} | {t / b:.3f} | {first / (t / b):.2f}x |", flush=True)
 
 
 if __name__ == "__main__":

@@ -51,6 +51,10 @@ CANDIDATES = {
     "p3-fast-1demo": dict(demos=1, steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11),
     "c4-cos1000-near6": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
     "p3-cos1000-near6": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
+    # p3-fast at batch 4 for the same wall time on a 2-core EPYC (fp32: 1.37x the samples per second of
+    # batch 1, benchmarks/bench_step_cost.py --batches): 350 steps, 1400 samples; the learning rate
+    # scaled by the square root of the batch, the average's horizon and check cut to the shorter run.
+    "p3-fast-sym-b4": dict(steps=350, batch_size=4, lr=2e-3, lr_schedule="cosine", warmup_steps=35, place_negatives=11, symmetric_labels=True, ema=0.997, average_check_every=175),
 }
 TASKS = {"cube": "block-insertion-cube", "l": "block-insertion-l"}
 SPLITS = {"val": ("test", 0, 20), "test": ("test", 40001, 40)}  # split, first seed, episodes
