@@ -117,13 +117,20 @@ def test_the_test_episodes_start_where_the_grid_says_and_a_directory_keeps_its_s
     held = json.loads(grid_json.read_text())
     del held["test_seed_start"]  # a directory written before the key existed: its tests began at seed 0
     grid_json.write_text(json.dumps(held))
-    run_benchmark(load_benchmark(grid_file(tmp_path, SMALL)), out, workers=1, progress=False)  # the same start: nothing to refuse
     with pytest.raises(BenchmarkError, match=r"test_seed_start 0 \(this grid: 100\)"):
         run_benchmark(load_benchmark(grid_file(tmp_path, SMALL + "test_seed_start = 100\n")), out, workers=1, progress=False)
+    assert json.loads(grid_json.read_text()) == held  # refused before anything was written
+    run_benchmark(load_benchmark(grid_file(tmp_path, SMALL + "test_seed_start = 0\n")), out, workers=1, progress=False)  # the same start
     fresh = tmp_path / "fresh"
     run_benchmark(load_benchmark(grid_file(tmp_path, SMALL.replace("seeds = [0, 1]", "seeds = [0]") + "test_seed_start = 100\n")), fresh, workers=1, progress=False)
     (row,) = read_rows(fresh)
     assert {e["seed"] for e in json.loads(row["episodes"])} == {101, 103}
+    from p3 import P3Error
+    from p3.benchmark import BenchmarkGrid
+
+    with pytest.raises(P3Error, match="invalid test_seed_start: expected an integer >= 0, got -1"):
+        run_benchmark(BenchmarkGrid(tasks=("block-insertion-cube",), test_seed_start=-1), tmp_path / "never", workers=1, progress=False)
+    assert not (tmp_path / "never").exists()
 
 def test_units_run_seed_by_seed_and_recipe_by_recipe_over_the_tasks():
     from p3.benchmark import BenchmarkGrid

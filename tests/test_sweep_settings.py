@@ -119,15 +119,42 @@ def _threads_given(grid_dict, unit_dict, out, threads):
     return threads
 
 
-def test_the_pool_gives_each_worker_the_threads_asked_for_else_the_cores_split(tmp_path):
+def test_the_pool_gives_each_worker_the_threads_asked_for_else_the_usable_cores_split(tmp_path):
+    from p3.sweep.executors import _run_pool, usable_cores
+
+    cores = usable_cores()
+    units = [Unit("block-insertion-cube", 1, s, "transport", "qr", "exact") for s in range(2)]
+    threads = lambda todo, **kw: [t for _, t in _run_pool(_threads_given, {}, todo, tmp_path, **kw)]  # noqa: E731
+    assert threads(units, workers=2, threads=1) == [1, 1]
+    assert threads(units[:1], workers=1, threads=cores + 1) == [cores + 1]  # asked for: more than the cores
+    assert threads(units, workers=2) == [max(1, cores // 2)] * 2
+    assert threads(units[:1], workers=4) == [cores]  # no more workers than units, so no smaller split
+
+
+def test_usable_cores_are_the_affinitys_not_the_hosts():
     import os
 
-    from p3.sweep.executors import _run_pool
+    from p3.sweep.executors import usable_cores
 
-    units = [Unit("block-insertion-cube", 1, s, "transport", "qr", "exact") for s in range(2)]
-    assert [t for _, t in _run_pool(_threads_given, {}, units, tmp_path, workers=2, threads=1)] == [1, 1]
-    assert [t for _, t in _run_pool(_threads_given, {}, units[:1], tmp_path, workers=1, threads=3)] == [3]
-    assert [t for _, t in _run_pool(_threads_given, {}, units[:1], tmp_path, workers=1)] == [os.cpu_count()]
+    if not hasattr(os, "sched_getaffinity"):
+        pytest.skip("no CPU affinity on this platform")
+    assert usable_cores() == len(os.sched_getaffinity(0))
+
+
+@pytest.mark.parametrize("value", [0, -1, 1.0, "2", True, None])
+def test_pool_sizes_must_be_whole_numbers_of_at_least_one(value):
+    import numpy as np
+
+    from p3 import P3Error
+    from p3.sweep.executors import check_pool
+
+    check_pool(np.int64(2), 1)  # numpy integers are whole numbers too
+    if value is None:  # the default
+        check_pool(None, None)
+        return
+    for workers, threads, name in ((value, None, "workers"), (None, value, "threads per worker")):
+        with pytest.raises(P3Error, match=f"invalid {name}: expected an integer >= 1, got {value!r}"):
+            check_pool(workers, threads)
 
 
 @pytest.mark.parametrize("command", ["sweep", "benchmark"])
@@ -149,5 +176,5 @@ def test_worker_and_thread_counts_below_one_are_refused_before_anything_runs(tmp
         proc.communicate()
         pytest.fail(f"p3 {command} {flag} {value} was not refused: it started running")
     assert proc.returncode == 2, stderr
-    assert f"{name} must be a whole number of at least 1, got {value}" in stderr
+    assert f"invalid {name}: expected an integer >= 1, got {value}" in stderr
     assert not out.exists()  # refused before the directory or its demonstrations were made

@@ -29,6 +29,7 @@ import numpy as np
 
 from . import recipes
 from ._core import P3Error
+from ._validate import int_at_least
 from .config import PRESETS
 from .files import atomic_write, read_grid_file
 from .progress import bar
@@ -265,9 +266,10 @@ def run_benchmark(
     grid does not list loses its row and stays empty until a grid that lists it runs). `threads`:
     torch threads per local worker (default: the cores split between the workers)."""
     from .data import generate
-    from .sweep.executors import _run_pool, _run_ray, check_pool
+    from .sweep.executors import _run_pool, _run_ray, check_pool, usable_cores
 
     check_pool(workers, threads)
+    int_at_least(grid.test_seed_start, "test_seed_start", 0)  # a grid made in Python skips load_benchmark's checks
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     grid_dict = json.loads(json.dumps(asdict(grid)))
@@ -300,7 +302,7 @@ def run_benchmark(
     units = grid.units()
     todo = [u for u in units if u.key not in done]
     shown = bar(len(units), "benchmark", "unit", progress, initial=len(units) - len(todo))
-    runs = _run_ray(_run_unit_safely, grid_dict, todo, out, ray_address) if use_ray else _run_pool(_run_unit_safely, grid_dict, todo, out, workers or os.cpu_count() or 1, threads)
+    runs = _run_ray(_run_unit_safely, grid_dict, todo, out, ray_address) if use_ray else _run_pool(_run_unit_safely, grid_dict, todo, out, workers or usable_cores(), threads)
     for unit, (row, error, seconds) in runs:
         with db:  # a unit's row and status in one transaction
             if row is not None:

@@ -173,7 +173,9 @@ def generate(
     int_at_least(n, "n", 1)
     int_at_least(seed_start, "seed_start", 0)
     if workers is None:
-        workers = os.cpu_count() or 1
+        from .sweep.executors import usable_cores
+
+        workers = usable_cores()
     int_at_least(workers, "workers", 1)
     first = (seed_start + (split == "train")) // 2  # index of the split's first seed >= seed_start
     env = make_env(task, render=render)

@@ -11,14 +11,24 @@ from dataclasses import asdict
 from pathlib import Path
 
 from .._core import P3Error
+from .._validate import int_at_least
 from .grid import Unit
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity, which a container or `taskset` may limit), not
+    the host's: the default number of workers, and the threads they split between them."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # no affinity on macOS and Windows
+        return os.cpu_count() or 1
 
 
 def check_pool(workers: int | None, threads: int | None) -> None:
     """Refuses worker and thread counts below one before anything runs."""
     for name, value in (("workers", workers), ("threads per worker", threads)):
-        if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
-            raise P3Error(f"{name} must be a whole number of at least 1, got {value!r}")
+        if value is not None:
+            int_at_least(value, name, 1)
 
 
 def _run_pool(run: Callable, grid_dict: dict, todo: list[Unit], out: Path, workers: int, threads: int | None = None):
@@ -28,7 +38,7 @@ def _run_pool(run: Callable, grid_dict: dict, todo: list[Unit], out: Path, worke
     if not todo:
         return
     workers = min(workers, len(todo))
-    threads = threads or max(1, (os.cpu_count() or 1) // workers)
+    threads = threads or max(1, usable_cores() // workers)
     context = multiprocessing.get_context("spawn")  # fresh interpreters: the parent holds torch's threads
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
         futures = {pool.submit(run, grid_dict, asdict(u), str(out), threads): u for u in todo}

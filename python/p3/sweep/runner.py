@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .. import recipes
 from ..progress import bar
-from .executors import _run_pool, _run_ray, check_pool
+from .executors import _run_pool, _run_ray, check_pool, usable_cores
 from .grid import COMBINED_INFERENCE, Grid, GridError, Unit, _inference, _model_config
 from .store import SPLITS, _connect, _record
 
@@ -132,7 +132,7 @@ def run_sweep(grid: Grid, out: str | os.PathLike, workers: int | None = None, ra
     if use_ray:
         results = _run_ray(_run_unit_safely, grid_dict, todo, out, ray_address)
     else:
-        results = _run_pool(_run_unit_safely, grid_dict, todo, out, workers or os.cpu_count() or 1, threads)
+        results = _run_pool(_run_unit_safely, grid_dict, todo, out, workers or usable_cores(), threads)
     for unit, (rows, error, seconds) in results:
         _record(db, unit, rows, error, seconds)
         shown.update(1)
