@@ -147,6 +147,51 @@ def test_a_killed_sweep_resumes_to_the_same_results(grid, uninterrupted, tmp_pat
         assert numbers(a) == pytest.approx(numbers(b), rel=1e-6, abs=1e-9, nan_ok=True), a[0]
 
 
+
+def live_children(pid: int) -> set[int]:
+    """The processes whose parent is `pid`, zombies (dead, not yet reaped) left out."""
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            state, ppid = stat.read_text().rsplit(")", 1)[1].split()[:2]
+        except (OSError, IndexError):
+            continue  # it ended while being read
+        if int(ppid) == pid and state != "Z":
+            found.add(int(stat.parent.name))
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the parent-death signal is Linux's")
+def test_workers_end_when_the_sweep_is_killed_alone(tmp_path):
+    out = tmp_path / "orphans"
+    cmd = [sys.executable, "-m", "p3.cli", "sweep", str(TINY), "--out", str(out), "--workers", "2", "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and proc.poll() is None and not (out / "units").is_dir():
+            time.sleep(0.05)
+        time.sleep(1.0)  # the workers are training their first units
+        workers = live_children(proc.pid)
+        assert proc.poll() is None and len(workers) >= 2, "the sweep ended before its workers could be seen"
+        os.kill(proc.pid, signal.SIGKILL)  # the sweep alone, as an out-of-memory kill or `kill -9 PID` does
+        proc.wait()
+        deadline = time.time() + 30
+        while time.time() < deadline and any(alive(w) for w in workers):
+            time.sleep(0.1)
+        assert not [w for w in workers if alive(w)], "workers kept running after their sweep was killed"
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # whatever is left, so that a failure leaves no load behind
+        except ProcessLookupError:
+            pass
+
 def test_a_failing_unit_is_recorded_and_the_others_finish(grid, tmp_path):
     out = tmp_path / "failing"
     broken = grid.units()[0]

@@ -134,7 +134,7 @@ def test_the_pool_gives_each_worker_the_threads_asked_for_else_the_usable_cores_
 def test_usable_cores_are_the_affinitys_not_the_hosts():
     import os
 
-    from p3.sweep.executors import usable_cores
+    from p3.processes import usable_cores
 
     if not hasattr(os, "sched_getaffinity"):
         pytest.skip("no CPU affinity on this platform")

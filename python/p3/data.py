@@ -13,12 +13,10 @@ read; generation resumes where it stopped.
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 import re
 import zipfile
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +26,7 @@ from . import __version__
 from ._core import Gripper, Oracle, P3Error, Workspace, shape_info
 from ._validate import int_at_least
 from .files import atomic_write
+from .processes import spawn_pool, usable_cores
 from .progress import bar
 from .sim import make_env, split_seed
 
@@ -173,8 +172,6 @@ def generate(
     int_at_least(n, "n", 1)
     int_at_least(seed_start, "seed_start", 0)
     if workers is None:
-        from .sweep.executors import usable_cores
-
         workers = usable_cores()
     int_at_least(workers, "workers", 1)
     first = (seed_start + (split == "train")) // 2  # index of the split's first seed >= seed_start
@@ -202,9 +199,7 @@ def generate(
                 write_episode(path, record_episode(env, seed))
                 shown.update(1)
         else:
-            # Fresh interpreters ("spawn"), not forks: the parent may hold threads (rayon's, torch's).
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(task, render)) as pool:
+            with spawn_pool(workers, _init_worker, (task, render)) as pool:
                 for _ in pool.map(_record_and_write, todo, chunksize=max(1, min(16, len(todo) // (4 * workers)))):
                     shown.update(1)
     return root

@@ -153,8 +153,7 @@ def run(
     two-thread trainings one after the other (BENCHMARKS.md, "The quickstart's two trainings"). The
     thread count changes float rounding, not the recipe: the two orders agree to rounding, not to
     the bit."""
-    import concurrent.futures
-    import multiprocessing
+    from .processes import spawn_pool
 
     root = Path(out)
     ours, baseline = recipes.get("p3-fast"), recipes.get("baseline")
@@ -185,7 +184,7 @@ def run(
 
     pool = pending = None
     if side_by_side:
-        pool = concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        pool = spawn_pool(1)
         pending = pool.submit(_train_and_evaluate, *baseline_job, 1)
         torch.set_num_threads(1)
     else:

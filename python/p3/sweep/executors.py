@@ -3,25 +3,15 @@
 
 from __future__ import annotations
 
-import multiprocessing
 from collections.abc import Callable
-import os
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import asdict
 from pathlib import Path
 
 from .._core import P3Error
 from .._validate import int_at_least
+from ..processes import spawn_pool, usable_cores
 from .grid import Unit
-
-
-def usable_cores() -> int:
-    """The cores this process may run on (its affinity, which a container or `taskset` may limit), not
-    the host's: the default number of workers, and the threads they split between them."""
-    try:
-        return len(os.sched_getaffinity(0)) or 1
-    except AttributeError:  # no affinity on macOS and Windows
-        return os.cpu_count() or 1
 
 
 def check_pool(workers: int | None, threads: int | None) -> None:
@@ -39,8 +29,7 @@ def _run_pool(run: Callable, grid_dict: dict, todo: list[Unit], out: Path, worke
         return
     workers = min(workers, len(todo))
     threads = threads or max(1, usable_cores() // workers)
-    context = multiprocessing.get_context("spawn")  # fresh interpreters: the parent holds torch's threads
-    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+    with spawn_pool(workers) as pool:
         futures = {pool.submit(run, grid_dict, asdict(u), str(out), threads): u for u in todo}
         pending = set(futures)
         while pending:
