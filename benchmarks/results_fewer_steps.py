@@ -10,6 +10,7 @@ choose anything). Resumable: a finished training or evaluation is not redone.
     python benchmarks/results_fewer_steps.py --candidates c4-cos1500 --tasks cube --seeds 0,1,2
     python benchmarks/results_fewer_steps.py --candidates c4-cos1500 --final          # + fresh episodes
     python benchmarks/results_fewer_steps.py --table-only                             # what is done so far
+    python benchmarks/results_fewer_steps.py --failures p3-fast-sym                   # what the lost episodes got wrong
 
 Per-episode rows (with seeds) and the summaries go to results/fewer-steps/<unit>/; the table and the
 figure to results/fewer-steps/.
@@ -115,6 +116,36 @@ def rows_on_disk(out: Path) -> list[dict]:
     return rows
 
 
+def failures_table(out: Path, name: str, task: str = "cube") -> str:
+    """Where a candidate's failed episodes lose their precision: the median of each module's error
+    (against the oracle's labels, before execution) over the episodes that succeeded and over those
+    that failed, per split and view, from the per-attempt rows of every seed (an episode may hold more
+    than one attempt)."""
+    import csv
+
+    lines = [
+        "| episodes | view | seeds | attempts that succeeded / all | attention mm / deg, succeeded | failed | transport mm / deg, succeeded | failed |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for split in SPLITS:
+        for turned in (False, True):
+            files = sorted(out.glob(f"{task}-{name}-seed*/eval-{split}{'-turned' if turned else ''}.csv"))
+            rows = [r for f in files for r in csv.DictReader(f.open())]
+            if not rows:
+                continue
+            won = [r for r in rows if r["success"] == "True"]
+            lost = [r for r in rows if r["success"] != "True"]
+
+            def med(group: list[dict], module: str) -> str:
+                if not group:
+                    return "-"
+                return f"{np.median([float(r[module + '_mm']) for r in group]):.2f} / {np.median([float(r[module + '_deg']) for r in group]):.2f}"
+
+            episodes = f"{SPLITS[split][2]} {'validation' if split == 'val' else 'fresh test'}"
+            lines.append(f"| {episodes} | {'turned' if turned else 'plain'} | {len(files)} | {len(won)} / {len(rows)} | {med(won, 'attention')} | {med(lost, 'attention')} | {med(won, 'transport')} | {med(lost, 'transport')} |")
+    return "\n".join(lines)
+
+
 def mean_sd(values: list[float], scale: float = 1.0, fmt: str = ".2f") -> str:
     v = np.array(values, dtype=float) * scale
     return f"{v.mean():{fmt}}" + (f" ± {v.std(ddof=1):{fmt}}" if len(v) > 1 else "")  # sample sd
@@ -192,12 +223,16 @@ def main() -> None:
     parser.add_argument("--runs", default="runs/fewer-steps", help="data and checkpoints (not committed)")
     parser.add_argument("--out", default="results/fewer-steps")
     parser.add_argument("--table-only", action="store_true")
+    parser.add_argument("--failures", metavar="CANDIDATE", help="only the module errors of the cube episodes CANDIDATE won against those it lost")
     parser.add_argument(
         "--seconds-per-step", type=float, default=0.34,
         help="for the figure's minutes axis: the step time of a quiet machine (default: ic-qr exact bf16 on the 2-core Xeon, BENCHMARKS.md)",
     )
     args = parser.parse_args()
     root, out = Path(args.runs), Path(args.out)
+    if args.failures:
+        print(failures_table(out, args.failures))
+        return
     if not args.table_only:
         for name in args.candidates.split(","):
             if name not in CANDIDATES:
