@@ -122,17 +122,31 @@ def table_frame() -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def test_table_one_groups_the_insertions_by_symmetry_as_the_paper_does():
+    from p3.sim import task_names
+    from p3.tables import task_group
+
+    groups = {t: task_group(t) for t in task_names()}
+    assert groups == {
+        "block-insertion-l": "insertion, no symmetry", "block-insertion-t": "insertion, no symmetry",
+        "block-insertion-cuboid": "insertion, 2 symmetries", "block-insertion-long-cuboid": "insertion, 2 symmetries",
+        "block-insertion-double-l": "insertion, 2 symmetries", "block-insertion-cube": "insertion, 4 symmetries",
+        "block-insertion-cross": "insertion, 4 symmetries", "assembling-kits": "kits", "assembling-kits-unseen": "kits",
+    }
+
+
 def test_table_one_compares_the_baseline_with_the_best_configuration():
     from p3.tables import table_one, to_latex, to_markdown
 
     rows = table_one(table_frame())
-    assert [(r["group"], r["module"]) for r in rows] == [("insertion", "attention"), ("insertion", "transport"), ("kits", "attention"), ("kits", "transport")]
+    groups = ["insertion, no symmetry", "insertion, 4 symmetries", "kits"]  # the L's, the cube's, in the paper's order
+    assert [(r["group"], r["module"]) for r in rows] == [(g, m) for g in groups for m in ("attention", "transport")]
     for r in rows:
         assert r["steps"] == 2000  # the last snapshot
         assert r["baseline_mm"] == 4.0 and r["best_mm"] == 2.0 and r["improvement_mm"] == pytest.approx(50.0)
         assert r["best"].startswith(("fc / exact / iterative", "qr / exact / iterative"))
     md = to_markdown(rows)
-    assert "| insertion | transport | 4.00 | **2.00** | +50% |" in md
+    assert "| insertion, 4 symmetries | transport | 4.00 | **2.00** | +50% |" in md
     tex = to_latex(rows)
     assert "\\textbf{2.00}" in tex and tex.startswith("\\begin{tabular}") and "50\\%" in tex
 
@@ -142,7 +156,7 @@ def test_the_tables_cli_writes_markdown_and_latex(tmp_path, capsys):
     table_frame().to_csv(csv, index=False)
     assert main(["tables", str(csv), "--markdown", str(tmp_path / "t.md"), "--latex", str(tmp_path / "t.tex")]) == 0
     md = (tmp_path / "t.md").read_text()
-    assert md.startswith("Table I") and md.count("| insertion |") == 2 and md.count("| kits |") == 2
+    assert md.startswith("Table I") and md.count("| insertion, no symmetry |") == 2 and md.count("| insertion, 4 symmetries |") == 2 and md.count("| kits |") == 2
     assert "Table II" not in md  # no combined models in these rows
     assert "\\bottomrule" in (tmp_path / "t.tex").read_text()
 

@@ -293,7 +293,7 @@ def test_tables_and_analysis_run_on_the_tiny_grid(uninterrupted, capsys):
 
     assert main(["tables", str(uninterrupted.parent)]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("Table I") and "| insertion | attention |" in out and "| insertion | transport |" in out and "Table II" in out
+    assert out.startswith("Table I") and "| insertion, 4 symmetries | attention |" in out and "| insertion, 4 symmetries | transport |" in out and "Table II" in out
     assert "chosen on the validation episodes" in out
     assert main(["analyze", str(uninterrupted.parent), "--metric", "transport_deg"]) == 0
     assert "selected:" in capsys.readouterr().out

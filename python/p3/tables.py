@@ -1,6 +1,7 @@
 """The paper's Tables I and II from a sweep's results, as Markdown and LaTeX.
 
-Table I: per task group and module, the baseline's errors against the best configuration's, with the
+Table I: per task group (the insertions by their block's rotational symmetry, as the paper groups
+them, and the kits) and module, the baseline's errors against the best configuration's, with the
 improvement in percent (the better entry of each pair in bold, as the paper marks it). Table II: the
 execution errors of the combined models per task and number of demonstrations: the baseline (ic-cr,
 discrete training and inference) and ic-cr, fc-cr, ic-qr, fc-qr with exact training and iterative
@@ -30,8 +31,19 @@ __all__ = ["table_one", "table_two", "to_latex", "to_markdown", "two_to_latex", 
 BASELINE = {"attention": "ic", "transport": "cr"}
 
 
+# The paper's Table I groups the insertion tasks by their block's rotational symmetry, the kits apart.
+GROUPS = ("insertion, no symmetry", "insertion, 2 symmetries", "insertion, 4 symmetries", "kits")
+
+
 def task_group(task: str) -> str:
-    return "kits" if task.startswith("assembling-kits") else "insertion"
+    """The task's group in Table I: the kits, or the insertions by the order of their block's symmetry
+    (the L and the T have none; the cuboids and the double L two; the cube and the cross four)."""
+    from . import shapes
+
+    if task.startswith("assembling-kits"):
+        return "kits"
+    order = shapes.get(task.removeprefix("block-insertion-")).symmetry_order
+    return GROUPS[{1: 0, 2: 1, 4: 2}[order]]
 
 
 def _splits(frame) -> tuple[object, object, str]:
@@ -61,7 +73,7 @@ def table_one(frame) -> list[dict]:
     choose, report, caption = _splits(last)
     config = ["variant", "method", "inference"]
     out = []
-    for (group, module), rows in sorted(report.groupby(["group", "module"]), key=lambda kv: (kv[0][0] != "insertion", kv[0])):
+    for (group, module), rows in sorted(report.groupby(["group", "module"]), key=lambda kv: (GROUPS.index(kv[0][0]), kv[0][1])):
         base = rows[(rows["variant"] == BASELINE[module]) & (rows["method"] == "discrete") & (rows["inference_method"] == "discrete")]
         if base.empty:
             raise AnalysisError(f"{group} {module}: no baseline rows ({BASELINE[module]}, discrete training, discrete inference)")
