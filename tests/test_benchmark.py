@@ -132,6 +132,17 @@ def test_the_test_episodes_start_where_the_grid_says_and_a_directory_keeps_its_s
         run_benchmark(BenchmarkGrid(tasks=("block-insertion-cube",), test_seed_start=-1), tmp_path / "never", workers=1, progress=False)
     assert not (tmp_path / "never").exists()
 
+
+def test_each_finished_unit_prints_its_cell_and_quiet_prints_none(tmp_path, capsys):
+    grid = load_benchmark(grid_file(tmp_path, SMALL.replace("seeds = [0, 1]", "seeds = [0]")))
+    run_benchmark(grid, tmp_path / "loud", workers=1, progress=True)
+    (row,) = read_rows(tmp_path / "loud")
+    err = capsys.readouterr().err
+    line = f"block-insertion-cube-n1-baseline-s0: strict {100 * row['success']:.0f}%, loose {100 * row['loose_success']:.0f}% on 2 test episodes, execution "
+    assert line in err and " 1 steps, " in err
+    run_benchmark(grid, tmp_path / "quiet", workers=1, progress=False)
+    assert "block-insertion-cube-n1-baseline-s0:" not in capsys.readouterr().err
+
 def test_units_run_seed_by_seed_and_recipe_by_recipe_over_the_tasks():
     from p3.benchmark import BenchmarkGrid
 

@@ -312,9 +312,16 @@ def run_benchmark(
         shown.update(1)
         if error is not None:
             shown.write(f"unit {unit.key} failed: {error.splitlines()[0]}", file=sys.stderr)
+        elif progress:  # hours apart on a CPU: each cell as it lands, not only a count
+            shown.write(f"{unit.key}: {_unit_line(row, seconds)}", file=sys.stderr)
     shown.close()
     db.close()
     return db_path
+
+
+def _unit_line(row: dict, seconds: float) -> str:
+    return (f"strict {100 * row['success']:.0f}%, loose {100 * row['loose_success']:.0f}% on {row['test_episodes']} test episodes, "
+            f"execution {row['execution_mm']:.2f} mm / {row['execution_deg']:.2f} deg, {row['steps']} steps, {seconds / 60:.1f} min")
 
 
 def read_rows(path: str | os.PathLike) -> list[dict]:
