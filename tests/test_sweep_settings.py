@@ -178,3 +178,21 @@ def test_worker_and_thread_counts_below_one_are_refused_before_anything_runs(tmp
     assert proc.returncode == 2, stderr
     assert f"invalid {name}: expected an integer >= 1, got {value}" in stderr
     assert not out.exists()  # refused before the directory or its demonstrations were made
+
+
+
+def test_a_finished_unit_prints_its_best_test_error_and_quiet_prints_none(tmp_path, capsys):
+    from p3.sweep import read_results, run_sweep
+
+    grid = load_grid(grid_file(tmp_path, 'preset = "tiny"\nmodules = ["attention"]\nattention = ["ic"]\nmethods = ["discrete"]\n'
+                               'combined = []\ntest_episodes = 1\nvalidation_episodes = 1\nrender = "ortho"\nprecision = "fp32"\n'))
+    (unit,) = grid.units()
+    run_sweep(grid, tmp_path / "loud", workers=1, progress=True)
+    rows = read_results(tmp_path / "loud")
+    test = rows[rows["split"] == "test"]
+    best = test.sort_values(["error_deg", "error_mm"]).iloc[0]
+    tied = test[(test["error_deg"] == best["error_deg"]) & (test["error_mm"] == best["error_mm"])]["inference"]
+    err = capsys.readouterr().err
+    assert any(f"{unit.key}: at step 2, test error {best['error_mm']:.2f} mm / {best['error_deg']:.2f} deg at best ({name})" in err for name in tied)
+    run_sweep(grid, tmp_path / "quiet", workers=1, progress=False)
+    assert f"{unit.key}:" not in capsys.readouterr().err

@@ -140,7 +140,20 @@ def run_sweep(grid: Grid, out: str | os.PathLike, workers: int | None = None, ra
             failed += 1
             shown.set_postfix_str(f"{failed} failed")
             shown.write(f"unit {unit.key} failed: {error.splitlines()[0]}", file=sys.stderr)
+        elif progress and rows:
+            shown.write(f"{unit.key}: {_unit_line(rows, seconds)}", file=sys.stderr)
     shown.close()
     db.close()
     return db_path
+
+
+def _unit_line(rows: list[dict], seconds: float) -> str:
+    """A finished unit in one line: its lowest test error at its last snapshot, over the inference
+    settings (what a long sweep's log shows as units land; the choice itself is `p3 tables`')."""
+    last = max(r["steps"] for r in rows)
+    test = [r for r in rows if r["steps"] == last and r.get("split") == "test" and r.get("error_deg") is not None and r.get("error_mm") is not None]
+    if not test:
+        return f"{len(rows)} rows, {seconds / 60:.1f} min"
+    best = min(test, key=lambda r: (r["error_deg"], r["error_mm"]))
+    return f"at step {last}, test error {best['error_mm']:.2f} mm / {best['error_deg']:.2f} deg at best ({best['inference']}), {seconds / 60:.1f} min"
 
