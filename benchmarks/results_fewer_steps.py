@@ -55,6 +55,10 @@ CANDIDATES = {
     # p3-fast at batch 4 for the same wall time on a 2-core EPYC (fp32: 1.37x the samples per second of
     # batch 1, benchmarks/bench_step_cost.py --batches): 350 steps, 1400 samples; the learning rate
     # scaled by the square root of the batch, the average's horizon and check cut to the shorter run.
+    # p3-fast with 4 of its 8 place negatives inside the 5-degree margin that symmetric labels keep
+    # around every positive (1 to 5 degrees off): the lost attempts' place rotations are 3.3-4.7
+    # degrees off (RESULTS.md, "what the lost episodes got wrong"), where no negative was ever drawn.
+    "p3-fast-sym-near4": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True, near_negatives=4, near_negative_deg=5.0),
     "p3-fast-sym-b4": dict(steps=350, batch_size=4, lr=2e-3, lr_schedule="cosine", warmup_steps=35, place_negatives=11, symmetric_labels=True, ema=0.997, average_check_every=175),
 }
 TASKS = {"cube": "block-insertion-cube", "l": "block-insertion-l"}

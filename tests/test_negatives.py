@@ -29,7 +29,7 @@ def test_near_negatives_lie_between_one_degree_and_the_range_on_both_sides(perio
 
 
 @pytest.mark.parametrize(
-    "bad", [dict(near_negatives=18), dict(near_negatives=-1), dict(near_negatives=2, symmetric_labels=True), dict(near_negative_deg=0.5)]
+    "bad", [dict(near_negatives=18), dict(near_negatives=18, symmetric_labels=True), dict(near_negatives=-1), dict(near_negative_deg=0.5)]
 )
 def test_bad_near_negatives_are_refused_by_name(bad):
     with pytest.raises(InvalidParameterError, match="near_negative"):
@@ -61,3 +61,56 @@ def test_the_losses_draw_near_negatives_about_their_own_labels():
         assert torch.allclose(angles[:, 0], label)  # the positive first
         gap = torch.rad2deg(torch.remainder(angles[:, -5:] - label[:, None] + period / 2, period) - period / 2).abs()
         assert bool(((gap >= 1 - 1e-4) & (gap <= 10 + 1e-4)).all()), (which, gap)
+
+
+def _symmetric_rotations(cfg_train: TrainConfig, order: int, delta: float, samples: int = 40) -> torch.Tensor:
+    """The rotations the symmetric transport loss scores for `samples` copies of one place of an
+    object of `order` (the demonstrated turn, its J equivalents, then the negatives)."""
+    from p3.model import Transporter
+    from p3.training import Batch, transport_loss
+
+    cfg = ModelConfig.preset("tiny", transport="qr")
+    model = Transporter.new(cfg)
+    h, w = cfg.image_shape
+    j = 3
+    turns = [2 * math.pi * (k + 1) / order for k in range(j)]
+    batch = Batch(
+        obs=torch.zeros(samples, 4, h, w), pick_px=torch.tensor([[h // 2, w // 2]] * samples), place_px=torch.tensor([[h // 3, w // 3]] * samples),
+        pick_theta=torch.zeros(samples), place_theta=torch.full((samples,), delta),
+        equivalent_px=torch.tensor([[[h // 3, w // 3]] * j] * samples), equivalent_rotations=torch.tensor([turns] * samples),
+        equivalent_valid=torch.tensor([[k + 1 < order for k in range(j)]] * samples),
+    )
+    seen = {}
+    logits = model.transport.logits
+    model.transport.logits = lambda obs, px, rotations: (seen.setdefault("place", rotations), logits(obs, px, rotations))[1]
+    transport_loss(model, batch, cfg_train, torch.Generator().manual_seed(3))
+    return seen["place"]
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_symmetric_labels_put_near_negatives_inside_the_margin_and_the_rest_outside(order):
+    delta = 0.3
+    cfg = TrainConfig(method="exact", symmetric_labels=True, place_negatives=11, near_negatives=4, near_negative_deg=4.0)
+    rotations = _symmetric_rotations(cfg, order, delta)
+    assert rotations.shape == (40, 1 + 3 + 11 - 3)
+    negatives = rotations[:, 4:]
+    period = 2 * math.pi / order
+    # Distance to the nearest positive (every turn delta + k * period).
+    gap = torch.rad2deg((torch.remainder(negatives - delta + period / 2, period) - period / 2).abs())
+    far, near = gap[:, :-4], gap[:, -4:]
+    assert bool((far >= 5.0 - 1e-3).all())
+    assert bool(((near >= 1.0 - 1e-3) & (near <= 4.0 + 1e-3)).all())
+    turned = torch.remainder(negatives[:, -4:] - delta, 2 * math.pi)
+    assert len(set(torch.round(turned / period).long().remainder(order).flatten().tolist())) == order  # about every positive
+
+
+def test_symmetric_labels_without_near_negatives_draw_as_before():
+    # near_negatives = 0 takes no extra draws: runs started before the option resume unchanged.
+    delta = 0.3
+    rotations = _symmetric_rotations(TrainConfig(method="exact", symmetric_labels=True, place_negatives=11), 4, delta)
+    g = torch.Generator().manual_seed(3)
+    u = torch.rand(40, 8, generator=g)
+    copies = torch.floor(torch.rand(40, 8, generator=g) * 4)
+    margin, period = math.radians(5.0), math.pi / 2
+    expected = torch.remainder(delta + margin + u * (period - 2 * margin) + copies * period, 2 * math.pi)
+    assert torch.allclose(rotations[:, 4:], expected, atol=1e-6)

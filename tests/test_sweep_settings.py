@@ -46,7 +46,7 @@ def test_units_start_from_the_grids_recipe_and_take_its_settings(tmp_path):
 
 def test_settings_that_clash_fail_when_the_grid_is_read(tmp_path):
     with pytest.raises(GridError, match="near_negatives"):
-        load_grid(grid_file(tmp_path, "near_negatives = 4\nsymmetric_labels = true\n"))
+        load_grid(grid_file(tmp_path, "near_negatives = 20\nsymmetric_labels = true\n"))
     with pytest.raises(GridError, match="near_negatives"):
         load_grid(grid_file(tmp_path, "near_negatives = 20\n"))  # more than the pick's 17 negatives
 

@@ -214,8 +214,9 @@ class TrainConfig:
     at most a tenth of `steps`, so that a recipe's warm-up shrinks with a shortened run).
     `near_negatives`: exact training: how many of the pick's and of the place's random negatives are
     drawn near the label's rotation instead of anywhere, between 1 degree and `near_negative_deg`
-    to either side, so that the rotation scores learn to tell small turns apart (not in the paper;
-    not with symmetric labels, whose negatives keep their margin from every positive)."""
+    to either side, so that the rotation scores learn to tell small turns apart (not in the paper).
+    With symmetric labels, whose other negatives keep 5 degrees from every positive, the place's near
+    ones are drawn about a random positive, inside that margin."""
 
     method: str = "discrete"
     steps: int = 1000
@@ -252,8 +253,6 @@ class TrainConfig:
         _int_at_least("near_negatives", self.near_negatives, 0)
         if self.near_negatives > min(self.pick_negatives, self.place_negatives):
             _fail("near_negatives", f"at most the pick and place negatives ({self.pick_negatives}, {self.place_negatives})", self.near_negatives)
-        if self.near_negatives and self.symmetric_labels:
-            _fail("near_negatives", "0 with symmetric labels", self.near_negatives)
         if isinstance(self.near_negative_deg, bool) or not (isinstance(self.near_negative_deg, (int, float)) and 1 < self.near_negative_deg <= 90):
             _fail("near_negative_deg", "degrees in (1, 90]", self.near_negative_deg)
         for name in ("pick_bins", "place_bins", "pick_negatives", "place_negatives"):

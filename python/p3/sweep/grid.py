@@ -250,7 +250,7 @@ def load_grid(path: str | os.PathLike) -> Grid:
             _fail(path, "inference", KEYS["inference"], inf)
         kw["inference"] = {m: _searches(path, m, inf.get(m, PAPER_INFERENCE[m])) for m in MODULES}
     grid = Grid(**kw)
-    # Settings that are each valid may not be together (near negatives beside symmetric labels): every
+    # Settings that are each valid may not be together (more near negatives than negatives): every
     # unit's configuration is built now, so that the grid fails here and not unit by unit.
     for unit in grid.units():
         try:

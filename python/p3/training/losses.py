@@ -108,7 +108,8 @@ def _symmetric_transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig
     correct answer: the probability of all of them together is maximised (-log of their sum). Discrete:
     the bin of each equivalent rotation at its own place pixel. Exact: the J equivalent rotations join the
     demonstrated one as positives, and the negatives (`place_negatives` - J of them, so the cost is
-    unchanged) are drawn at least 5 degrees from every positive."""
+    unchanged) are drawn at least 5 degrees from every positive, except `cfg.near_negatives` of them,
+    1 degree to `cfg.near_negative_deg` from one."""
     b, _, h, w = batch.obs.shape
     dev = batch.obs.device
     delta = torch.remainder(batch.place_theta - batch.pick_theta, TAU)
@@ -133,9 +134,19 @@ def _symmetric_transport_loss(model: Transporter, batch: Batch, cfg: TrainConfig
         # rotation plus a random whole number of periods.
         period = torch.where(batch.equivalent_rotations[:, 0] > 0, batch.equivalent_rotations[:, 0], torch.full((b,), TAU, device=dev))
         count = max(cfg.place_negatives - j, 1)
-        u = torch.rand(b, count, generator=generator).to(dev)
-        copies = torch.floor(torch.rand(b, count, generator=generator).to(dev) * torch.round(TAU / period)[:, None])
+        near = min(cfg.near_negatives, count)
+        u = torch.rand(b, count - near, generator=generator).to(dev)
         offset = margin + u * (period[:, None] - 2 * margin)
+        if near:
+            # Near negatives go inside the margin, 1 degree to `near_negative_deg` to either side of a
+            # positive (never past half the period, where the next positive's side begins): the turns
+            # the margin leaves untaught are where the transport's lost attempts are (RESULTS.md).
+            lo = math.radians(1.0)
+            hi = torch.clamp(period / 2 - lo, max=math.radians(cfg.near_negative_deg))[:, None]
+            gap = lo + torch.rand(b, near, generator=generator).to(dev) * (hi - lo)
+            side = torch.rand(b, near, generator=generator).to(dev).lt(0.5).to(gap.dtype) * 2 - 1
+            offset = torch.cat([offset, side * gap], dim=1)
+        copies = torch.floor(torch.rand(b, count, generator=generator).to(dev) * torch.round(TAU / period)[:, None])
         negatives = torch.remainder(delta[:, None] + offset + copies * period[:, None], TAU)
         rotations = torch.cat([delta[:, None], eq_rot, negatives], dim=1)
         bins = torch.arange(1 + j, device=dev).expand(b, 1 + j)
