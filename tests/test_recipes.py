@@ -49,6 +49,8 @@ def test_a_flag_overrides_one_setting_and_keeps_the_rest():
     assert cfg.lr == 3e-4 and cfg.augment is False
     assert cfg.method == paper.train_config().method and model == paper.model_config()
     assert inference.turned_view and inference.place.n == 8 and inference.pick == paper.inference.pick
+    _, _, cfg, _ = resolved("--recipe", "p3-fast", "--near-negatives", "4", "--near-negative-deg", "5")
+    assert (cfg.near_negatives, cfg.near_negative_deg, cfg.symmetric_labels) == (4, 5.0, True)
 
 
 def test_a_model_flag_overrides_one_model_setting():
@@ -71,7 +73,8 @@ def test_switching_the_search_method_starts_from_its_defaults():
     [
         (("--recipe", "baseline", "--place-negatives", "11"), "--place-negatives"),
         (("--method", "discrete", "--near-negatives", "2"), "--near-negatives"),
-        (("--recipe", "p3-fast", "--method", "discrete", "--near-negatives", "2"), "--near-negatives"),  # not the symmetric labels' complaint
+        (("--recipe", "p3-fast", "--method", "discrete", "--near-negatives", "2"), "--near-negatives"),
+        (("--method", "discrete", "--near-negative-deg", "5"), "--near-negative-deg"),
     ],
 )
 def test_negatives_with_discrete_training_are_refused_not_ignored(argv, named):

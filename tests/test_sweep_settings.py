@@ -49,6 +49,8 @@ def test_settings_that_clash_fail_when_the_grid_is_read(tmp_path):
         load_grid(grid_file(tmp_path, "near_negatives = 20\nsymmetric_labels = true\n"))
     with pytest.raises(GridError, match="near_negatives"):
         load_grid(grid_file(tmp_path, "near_negatives = 20\n"))  # more than the pick's 17 negatives
+    with pytest.raises(GridError, match="near_negative_deg"):
+        load_grid(grid_file(tmp_path, "near_negative_deg = 0.5\n"))
 
 
 @pytest.mark.parametrize(
@@ -80,6 +82,7 @@ SETTINGS = [
     ("batch_size", "3", 3), ("lr", "5e-4", 5e-4), ("position_sigma", "1.0", 1.0), ("ema", "0.99", 0.99), ("average_check_every", "7", 7),
     ("augment", "false", False), ("turn_objects", "true", True), ("symmetric_labels", "true", True), ("lr_schedule", '"cosine"', "cosine"),
     ("warmup_steps", "5", 5), ("place_negatives", "11", 11), ("near_negatives", "4", 4),
+    ("near_negative_deg", "5.0", 5.0),
 ]
 
 

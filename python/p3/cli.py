@@ -24,7 +24,7 @@ class _HelpFormatter(argparse.HelpFormatter):
 # The options that override one of a recipe's settings, each named as the ModelConfig / TrainConfig
 # field it sets (--preset is the preset's name).
 MODEL_FLAGS = ("attention", "transport", "place_anchor", "backbone")
-TRAIN_FLAGS = ("method", "batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "near_negatives", "augment", "turn_objects", "symmetric_labels", "position_sigma", "ema", "average_check_every", "seed", "steps")
+TRAIN_FLAGS = ("method", "batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "near_negatives", "near_negative_deg", "augment", "turn_objects", "symmetric_labels", "position_sigma", "ema", "average_check_every", "seed", "steps")
 
 
 def _recipe_default(field: str) -> str:
@@ -103,7 +103,7 @@ def _train_configs(args: argparse.Namespace, steps: int | None = None, workspace
     if getattr(args, "snapshots", ()):
         train["snapshots"] = args.snapshots
     if train.get("method", recipe.train_config().method) == "discrete":  # every bin is scored: negatives would be ignored
-        given = [f"--{name.replace('_', '-')}" for name in ("place_negatives", "near_negatives") if name in train]
+        given = [f"--{name.replace('_', '-')}" for name in ("place_negatives", "near_negatives", "near_negative_deg") if name in train]
         if given:
             command = getattr(args, "command", "train")
             raise SystemExit(f"p3 {command}: error: {', '.join(given)} apply to exact training only, and this run trains discretely (recipe {recipe.name!r}; --method exact uses them)")
@@ -381,7 +381,11 @@ def _add_model_options(p: argparse.ArgumentParser, steps: bool = True) -> None:
     )
     p.add_argument(
         "--near-negatives", type=int, default=None, metavar="N",
-        help=f"exact training: N of the pick's and the place's negatives drawn 1 to 10 degrees from the label, to tell small turns apart ({d('near_negatives')})",
+        help=f"exact training: N of the pick's and the place's negatives drawn 1 to --near-negative-deg degrees from the label, to tell small turns apart ({d('near_negatives')})",
+    )
+    p.add_argument(
+        "--near-negative-deg", type=float, default=None, metavar="DEG",
+        help=f"exact training: how far from the label the near negatives go, in degrees ({d('near_negative_deg')})",
     )
     p.add_argument("--augment", action=argparse.BooleanOptionalAction, default=None, help=f"SE(2) data augmentation ({d('augment')})")
     p.add_argument(

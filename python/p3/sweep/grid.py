@@ -66,6 +66,7 @@ KEYS = {
     "warmup_steps": "an integer >= 0",
     "place_negatives": "an integer >= 1 (exact training)",
     "near_negatives": "an integer >= 0 (exact training; at most the pick and place negatives)",
+    "near_negative_deg": "degrees in (1, 90]: how far from a label the near negatives go",
     "backbone": "'resnet43' or 'c4' (C4-equivariant networks)",
     "place_anchor": "'crop' or 'pick' (the baseline units always take the pick anchor)",
     "augment": "true or false",
@@ -84,7 +85,7 @@ COMBINED_INFERENCE = {
     "iterative": recipes.get("p3").inference_config(turned_view=False),
 }
 # The TrainConfig settings a grid may set over its recipe (variant and method come from the units).
-TRAIN_KEYS = ("batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "near_negatives", "position_sigma", "ema", "average_check_every", "augment", "turn_objects", "symmetric_labels")
+TRAIN_KEYS = ("batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "near_negatives", "near_negative_deg", "position_sigma", "ema", "average_check_every", "augment", "turn_objects", "symmetric_labels")
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,7 @@ class Grid:
     warmup_steps: int | None = None
     place_negatives: int | None = None
     near_negatives: int | None = None
+    near_negative_deg: float | None = None
     place_anchor: str | None = None
     backbone: str | None = None
     augment: bool | None = None
@@ -221,7 +223,7 @@ def load_grid(path: str | os.PathLike) -> Grid:
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 _fail(path, key, KEYS[key], v)
             kw[key] = v
-    for key, ok in (("lr", lambda v: v > 0), ("position_sigma", lambda v: v >= 0), ("ema", lambda v: 0 <= v < 1)):
+    for key, ok in (("lr", lambda v: v > 0), ("position_sigma", lambda v: v >= 0), ("ema", lambda v: 0 <= v < 1), ("near_negative_deg", lambda v: 1 < v <= 90)):
         if key in raw:
             if isinstance(raw[key], bool) or not isinstance(raw[key], (int, float)) or not ok(raw[key]):
                 _fail(path, key, KEYS[key], raw[key])
