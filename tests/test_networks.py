@@ -258,7 +258,12 @@ def test_inference_settings_of_an_older_p3_read_without_refinement():
     old = InferenceConfig.iterative(4, 4).to_dict()
     for search in ("pick", "place"):
         del old[search]["refine"]
+    del old["quarter_views"]
     assert InferenceConfig.from_dict(old) == InferenceConfig.iterative(4, 4)
+    four = InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True)
+    assert InferenceConfig.from_dict(four.to_dict()) == four
+    with pytest.raises(p3.InvalidParameterError, match="invalid quarter_views"):
+        InferenceConfig(quarter_views=1)
     with pytest.raises(p3.InvalidParameterError, match="invalid refine"):
         RotationSearch("iterative", 6, 3, 4, refine="yes")
 
@@ -496,3 +501,67 @@ def test_the_turned_view_is_equivariant_under_a_turn_of_the_scene(transport):
     # Without the turned view the two predictions are those of two different images.
     plain, _ = predict_place(model, obs, grip, inference.place)
     assert (plain.x, plain.y, plain.theta) != pytest.approx((place.x, place.y, place.theta))
+
+
+@pytest.mark.parametrize("k", [0, 1, 2, 3, -1, 5])
+def test_a_turned_pixel_is_where_the_turned_image_has_it(k):
+    from p3.inference import _turned, _turned_pixels
+
+    h, w = 5, 8
+    img = torch.arange(h * w, dtype=torch.float32).view(1, 1, h, w)
+    px = torch.tensor([[r, c] for r in range(h) for c in range(w)])
+    turned = _turned(img, k)[0, 0]
+    moved = _turned_pixels(px, (h, w), k)
+    assert torch.equal(turned[moved[:, 0], moved[:, 1]], img[0, 0, px[:, 0], px[:, 1]])
+    assert torch.equal(_turned(_turned(img, k), -k), img)
+
+
+def test_one_quarter_view_turns_the_scene_counter_clockwise():
+    """View 1 is the scene turned by +pi/2 in the world (what a crop rotated by +pi/2 shows)."""
+    from p3.inference import _turned
+
+    img = torch.zeros(1, 1, 9, 9)
+    img[0, 0, 4, 4], img[0, 0, 4, 7], img[0, 0, 2, 4] = 1.0, 1.0, 0.5
+    crop = rotated_crops(img, torch.tensor([[4, 4]]), torch.tensor([[math.pi / 2]]), 9)[0, 0]
+    assert torch.allclose(crop, _turned(img, 1)[0], atol=1e-6)
+
+
+@pytest.mark.parametrize("transport", ["cr", "qr"])
+def test_the_four_views_are_equivariant_under_a_quarter_turn_of_the_scene(transport):
+    """With the turned view and the quarter views (the four turns of the scene), predicting on the
+    scene turned by +pi/2 gives the prediction on the scene, turned by +pi/2 about the workspace centre,
+    for any weights. The turned scene lies on the workspace with its sides swapped, so a second model
+    with the same weights works on it."""
+    torch.manual_seed(0)
+    cfg = ModelConfig.preset("tiny", transport=transport)
+    (x0, x1), (y0, y1), (z0, z1) = cfg.workspace.bounds
+    cx, cy, hx, hy = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 2, (y1 - y0) / 2
+    swapped = ModelConfig.preset("tiny", transport=transport, bounds=((cx - hy, cx + hy), (cy - hx, cy + hx), (z0, z1)))
+    assert swapped.image_shape == cfg.image_shape[::-1]
+    model, turned_model = Transporter.new(cfg).eval(), Transporter.new(swapped).eval()
+    turned_model.attention.load_state_dict(model.attention.state_dict())
+    turned_model.transport.load_state_dict(model.transport.state_dict())
+    obs = torch.rand(1, 4, *cfg.image_shape)
+    turned_obs = torch.rot90(obs, -1, dims=(-2, -1))  # counter-clockwise in the world: rows run along y
+
+    def turn(pose):
+        return p3.SE2(cx - (pose.y - cy), cy + (pose.x - cx), pose.theta + math.pi / 2)
+
+    views = {"turned_view": True, "quarter_views": True}
+    inference = InferenceConfig.iterative(4, 4, **views)
+    pick, _ = predict_pick(model, obs, inference.pick, **views)
+    turned_pick, _ = predict_pick(turned_model, turned_obs, inference.pick, **views)
+    expected = turn(pick)
+    assert (turned_pick.x, turned_pick.y) == pytest.approx((expected.x, expected.y), abs=1e-9)
+    assert p3.se2.angle_distance(turned_pick.theta, expected.theta, order=2) == pytest.approx(0.0, abs=1e-5)
+    centre = cfg.workspace.pixel_to_world([[7, 12]])[0]  # a pixel centre, which turns onto one
+    grip = p3.SE2(centre[0], centre[1], 0.4)
+    place, _ = predict_place(model, obs, grip, inference.place, **views)
+    turned_place, _ = predict_place(turned_model, turned_obs, turn(grip), inference.place, **views)
+    expected = turn(place)
+    assert (turned_place.x, turned_place.y) == pytest.approx((expected.x, expected.y), abs=1e-9)
+    assert p3.se2.angle_distance(turned_place.theta, expected.theta) == pytest.approx(0.0, abs=1e-5)
+    # The turned view alone is not closed under a quarter turn: the two predictions differ.
+    half, _ = predict_place(model, obs, grip, inference.place, turned_view=True)
+    turned_half, _ = predict_place(turned_model, turned_obs, turn(grip), inference.place, turned_view=True)
+    assert (turned_half.x, turned_half.y, turned_half.theta) != pytest.approx((turn(half).x, turn(half).y, turn(half).theta))

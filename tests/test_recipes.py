@@ -133,6 +133,10 @@ def test_checkpoint_records_the_recipe_and_eval_uses_its_inference(cube, tmp_pat
     r = p3("eval", "--model", str(tmp_path / "m" / "step-000002.pt"), "--data", str(test_dir), "--no-turned-view", "--out", str(tmp_path / "plain"), "--quiet")
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "plain.json").read_text())["inference"]["turned_view"] is False
+    r = p3("eval", "--model", str(tmp_path / "m" / "step-000002.pt"), "--data", str(test_dir), "--quarter-views", "--out", str(tmp_path / "four"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    four = json.loads((tmp_path / "four.json").read_text())["inference"]
+    assert four["quarter_views"] is True and four["turned_view"] is True
 
 
 def test_eval_uses_the_inference_the_checkpoint_recorded_not_its_recipes(cube, tmp_path):

@@ -135,7 +135,7 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
         fresh = InferenceConfig.discrete() if method == "discrete" else InferenceConfig.iterative()
         base = dataclasses.replace(
             fresh, pick=dataclasses.replace(fresh.pick, refine=base.pick.refine), place=dataclasses.replace(fresh.place, refine=base.place.refine),
-            subpixel=base.subpixel, turned_view=base.turned_view,
+            subpixel=base.subpixel, turned_view=base.turned_view, quarter_views=base.quarter_views,
         )
     if method == "discrete":
         given = [f"--{name.replace('_', '-')}" for name in ("iterations", "pick_scale", "place_scale") if getattr(args, name) is not None]
@@ -156,7 +156,8 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
         pick, place = dataclasses.replace(pick, refine=args.subangle), dataclasses.replace(place, refine=args.subangle)
     subpixel = base.subpixel if args.subpixel is None else args.subpixel
     turned_view = base.turned_view if args.turned_view is None else args.turned_view
-    return InferenceConfig(pick, place, subpixel, turned_view)
+    quarter_views = base.quarter_views if args.quarter_views is None else args.quarter_views
+    return InferenceConfig(pick, place, subpixel, turned_view, quarter_views)
 
 
 def _describe(inference: InferenceConfig) -> str:
@@ -164,7 +165,7 @@ def _describe(inference: InferenceConfig) -> str:
         return f"{r.n} bins" if r.method == "discrete" else f"{r.iterations} x {r.n}, s={r.scale:g}"
 
     extras = [
-        name for name, on in (("sub-pixel", inference.subpixel), ("sub-angle", inference.pick.refine or inference.place.refine), ("turned view", inference.turned_view)) if on
+        name for name, on in (("sub-pixel", inference.subpixel), ("sub-angle", inference.pick.refine or inference.place.refine), ("turned view", inference.turned_view), ("quarter views", inference.quarter_views)) if on
     ]
     return f"{inference.pick.method}: pick {search(inference.pick)}, place {search(inference.place)}" + "".join(f", {e}" for e in extras)
 
@@ -430,6 +431,10 @@ def _add_inference_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument(
         "--turned-view", action=argparse.BooleanOptionalAction, default=None,
         help=f"add the logits of the scene turned by 180 degrees (twice the cost; not in the paper) (default: {default})",
+    )
+    p.add_argument(
+        "--quarter-views", action=argparse.BooleanOptionalAction, default=None,
+        help=f"add the logits of the scene turned by +-90 degrees (two more looks; not in the paper) (default: {default})",
     )
 
 

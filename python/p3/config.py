@@ -313,22 +313,27 @@ class InferenceConfig:
     """Rotation searches of picking (over pi) and placing (over 2*pi), whether positions are refined
     between pixel centres (`subpixel`; False gives the paper's plain argmax), and whether the logits
     of the scene turned by pi are added to the scene's own (`turned_view`, not in the paper: an exact
-    second look at twice the cost, since a 180-degree turn of the image needs no resampling)."""
+    second look at twice the cost, since a 180-degree turn of the image needs no resampling), and
+    those of the scene turned by +-pi/2 (`quarter_views`, not in the paper: two more exact looks, on
+    the image with its sides swapped; with `turned_view` the four turns of the scene)."""
 
     pick: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 18))
     place: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 36))
     subpixel: bool = True
     turned_view: bool = False
+    quarter_views: bool = False
 
     def __post_init__(self) -> None:
-        for flag in ("subpixel", "turned_view"):
+        for flag in ("subpixel", "turned_view", "quarter_views"):
             if not isinstance(getattr(self, flag), bool):
                 _fail(flag, "True or False", getattr(self, flag))
 
     @staticmethod
-    def discrete(pick_bins: int = 18, place_bins: int = 36, subpixel: bool = True, turned_view: bool = False, subangle: bool = False) -> InferenceConfig:
+    def discrete(
+        pick_bins: int = 18, place_bins: int = 36, subpixel: bool = True, turned_view: bool = False, subangle: bool = False, quarter_views: bool = False
+    ) -> InferenceConfig:
         return InferenceConfig(
-            RotationSearch("discrete", pick_bins, refine=subangle), RotationSearch("discrete", place_bins, refine=subangle), subpixel, turned_view
+            RotationSearch("discrete", pick_bins, refine=subangle), RotationSearch("discrete", place_bins, refine=subangle), subpixel, turned_view, quarter_views
         )
 
     @staticmethod
@@ -341,6 +346,7 @@ class InferenceConfig:
         subpixel: bool = True,
         turned_view: bool = False,
         subangle: bool = False,
+        quarter_views: bool = False,
     ) -> InferenceConfig:
         """The paper's settings: picking 3 x 6 with s in {6, 4, 2}; placing 3 x 12 with s in {12, 8, 4}.
         `subangle` refines both searches' last angle (`RotationSearch.refine`)."""
@@ -349,12 +355,13 @@ class InferenceConfig:
             RotationSearch("iterative", place_n, iterations, place_scale, subangle),
             subpixel,
             turned_view,
+            quarter_views,
         )
 
     @staticmethod
     def from_dict(d: dict) -> InferenceConfig:
         """The inverse of `to_dict`."""
-        return InferenceConfig(RotationSearch(**d["pick"]), RotationSearch(**d["place"]), d.get("subpixel", True), d.get("turned_view", False))
+        return InferenceConfig(RotationSearch(**d["pick"]), RotationSearch(**d["place"]), d.get("subpixel", True), d.get("turned_view", False), d.get("quarter_views", False))
 
     def to_dict(self) -> dict:
         return asdict(self)

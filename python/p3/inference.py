@@ -79,71 +79,106 @@ def _position(model: Transporter, logits: torch.Tensor, row: int, col: int, subp
     return _world(model, row + 0.5 + d_row, col + 0.5 + d_col)
 
 
-def _turned(obs: torch.Tensor) -> torch.Tensor:
-    """The scene turned by pi about the workspace centre: both image axes reversed, exactly (pixel
-    (r, c) goes to (H - 1 - r, W - 1 - c)). A map of the turned scene is turned back the same way."""
-    return torch.flip(obs, dims=(-2, -1))
+def _turned(x: torch.Tensor, k: int) -> torch.Tensor:
+    """The scene (or a map of it) turned by k quarter turns counter-clockwise in the world about the
+    workspace centre, exactly: a pixel permutation (H x W becomes W x H for odd k; k = 2 reverses both
+    axes). Rows run along world y, so a counter-clockwise turn is torch's clockwise one. A map of the
+    turned scene is turned back by -k."""
+    return torch.rot90(x, -k, dims=(-2, -1)) if k % 4 else x
 
 
-def _turned_pixels(px: torch.Tensor, shape: tuple[int, int]) -> torch.Tensor:
+def _turned_pixels(px: torch.Tensor, shape: tuple[int, int], k: int) -> torch.Tensor:
+    """Where the pixels `px` (B, 2) of an H x W image go in `_turned(image, k)`."""
     h, w = shape
-    return torch.stack([h - 1 - px[:, 0], w - 1 - px[:, 1]], dim=1)
+    r, c = px[:, 0], px[:, 1]
+    k %= 4
+    if k == 1:
+        r, c = c, h - 1 - r
+    elif k == 2:
+        r, c = h - 1 - r, w - 1 - c
+    elif k == 3:
+        r, c = w - 1 - c, r
+    return torch.stack([r, c], dim=1)
+
+
+def view_turns(turned_view: bool, quarter_views: bool) -> tuple[int, ...]:
+    """The quarter turns of the scene whose logits are summed: the scene itself, the scene turned by pi
+    (`turned_view`), and the two turned by +-pi/2 (`quarter_views`)."""
+    return (0,) + ((2,) if turned_view else ()) + ((1, 3) if quarter_views else ())
+
+
+def _pick_scores(model: Transporter, maps: torch.Tensor, px: torch.Tensor, angles: torch.Tensor, k: int, quarter_views: bool) -> torch.Tensor:
+    """The rotation scores (n,) of the grasps at `angles` (1, n), read in the view turned by k quarter
+    turns (its `maps` and pick pixel `px`). The turned view alone scores the turned scene's crops at
+    the same angles: a grasp is the same turned by pi. With the quarter views, the grasp at yaw phi is
+    the view's at phi + k pi/2, and each view scores both of its crops, at phi + k pi/2 and that plus
+    pi: the sum over the four turns is then the same for a scene and its quarter turn, exactly (a
+    search over [0, pi) cannot follow a shift by pi of a score that is not pi-periodic)."""
+    if not quarter_views:
+        return model.attention.rotation_logits(maps, px, angles)[0]
+    turn = k * math.pi / 2
+    both = torch.cat([angles + turn, angles + turn + math.pi], dim=1)
+    return model.attention.rotation_logits(maps, px, both)[0].view(2, -1).sum(0)
 
 
 @torch.no_grad()
 def predict_pick(
-    model: Transporter, obs: torch.Tensor, search: RotationSearch, subpixel: bool = True, turned_view: bool = False
+    model: Transporter, obs: torch.Tensor, search: RotationSearch, subpixel: bool = True, turned_view: bool = False, quarter_views: bool = False
 ) -> tuple[SE2, torch.Tensor]:
     """The pick of one observation (1, 4, H, W): its gripper pose and the position logits (H, W).
-    `subpixel=False` keeps the plain argmax (the pixel centre). `turned_view`: the logits are the sum of
-    those of the scene and of the scene turned by pi (turned back), positions and rotations alike; a
-    grasp is the same turned by pi, so the rotation candidates need no change."""
-    logits, maps = model.attention.features(obs)
-    logits = logits.float()
-    if turned_view:
-        turned_logits, turned_maps = model.attention.features(_turned(obs))
-        logits = logits + _turned(turned_logits.float())
-    h, w = logits.shape[-2:]
+    `subpixel=False` keeps the plain argmax (the pixel centre). `turned_view` and `quarter_views`: the
+    logits are the sum of those of the scene and of the scene turned by pi (and by +-pi/2), turned
+    back, positions and rotations alike (see `_pick_scores`)."""
+    turns = view_turns(turned_view, quarter_views)
+    h, w = obs.shape[-2:]
+    views = []
+    logits = None
+    for k in turns:
+        view_logits, maps = model.attention.features(_turned(obs, k))
+        views.append((k, maps))
+        view_logits = _turned(view_logits.float(), -k)
+        logits = view_logits if logits is None else logits + view_logits
     flat = int(torch.argmax(logits.reshape(-1)))
     row, col = flat // w, flat % w
     px = torch.tensor([[row, col]], device=obs.device)
     best = 0.0
     for i in range(_rounds(search)):
         angles = torch.tensor([candidate_angles(search, math.pi, i, best)], dtype=torch.float32, device=obs.device)
-        scores = model.attention.rotation_logits(maps, px, angles)[0]
-        if turned_view:
-            scores = scores + model.attention.rotation_logits(turned_maps, _turned_pixels(px, (h, w)), angles)[0]
-        k = int(torch.argmax(scores))
-        best = float(angles[0, k])
+        scores = sum(_pick_scores(model, maps, _turned_pixels(px, (h, w), k), angles, k, quarter_views) for k, maps in views)
+        k_best = int(torch.argmax(scores))
+        best = float(angles[0, k_best])
     if search.refine:
-        best += refine_angle(scores, k, _round_step(search, math.pi, i), cyclic=i == 0)
+        best += refine_angle(scores, k_best, _round_step(search, math.pi, i), cyclic=i == 0)
     x, y = _position(model, logits[0], row, col, subpixel)
     return SE2(x, y, math.remainder(best, math.pi)), logits[0]
 
 
 @torch.no_grad()
 def predict_place(
-    model: Transporter, obs: torch.Tensor, pick: SE2, search: RotationSearch, subpixel: bool = True, turned_view: bool = False
+    model: Transporter, obs: torch.Tensor, pick: SE2, search: RotationSearch, subpixel: bool = True, turned_view: bool = False, quarter_views: bool = False
 ) -> tuple[SE2, torch.Tensor]:
     """The place of one observation (1, 4, H, W) for the gripper at `pick`: its pose and the last
     round's logits (R, H, W). Every round re-estimates position and rotation together; the position is
-    refined on the logits of the best rotation. `turned_view`: the logits are the sum of those of the
-    scene and of the scene turned by pi with the pick turned alike (turned back); the rotation from
-    pick to place is the same in both. With `place_anchor` "crop" the logits locate the crop's centre
-    (the centre of the pick's pixel), and the place is moved by the pick's offset from it, turned."""
+    refined on the logits of the best rotation. `turned_view` and `quarter_views`: the logits are the
+    sum of those of the scene and of the scene turned by pi (and by +-pi/2) with the pick turned alike
+    (turned back); the rotation from pick to place is the same in every view. With `place_anchor`
+    "crop" the logits locate the crop's centre (the centre of the pick's pixel), and the place is moved
+    by the pick's offset from it, turned."""
     ws = model.workspace
     pose = torch.from_numpy(pick.as_array()[None, :])
     pick_px = pixels_of(pose, ws.bounds, ws.pixel_size, model.cfg.image_shape).to(obs.device)
-    keys, base = model.transport.encode(obs, pick_px)
-    if turned_view:
-        turned_px = _turned_pixels(pick_px, model.cfg.image_shape)
-        turned_keys, turned_base = model.transport.encode(_turned(obs), turned_px)
+    views = []
+    for k in view_turns(turned_view, quarter_views):
+        view_px = _turned_pixels(pick_px, model.cfg.image_shape, k)
+        keys, base = model.transport.encode(_turned(obs, k), view_px)
+        views.append((k, view_px, keys, base))
     best, row, col, logits = 0.0, 0, 0, None
     for i in range(_rounds(search)):
         rotations = torch.tensor([candidate_angles(search, 2 * math.pi, i, best)], dtype=torch.float32, device=obs.device)
-        logits = correlate(keys, model.transport.queries(base, pick_px, rotations))[0]  # (R, H, W)
-        if turned_view:
-            logits = logits + _turned(correlate(turned_keys, model.transport.queries(turned_base, turned_px, rotations))[0])
+        logits = None
+        for k, view_px, keys, base in views:
+            view_logits = _turned(correlate(keys, model.transport.queries(base, view_px, rotations))[0], -k)  # (R, H, W)
+            logits = view_logits if logits is None else logits + view_logits
         r, h, w = logits.shape
         flat = int(torch.argmax(logits.reshape(-1)))
         k = flat // (h * w)
@@ -162,6 +197,6 @@ def predict_place(
 
 def predict(model: Transporter, obs: torch.Tensor, cfg: InferenceConfig) -> tuple[SE2, SE2]:
     """Pick and place of one observation (1, 4, H, W)."""
-    pick, _ = predict_pick(model, obs, cfg.pick, cfg.subpixel, cfg.turned_view)
-    place, _ = predict_place(model, obs, pick, cfg.place, cfg.subpixel, cfg.turned_view)
+    pick, _ = predict_pick(model, obs, cfg.pick, cfg.subpixel, cfg.turned_view, cfg.quarter_views)
+    place, _ = predict_place(model, obs, pick, cfg.place, cfg.subpixel, cfg.turned_view, cfg.quarter_views)
     return pick, place
