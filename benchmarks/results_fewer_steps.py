@@ -75,7 +75,16 @@ def data_dir(root: Path, task: str, split: str, demos: int = 10) -> Path:
     return generate(TASKS[task], n, name, root / f"{task}-{split}", seed_start=first, progress=False)
 
 
-def run_unit(root: Path, out: Path, task: str, name: str, seed: int, splits: list[str]) -> list[dict]:
+# The inference views evaluated: the scene alone, with the turned view (the recipe's), and with the
+# quarter views too (the four turns of the scene; `--four-views`). Each is its own eval file.
+VIEWS = {"plain": {"turned_view": False}, "turned": {"turned_view": True}, "four": {"turned_view": True, "quarter_views": True}}
+
+
+def eval_stem(results: Path, split: str, view: str) -> Path:
+    return results / f"eval-{split}{'' if view == 'plain' else '-' + view}"
+
+
+def run_unit(root: Path, out: Path, task: str, name: str, seed: int, splits: list[str], views: tuple[str, ...] = ("plain", "turned")) -> list[dict]:
     settings = CANDIDATES[name]
     recipe = recipes.get("p3")
     model_cfg = recipe.model_config(**{k: v for k, v in settings.items() if k in MODEL_FIELDS})
@@ -95,14 +104,14 @@ def run_unit(root: Path, out: Path, task: str, name: str, seed: int, splits: lis
     model, _ = load_checkpoint(final)
     rows = []
     for split in splits:
-        for turned in (False, True):
-            stem = results / f"eval-{split}{'-turned' if turned else ''}"
+        for view in views:
+            stem = eval_stem(results, split, view)
             if not stem.with_suffix(".json").is_file():
-                result = evaluate(model, data_dir(root, task, split), recipe.inference_config(turned_view=turned), progress=False)
+                result = evaluate(model, data_dir(root, task, split), recipe.inference_config(**VIEWS[view]), progress=False)
                 write_results(result, stem)
             summary = summary_of(json.loads(stem.with_suffix(".json").read_text()))
-            rows.append({"task": task, "candidate": name, "seed": seed, "split": split, "turned_view": turned, **{k: summary[k] for k in KEYS}})
-            print(f"{unit} {split}{' turned' if turned else ''}: success {100 * summary['success_rate']:.0f}%", flush=True)
+            rows.append({"task": task, "candidate": name, "seed": seed, "split": split, "view": view, "turned_view": view == "turned", **{k: summary[k] for k in KEYS}})
+            print(f"{unit} {split} {view}: success {100 * summary['success_rate']:.0f}%", flush=True)
     return rows
 
 
@@ -112,11 +121,12 @@ def rows_on_disk(out: Path) -> list[dict]:
         unit = path.parent.name
         head, _, seed = unit.rpartition("-seed")
         task, _, name = head.partition("-")
-        split, _, turned = path.stem.removeprefix("eval-").partition("-")
+        split, _, view = path.stem.removeprefix("eval-").partition("-")
+        view = view or "plain"
         summary = summary_of(json.loads(path.read_text()))
         timing = path.parent / "train-seconds.json"
         seconds = json.loads(timing.read_text())["seconds"] if timing.is_file() else None
-        rows.append({"task": task, "candidate": name, "seed": int(seed), "split": split, "turned_view": turned == "turned", "train_seconds": seconds, **{k: summary[k] for k in KEYS}})
+        rows.append({"task": task, "candidate": name, "seed": int(seed), "split": split, "view": view, "turned_view": view == "turned", "train_seconds": seconds, **{k: summary[k] for k in KEYS}})
     return rows
 
 
@@ -132,8 +142,8 @@ def failures_table(out: Path, name: str, task: str = "cube") -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for split in SPLITS:
-        for turned in (False, True):
-            files = sorted(out.glob(f"{task}-{name}-seed*/eval-{split}{'-turned' if turned else ''}.csv"))
+        for view in VIEWS:
+            files = sorted(out.glob(f"{task}-{name}-seed*/{eval_stem(Path('.'), split, view).name}.csv"))
             rows = [r for f in files for r in csv.DictReader(f.open())]
             if not rows:
                 continue
@@ -146,7 +156,7 @@ def failures_table(out: Path, name: str, task: str = "cube") -> str:
                 return f"{np.median([float(r[module + '_mm']) for r in group]):.2f} / {np.median([float(r[module + '_deg']) for r in group]):.2f}"
 
             episodes = f"{SPLITS[split][2]} {'validation' if split == 'val' else 'fresh test'}"
-            lines.append(f"| {episodes} | {'turned' if turned else 'plain'} | {len(files)} | {len(won)} / {len(rows)} | {med(won, 'attention')} | {med(lost, 'attention')} | {med(won, 'transport')} | {med(lost, 'transport')} |")
+            lines.append(f"| {episodes} | {view} | {len(files)} | {len(won)} / {len(rows)} | {med(won, 'attention')} | {med(lost, 'attention')} | {med(won, 'transport')} | {med(lost, 'transport')} |")
     return "\n".join(lines)
 
 
@@ -160,13 +170,15 @@ def table(rows: list[dict]) -> str:
         "| task | candidate | episodes | view | seeds | success (mean ± sample sd) | per seed | execution mm / deg | transport mm / deg |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    groups = sorted({(r["task"], r["candidate"], r["split"], r["turned_view"]) for r in rows})
-    for task, name, split, turned in groups:
-        mine = sorted((r for r in rows if (r["task"], r["candidate"], r["split"], r["turned_view"]) == (task, name, split, turned)), key=lambda r: r["seed"])
+    order = list(VIEWS)
+    groups = sorted({(r["task"], r["candidate"], r["split"], order.index(r["view"])) for r in rows})
+    for task, name, split, v in groups:
+        view = order[v]
+        mine = sorted((r for r in rows if (r["task"], r["candidate"], r["split"], r["view"]) == (task, name, split, view)), key=lambda r: r["seed"])
         per_seed = ", ".join(f"{100 * r['success_rate']:.0f}" for r in mine)
         episodes = f"{SPLITS[split][2]} {'validation' if split == 'val' else 'fresh test'}"
         lines.append(
-            f"| {task} | {name} | {episodes} | {'turned' if turned else 'plain'} | {len(mine)} | {mean_sd([r['success_rate'] for r in mine], 100, '.0f')}% | {per_seed} | "
+            f"| {task} | {name} | {episodes} | {view} | {len(mine)} | {mean_sd([r['success_rate'] for r in mine], 100, '.0f')}% | {per_seed} | "
             f"{mean_sd([r['execution_mm'] for r in mine])} / {mean_sd([r['execution_deg'] for r in mine])} | "
             f"{mean_sd([r['transport_mm'] for r in mine])} / {mean_sd([r['transport_deg'] for r in mine])} |"
         )
@@ -186,7 +198,7 @@ def figure(rows: list[dict], out: Path, seconds_per_step: float) -> None:
     from matplotlib import pyplot as plt
 
     old = [r for r in json.loads(OLD_CURVE.read_text()) if r["model"] == "ic-qr"] if OLD_CURVE.is_file() else []
-    rows = [r for r in rows if r["split"] == "val"]
+    rows = [r for r in rows if r["split"] == "val" and r["view"] in ("plain", "turned")]
     tasks = [t for t in TASKS if any(r["task"] == t for r in rows) or any(OLD_TASKS[r["task"]] == t for r in old)]
     fig, axes = plt.subplots(len(tasks), 2, figsize=(11, 3.6 * len(tasks)), squeeze=False, constrained_layout=True)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -224,6 +236,7 @@ def main() -> None:
     parser.add_argument("--tasks", default="cube,l", help=f"of {', '.join(TASKS)}")
     parser.add_argument("--seeds", default="0")
     parser.add_argument("--final", action="store_true", help="also evaluate on the 40 fresh test episodes")
+    parser.add_argument("--four-views", action="store_true", help="also evaluate with the quarter views (the four turns of the scene)")
     parser.add_argument("--runs", default="runs/fewer-steps", help="data and checkpoints (not committed)")
     parser.add_argument("--out", default="results/fewer-steps")
     parser.add_argument("--table-only", action="store_true")
@@ -248,7 +261,7 @@ def main() -> None:
         for task in args.tasks.split(","):
             for name in args.candidates.split(","):
                 for seed in map(int, args.seeds.split(",")):
-                    run_unit(root, out, task, name, seed, splits)
+                    run_unit(root, out, task, name, seed, splits, ("plain", "turned", "four") if args.four_views else ("plain", "turned"))
     rows = rows_on_disk(out)
     if rows:
         atomic_write(out / "table.md", lambda p: p.write_text(table(rows) + "\n"))
