@@ -526,17 +526,19 @@ def test_one_quarter_view_turns_the_scene_counter_clockwise():
     assert torch.allclose(crop, _turned(img, 1)[0], atol=1e-6)
 
 
-@pytest.mark.parametrize("transport", ["cr", "qr"])
-def test_the_four_views_are_equivariant_under_a_quarter_turn_of_the_scene(transport):
+@pytest.mark.parametrize(("transport", "attention", "subangle"), [("cr", "ic", False), ("qr", "ic", False), ("qr", "fc", True)])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_four_views_are_equivariant_under_a_quarter_turn_of_the_scene(transport, attention, subangle, seed):
     """With the turned view and the quarter views (the four turns of the scene), predicting on the
     scene turned by +pi/2 gives the prediction on the scene, turned by +pi/2 about the workspace centre,
     for any weights. The turned scene lies on the workspace with its sides swapped, so a second model
-    with the same weights works on it."""
-    torch.manual_seed(0)
-    cfg = ModelConfig.preset("tiny", transport=transport)
+    with the same weights works on it. (Float tolerance: the views are summed in another order, and
+    the FFT runs on W x H instead of H x W.)"""
+    torch.manual_seed(seed)
+    cfg = ModelConfig.preset("tiny", transport=transport, attention=attention)
     (x0, x1), (y0, y1), (z0, z1) = cfg.workspace.bounds
     cx, cy, hx, hy = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 2, (y1 - y0) / 2
-    swapped = ModelConfig.preset("tiny", transport=transport, bounds=((cx - hy, cx + hy), (cy - hx, cy + hx), (z0, z1)))
+    swapped = ModelConfig.preset("tiny", transport=transport, attention=attention, bounds=((cx - hy, cx + hy), (cy - hx, cy + hx), (z0, z1)))
     assert swapped.image_shape == cfg.image_shape[::-1]
     model, turned_model = Transporter.new(cfg).eval(), Transporter.new(swapped).eval()
     turned_model.attention.load_state_dict(model.attention.state_dict())
@@ -548,18 +550,21 @@ def test_the_four_views_are_equivariant_under_a_quarter_turn_of_the_scene(transp
         return p3.SE2(cx - (pose.y - cy), cy + (pose.x - cx), pose.theta + math.pi / 2)
 
     views = {"turned_view": True, "quarter_views": True}
-    inference = InferenceConfig.iterative(4, 4, **views)
+    inference = InferenceConfig.iterative(4, 4, subangle=subangle, **views)
     pick, _ = predict_pick(model, obs, inference.pick, **views)
     turned_pick, _ = predict_pick(turned_model, turned_obs, inference.pick, **views)
     expected = turn(pick)
-    assert (turned_pick.x, turned_pick.y) == pytest.approx((expected.x, expected.y), abs=1e-9)
+    assert (turned_pick.x, turned_pick.y) == pytest.approx((expected.x, expected.y), abs=1e-6)
     assert p3.se2.angle_distance(turned_pick.theta, expected.theta, order=2) == pytest.approx(0.0, abs=1e-5)
-    centre = cfg.workspace.pixel_to_world([[7, 12]])[0]  # a pixel centre, which turns onto one
-    grip = p3.SE2(centre[0], centre[1], 0.4)
+    # The gripper off its pixel's centre (by less than half a pixel, so that it turns into the turned
+    # pixel), so that the crop anchor's offset is turned too.
+    pixel = cfg.workspace.pixel_size
+    centre = cfg.workspace.pixel_to_world([[7, 12]])[0]
+    grip = p3.SE2(centre[0] + 0.3 * pixel, centre[1] + 0.2 * pixel, 0.4)
     place, _ = predict_place(model, obs, grip, inference.place, **views)
     turned_place, _ = predict_place(turned_model, turned_obs, turn(grip), inference.place, **views)
     expected = turn(place)
-    assert (turned_place.x, turned_place.y) == pytest.approx((expected.x, expected.y), abs=1e-9)
+    assert (turned_place.x, turned_place.y) == pytest.approx((expected.x, expected.y), abs=1e-6)
     assert p3.se2.angle_distance(turned_place.theta, expected.theta) == pytest.approx(0.0, abs=1e-5)
     # The turned view alone is not closed under a quarter turn: the two predictions differ.
     half, _ = predict_place(model, obs, grip, inference.place, turned_view=True)

@@ -92,3 +92,40 @@ def test_bf16_where_supported_gives_a_valid_action(checkpoint, observation):
     assert policy.precision == "bf16"
     action = policy.act(observation.height, observation.color)
     assert np.isfinite(action.pick.as_array()).all() and 0 < action.place_confidence <= 1
+
+
+def test_the_policy_and_the_evaluations_read_the_quarter_views(checkpoint, observation, monkeypatch):
+    """The quarter views reach inference from every caller: `p3.Policy` acts as `predict` with them
+    (and not as without them), and the evaluations ask for the four turns of the scene."""
+    import dataclasses
+
+    from p3 import inference as inference_module
+    from p3.evaluation import evaluate, evaluate_recorded
+    from p3.inference import predict_pick
+
+    four = dataclasses.replace(recipes.get("p3").inference, quarter_views=True)
+    policy = p3.Policy.load(checkpoint, inference=four, precision="fp32")
+    action = policy.act(observation.height, observation.color, maps=True)
+    model, _ = load_checkpoint(checkpoint)
+    x = prepare_observations(observation.height, observation.color, model.cfg.downsample)
+    _, logits = predict_pick(model.eval(), x, four.pick, turned_view=True, quarter_views=True)
+    _, two = predict_pick(model, x, four.pick, turned_view=True)
+    np.testing.assert_allclose(action.pick_logits, logits.numpy(), atol=1e-6)
+    assert np.abs(action.pick_logits - two.numpy()).max() > 1e-3
+    asked = []
+    real = inference_module.view_turns
+    monkeypatch.setattr(inference_module, "view_turns", lambda turned, quarter: asked.append((turned, quarter)) or real(turned, quarter))
+    demos = checkpoint.parent.parent / "demos"
+    evaluate(model, demos, four, episodes=1, progress=False)
+    evaluate_recorded(model, demos, "transport", four, episodes=1)
+    assert asked and set(asked) == {(True, True)}
+
+
+def test_the_quarter_views_need_the_turned_view():
+    from p3.inference import view_turns
+
+    assert view_turns(False, False) == (0,) and view_turns(True, False) == (0, 2) and sorted(view_turns(True, True)) == [0, 1, 2, 3]
+    with pytest.raises(ValueError, match="turned view"):
+        view_turns(False, True)
+    with pytest.raises(p3.InvalidParameterError, match="quarter_views"):
+        InferenceConfig(turned_view=False, quarter_views=True)

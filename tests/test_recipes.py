@@ -66,6 +66,24 @@ def test_switching_the_search_method_starts_from_its_defaults():
     assert inference.turned_view  # the recipe's view stays
     with pytest.raises(SystemExit):
         resolved("--inference", "discrete", "--pick-scale", "3")
+    _, _, _, inference = resolved("--inference", "discrete", "--quarter-views")
+    assert inference.quarter_views and inference.turned_view and inference.place.n == 36
+
+
+def test_the_quarter_views_bring_the_turned_view_unless_it_is_refused():
+    _, _, _, inference = resolved("--recipe", "baseline", "--quarter-views")  # the baseline has no turned view
+    assert inference.quarter_views and inference.turned_view
+    with pytest.raises(SystemExit, match="--quarter-views needs the turned view"):
+        resolved("--quarter-views", "--no-turned-view")
+    _, _, _, inference = resolved("--no-turned-view")
+    assert not inference.turned_view and not inference.quarter_views
+
+
+def test_near_negative_degrees_without_near_negatives_are_refused_not_ignored(cube, tmp_path):
+    with pytest.raises(recipes.InvalidParameterError, match="near_negative_deg"):
+        resolved("--near-negative-deg", "5")  # the p3 recipe has no near negatives
+    r = p3("train", "--data", str(cube[0]), "--out", str(tmp_path / "m"), "--near-negatives", "4", "--near-negative-deg", "0.5")
+    assert r.returncode != 0 and "near_negative_deg" in r.stderr and "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize(

@@ -49,8 +49,11 @@ def test_settings_that_clash_fail_when_the_grid_is_read(tmp_path):
         load_grid(grid_file(tmp_path, "near_negatives = 20\nsymmetric_labels = true\n"))
     with pytest.raises(GridError, match="near_negatives"):
         load_grid(grid_file(tmp_path, "near_negatives = 20\n"))  # more than the pick's 17 negatives
-    with pytest.raises(GridError, match="near_negative_deg"):
-        load_grid(grid_file(tmp_path, "near_negative_deg = 0.5\n"))
+    for bad in ("0.5", "1", "90.5", "true", '"5"'):
+        with pytest.raises(GridError, match="near_negative_deg"):
+            load_grid(grid_file(tmp_path, f"near_negatives = 4\nnear_negative_deg = {bad}\n"))
+    with pytest.raises(GridError, match="near_negative_deg"):  # without near negatives it would change nothing
+        load_grid(grid_file(tmp_path, "near_negative_deg = 5.0\n"))
 
 
 @pytest.mark.parametrize(
@@ -69,12 +72,14 @@ def test_combined_models_are_searched_as_p3_eval_searches_the_recipes():
         "place": {"method": "discrete", "n": 36, "iterations": 1, "scale": 1.0, "refine": False},
         "subpixel": False,
         "turned_view": False,
+        "quarter_views": False,
     }
     assert COMBINED_INFERENCE["iterative"].to_dict() == {
         "pick": {"method": "iterative", "n": 6, "iterations": 3, "scale": 4, "refine": False},
         "place": {"method": "iterative", "n": 12, "iterations": 3, "scale": 4, "refine": False},
         "subpixel": True,
         "turned_view": False,
+        "quarter_views": False,
     }
 
 
@@ -82,7 +87,7 @@ SETTINGS = [
     ("batch_size", "3", 3), ("lr", "5e-4", 5e-4), ("position_sigma", "1.0", 1.0), ("ema", "0.99", 0.99), ("average_check_every", "7", 7),
     ("augment", "false", False), ("turn_objects", "true", True), ("symmetric_labels", "true", True), ("lr_schedule", '"cosine"', "cosine"),
     ("warmup_steps", "5", 5), ("place_negatives", "11", 11), ("near_negatives", "4", 4),
-    ("near_negative_deg", "5.0", 5.0),
+    ("near_negative_deg", "5.0\nnear_negatives = 4", 5.0),  # only with near negatives
 ]
 
 

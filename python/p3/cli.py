@@ -155,8 +155,15 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
     if args.subangle is not None:
         pick, place = dataclasses.replace(pick, refine=args.subangle), dataclasses.replace(place, refine=args.subangle)
     subpixel = base.subpixel if args.subpixel is None else args.subpixel
-    turned_view = base.turned_view if args.turned_view is None else args.turned_view
     quarter_views = base.quarter_views if args.quarter_views is None else args.quarter_views
+    if args.turned_view is None:  # the quarter views come with the turned view unless it is refused
+        turned_view = base.turned_view or bool(args.quarter_views)
+    elif args.quarter_views and not args.turned_view:
+        raise SystemExit(f"p3 {args.command}: error: --quarter-views needs the turned view (together the four turns of the scene): drop --no-turned-view")
+    else:
+        turned_view = args.turned_view
+    if not turned_view and quarter_views:  # --no-turned-view over a checkpoint's quarter views
+        quarter_views = False
     return InferenceConfig(pick, place, subpixel, turned_view, quarter_views)
 
 
@@ -434,7 +441,7 @@ def _add_inference_options(p: argparse.ArgumentParser, default: str) -> None:
     )
     p.add_argument(
         "--quarter-views", action=argparse.BooleanOptionalAction, default=None,
-        help=f"add the logits of the scene turned by +-90 degrees (two more looks; not in the paper) (default: {default})",
+        help=f"add the logits of the scene turned by +-90 degrees (two more looks, with the turned view the four turns of the scene; not in the paper) (default: {default})",
     )
 
 

@@ -255,6 +255,8 @@ class TrainConfig:
             _fail("near_negatives", f"at most the pick and place negatives ({self.pick_negatives}, {self.place_negatives})", self.near_negatives)
         if isinstance(self.near_negative_deg, bool) or not (isinstance(self.near_negative_deg, (int, float)) and 1 < self.near_negative_deg <= 90):
             _fail("near_negative_deg", "degrees in (1, 90]", self.near_negative_deg)
+        if self.near_negative_deg != 10.0 and self.near_negatives == 0:  # it would change nothing
+            _fail("near_negative_deg", "the default 10 without near negatives (set near_negatives too)", self.near_negative_deg)
         for name in ("pick_bins", "place_bins", "pick_negatives", "place_negatives"):
             _int_at_least(name, getattr(self, name), 1)
         if isinstance(self.position_sigma, bool) or not (isinstance(self.position_sigma, (int, float)) and math.isfinite(self.position_sigma) and self.position_sigma >= 0):
@@ -315,7 +317,10 @@ class InferenceConfig:
     of the scene turned by pi are added to the scene's own (`turned_view`, not in the paper: an exact
     second look at twice the cost, since a 180-degree turn of the image needs no resampling), and
     those of the scene turned by +-pi/2 (`quarter_views`, not in the paper: two more exact looks, on
-    the image with its sides swapped; with `turned_view` the four turns of the scene)."""
+    the image with its sides swapped; with `turned_view`, which they need, the four turns of the
+    scene). Several views' logits are averaged. The four views' prediction turns exactly with the
+    scene where each search's first round holds the quarter turn among its candidates (an even
+    number of pick candidates, a multiple of 4 of place candidates, as in every recipe)."""
 
     pick: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 18))
     place: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 36))
@@ -327,6 +332,8 @@ class InferenceConfig:
         for flag in ("subpixel", "turned_view", "quarter_views"):
             if not isinstance(getattr(self, flag), bool):
                 _fail(flag, "True or False", getattr(self, flag))
+        if self.quarter_views and not self.turned_view:
+            _fail("quarter_views", "False without the turned view (the quarter views and the turned view are the four turns of the scene; three are no group)", True)
 
     @staticmethod
     def discrete(

@@ -83,8 +83,13 @@ def _turned(x: torch.Tensor, k: int) -> torch.Tensor:
     """The scene (or a map of it) turned by k quarter turns counter-clockwise in the world about the
     workspace centre, exactly: a pixel permutation (H x W becomes W x H for odd k; k = 2 reverses both
     axes). Rows run along world y, so a counter-clockwise turn is torch's clockwise one. A map of the
-    turned scene is turned back by -k."""
-    return torch.rot90(x, -k, dims=(-2, -1)) if k % 4 else x
+    turned scene is turned back by -k. A channels_last input stays channels_last (rot90 of one is neither)."""
+    if not k % 4:
+        return x
+    turned = torch.rot90(x, -k, dims=(-2, -1))
+    if x.dim() == 4 and x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous():
+        turned = turned.contiguous(memory_format=torch.channels_last)
+    return turned
 
 
 def _turned_pixels(px: torch.Tensor, shape: tuple[int, int], k: int) -> torch.Tensor:
@@ -102,8 +107,11 @@ def _turned_pixels(px: torch.Tensor, shape: tuple[int, int], k: int) -> torch.Te
 
 
 def view_turns(turned_view: bool, quarter_views: bool) -> tuple[int, ...]:
-    """The quarter turns of the scene whose logits are summed: the scene itself, the scene turned by pi
-    (`turned_view`), and the two turned by +-pi/2 (`quarter_views`)."""
+    """The quarter turns of the scene whose logits are averaged: the scene itself, the scene turned by
+    pi (`turned_view`), and the two turned by +-pi/2 (`quarter_views`, which needs the turned view:
+    three views would be no group of turns, and `InferenceConfig` refuses them)."""
+    if quarter_views and not turned_view:
+        raise ValueError("the quarter views need the turned view: the four turns of the scene, not three")
     return (0,) + ((2,) if turned_view else ()) + ((1, 3) if quarter_views else ())
 
 
@@ -115,10 +123,10 @@ def _pick_scores(model: Transporter, maps: torch.Tensor, px: torch.Tensor, angle
     pi: the sum over the four turns is then the same for a scene and its quarter turn, exactly (a
     search over [0, pi) cannot follow a shift by pi of a score that is not pi-periodic)."""
     if not quarter_views:
-        return model.attention.rotation_logits(maps, px, angles)[0]
+        return model.attention.rotation_logits(maps, px, angles)[0].float()
     turn = k * math.pi / 2
     both = torch.cat([angles + turn, angles + turn + math.pi], dim=1)
-    return model.attention.rotation_logits(maps, px, both)[0].view(2, -1).sum(0)
+    return model.attention.rotation_logits(maps, px, both)[0].float().view(2, -1).mean(0)
 
 
 @torch.no_grad()
@@ -127,24 +135,26 @@ def predict_pick(
 ) -> tuple[SE2, torch.Tensor]:
     """The pick of one observation (1, 4, H, W): its gripper pose and the position logits (H, W).
     `subpixel=False` keeps the plain argmax (the pixel centre). `turned_view` and `quarter_views`: the
-    logits are the sum of those of the scene and of the scene turned by pi (and by +-pi/2), turned
-    back, positions and rotations alike (see `_pick_scores`)."""
+    logits are the mean of those of the scene and of the scene turned by pi (and by +-pi/2), turned
+    back, positions and rotations alike (see `_pick_scores`); a mean, so that their softmax reads as
+    one view's would."""
     turns = view_turns(turned_view, quarter_views)
     h, w = obs.shape[-2:]
     views = []
     logits = None
-    for k in turns:
-        view_logits, maps = model.attention.features(_turned(obs, k))
-        views.append((k, maps))
-        view_logits = _turned(view_logits.float(), -k)
+    for turn in turns:
+        view_logits, maps = model.attention.features(_turned(obs, turn))
+        views.append((turn, maps))
+        view_logits = _turned(view_logits.float(), -turn)
         logits = view_logits if logits is None else logits + view_logits
+    logits = logits / len(turns)
     flat = int(torch.argmax(logits.reshape(-1)))
     row, col = flat // w, flat % w
     px = torch.tensor([[row, col]], device=obs.device)
     best = 0.0
     for i in range(_rounds(search)):
         angles = torch.tensor([candidate_angles(search, math.pi, i, best)], dtype=torch.float32, device=obs.device)
-        scores = sum(_pick_scores(model, maps, _turned_pixels(px, (h, w), k), angles, k, quarter_views) for k, maps in views)
+        scores = sum(_pick_scores(model, maps, _turned_pixels(px, (h, w), turn), angles, turn, quarter_views) for turn, maps in views) / len(views)
         k_best = int(torch.argmax(scores))
         best = float(angles[0, k_best])
     if search.refine:
@@ -160,7 +170,7 @@ def predict_place(
     """The place of one observation (1, 4, H, W) for the gripper at `pick`: its pose and the last
     round's logits (R, H, W). Every round re-estimates position and rotation together; the position is
     refined on the logits of the best rotation. `turned_view` and `quarter_views`: the logits are the
-    sum of those of the scene and of the scene turned by pi (and by +-pi/2) with the pick turned alike
+    mean of those of the scene and of the scene turned by pi (and by +-pi/2) with the pick turned alike
     (turned back); the rotation from pick to place is the same in every view. With `place_anchor`
     "crop" the logits locate the crop's centre (the centre of the pick's pixel), and the place is moved
     by the pick's offset from it, turned."""
@@ -168,17 +178,18 @@ def predict_place(
     pose = torch.from_numpy(pick.as_array()[None, :])
     pick_px = pixels_of(pose, ws.bounds, ws.pixel_size, model.cfg.image_shape).to(obs.device)
     views = []
-    for k in view_turns(turned_view, quarter_views):
-        view_px = _turned_pixels(pick_px, model.cfg.image_shape, k)
-        keys, base = model.transport.encode(_turned(obs, k), view_px)
-        views.append((k, view_px, keys, base))
+    for turn in view_turns(turned_view, quarter_views):
+        view_px = _turned_pixels(pick_px, model.cfg.image_shape, turn)
+        keys, base = model.transport.encode(_turned(obs, turn), view_px)
+        views.append((turn, view_px, keys, base))
     best, row, col, logits = 0.0, 0, 0, None
     for i in range(_rounds(search)):
         rotations = torch.tensor([candidate_angles(search, 2 * math.pi, i, best)], dtype=torch.float32, device=obs.device)
         logits = None
-        for k, view_px, keys, base in views:
-            view_logits = _turned(correlate(keys, model.transport.queries(base, view_px, rotations))[0], -k)  # (R, H, W)
+        for turn, view_px, keys, base in views:
+            view_logits = _turned(correlate(keys, model.transport.queries(base, view_px, rotations))[0], -turn)  # (R, H, W)
             logits = view_logits if logits is None else logits + view_logits
+        logits = logits / len(views)
         r, h, w = logits.shape
         flat = int(torch.argmax(logits.reshape(-1)))
         k = flat // (h * w)
@@ -197,6 +208,6 @@ def predict_place(
 
 def predict(model: Transporter, obs: torch.Tensor, cfg: InferenceConfig) -> tuple[SE2, SE2]:
     """Pick and place of one observation (1, 4, H, W)."""
-    pick, _ = predict_pick(model, obs, cfg.pick, cfg.subpixel, cfg.turned_view, cfg.quarter_views)
-    place, _ = predict_place(model, obs, pick, cfg.place, cfg.subpixel, cfg.turned_view, cfg.quarter_views)
+    pick, _ = predict_pick(model, obs, cfg.pick, subpixel=cfg.subpixel, turned_view=cfg.turned_view, quarter_views=cfg.quarter_views)
+    place, _ = predict_place(model, obs, pick, cfg.place, subpixel=cfg.subpixel, turned_view=cfg.turned_view, quarter_views=cfg.quarter_views)
     return pick, place

@@ -105,8 +105,8 @@ class Policy:
             x = x.contiguous(memory_format=torch.channels_last)
         inf = self.inference
         with autocast(self.precision, self.device):
-            pick, pick_logits = predict_pick(self.model, x, inf.pick, inf.subpixel, inf.turned_view, inf.quarter_views)
-            place, place_logits = predict_place(self.model, x, pick, inf.place, inf.subpixel, inf.turned_view, inf.quarter_views)
+            pick, pick_logits = predict_pick(self.model, x, inf.pick, subpixel=inf.subpixel, turned_view=inf.turned_view, quarter_views=inf.quarter_views)
+            place, place_logits = predict_place(self.model, x, pick, inf.place, subpixel=inf.subpixel, turned_view=inf.turned_view, quarter_views=inf.quarter_views)
         return Action(
             pick,
             place,

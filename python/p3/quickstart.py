@@ -63,8 +63,8 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
 
     ep = demos[0]
     x = prepare_observations(ep.height[:1], ep.color[:1], model.cfg.downsample)
-    pick, pick_logits = predict_pick(model, x, inference.pick, inference.subpixel, inference.turned_view, inference.quarter_views)
-    place, place_logits = predict_place(model, x, pick, inference.place, inference.subpixel, inference.turned_view, inference.quarter_views)
+    pick, pick_logits = predict_pick(model, x, inference.pick, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
+    place, place_logits = predict_place(model, x, pick, inference.place, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
     full = model.cfg.data_workspace
     rows, cols = full.shape
 

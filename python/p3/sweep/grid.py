@@ -66,7 +66,7 @@ KEYS = {
     "warmup_steps": "an integer >= 0",
     "place_negatives": "an integer >= 1 (exact training)",
     "near_negatives": "an integer >= 0 (exact training; at most the pick and place negatives)",
-    "near_negative_deg": "degrees in (1, 90]: how far from a label the near negatives go",
+    "near_negative_deg": "degrees in (1, 90]: how far from a label the near negatives go (exact training, with near_negatives)",
     "backbone": "'resnet43' or 'c4' (C4-equivariant networks)",
     "place_anchor": "'crop' or 'pick' (the baseline units always take the pick anchor)",
     "augment": "true or false",
