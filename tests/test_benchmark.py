@@ -289,3 +289,17 @@ def test_an_empty_store_says_so_and_writes_nothing(tmp_path, capsys):
     assert main(["benchmark", str(grid), "--out", str(out), "--table-only", "--markdown", str(tmp_path / "t.md"), "--plot", str(tmp_path / "t.png")]) == 0
     assert "no unit is done yet" in capsys.readouterr().out
     assert not (tmp_path / "t.md").exists() and not (tmp_path / "t.png").exists()
+
+
+def test_a_setting_a_row_does_not_have_counts_as_its_default():
+    """A row written before a setting existed ran with the setting's default: it is a change only where
+    the recipe now sets it otherwise (a recipe that turned the quarter views on would retrain it)."""
+    from p3.benchmark import _changes
+
+    stored = {"inference": {"turned_view": True, "pick": {"n": 6}}}
+    now = {"inference": {"turned_view": True, "quarter_views": True, "pick": {"n": 6, "refine": False}}}
+    assert _changes(stored, now) == ["inference.quarter_views: absent (default False) -> True"]
+    now["inference"]["quarter_views"] = False
+    assert _changes(stored, now) == []
+    now["inference"]["pick"]["refine"] = True
+    assert _changes(stored, now) == ["inference.pick.refine: absent (default False) -> True"]

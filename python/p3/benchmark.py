@@ -169,15 +169,31 @@ def unit_settings(grid: BenchmarkGrid, unit: BenchmarkUnit) -> dict:
     return json.loads(json.dumps(settings))  # as the store holds it (tuples as lists), so that the two compare
 
 
-def _changes(stored: dict, now: dict, prefix: str = "") -> list[str]:
-    """The settings whose values differ, as 'section.key: old -> new', at any depth. Keys only one side
-    has are not changes: a setting added to p3 since a row was written took its default, which is the
-    old behaviour."""
+def _setting_defaults() -> dict:
+    """The defaults of every model, training and inference setting, shaped as `unit_settings`: what a
+    row written before a setting existed ran with (a setting is added with the old behaviour as its
+    default)."""
+    from .config import InferenceConfig, ModelConfig, TrainConfig
+
+    return json.loads(json.dumps({"model": ModelConfig().to_dict(), "train": TrainConfig().to_dict(), "inference": InferenceConfig().to_dict()}))
+
+
+def _changes(stored: dict, now: dict, defaults: dict | None = None, prefix: str = "") -> list[str]:
+    """The settings whose values differ, as 'section.key: old -> new', at any depth. A setting the
+    stored row does not have (added to p3 since) ran with its default: it is a change only where the
+    recipe now sets it otherwise. Settings the recipe no longer has are not changes."""
+    if defaults is None:
+        defaults = _setting_defaults()
     changed = []
-    for key in sorted(set(stored) & set(now)):
-        old, new = stored[key], now[key]
+    for key in sorted(now):
+        new, default = now[key], defaults.get(key) if isinstance(defaults, dict) else None
+        if key not in stored:
+            if not isinstance(new, dict) and default is not None and new != default:
+                changed.append(f"{prefix}{key}: absent (default {default!r}) -> {new!r}")
+            continue
+        old = stored[key]
         if isinstance(old, dict) and isinstance(new, dict):
-            changed += _changes(old, new, f"{prefix}{key}.")
+            changed += _changes(old, new, default if isinstance(default, dict) else {}, f"{prefix}{key}.")
         elif old != new:
             changed.append(f"{prefix}{key}: {old!r} -> {new!r}")
     return changed
