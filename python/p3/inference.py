@@ -1,8 +1,9 @@
 """Inference: the pick (position, then rotation) and the place (position and rotation together) of a
 trained model, with discrete rotation bins or the iterative search of the paper, and the argmax of the
 position logits refined between pixel centres (and, with `RotationSearch.refine`, the best angle
-between the last round's candidates). Inference does not need the training method that made
-the weights; every tensor it builds follows the model's device."""
+between the last round's candidates), on the scene alone or averaged over its exact turns (the
+turned view: by pi; the quarter views: by +-pi/2 too). Inference does not need the training method
+that made the weights; every tensor it builds follows the model's device."""
 
 from __future__ import annotations
 
@@ -120,7 +121,7 @@ def _pick_scores(model: Transporter, maps: torch.Tensor, px: torch.Tensor, angle
     turns (its `maps` and pick pixel `px`). The turned view alone scores the turned scene's crops at
     the same angles: a grasp is the same turned by pi. With the quarter views, the grasp at yaw phi is
     the view's at phi + k pi/2, and each view scores both of its crops, at phi + k pi/2 and that plus
-    pi: the sum over the four turns is then the same for a scene and its quarter turn, exactly (a
+    pi: the mean over the four turns is then the same for a scene and its quarter turn, exactly (a
     search over [0, pi) cannot follow a shift by pi of a score that is not pi-periodic)."""
     if not quarter_views:
         return model.attention.rotation_logits(maps, px, angles)[0].float()
