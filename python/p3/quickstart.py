@@ -196,7 +196,7 @@ def run(
             _log(f"  the baseline's worker is done at step {step} of {total} of the p3-fast recipe; {threads} threads from here")
 
     try:
-        ours_inference = ours.inference_config(turned_view=False)
+        ours_inference = ours.inference_config(turned_view=False, quarter_views=False)
         ckpt = train(
             train_dir, root / "model-exact", ours.model_config(preset), ours.train_config(steps=steps), progress=sys.stderr.isatty(),
             on_step=take_the_cores_back, recipe=ours.name, inference=ours_inference,

@@ -82,7 +82,7 @@ COMBINED = tuple(f"{a}-{t}" for a in ATTENTION_VARIANTS for t in TRANSPORT_VARIA
 # (plain argmax) and the p3 recipe's iterative search without its turned view (the paper has none).
 COMBINED_INFERENCE = {
     "discrete": recipes.get("baseline").inference,
-    "iterative": recipes.get("p3").inference_config(turned_view=False),
+    "iterative": recipes.get("p3").inference_config(turned_view=False, quarter_views=False),
 }
 # The TrainConfig settings a grid may set over its recipe (variant and method come from the units).
 TRAIN_KEYS = ("batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "near_negatives", "near_negative_deg", "position_sigma", "ema", "average_check_every", "augment", "turn_objects", "symmetric_labels")
