@@ -255,7 +255,7 @@ class TrainConfig:
             _fail("near_negatives", f"at most the pick and place negatives ({self.pick_negatives}, {self.place_negatives})", self.near_negatives)
         if isinstance(self.near_negative_deg, bool) or not (isinstance(self.near_negative_deg, (int, float)) and 1 < self.near_negative_deg <= 90):
             _fail("near_negative_deg", "degrees in (1, 90]", self.near_negative_deg)
-        if self.near_negative_deg != 10.0 and self.near_negatives == 0:  # it would change nothing
+        if self.near_negative_deg != TrainConfig.near_negative_deg and self.near_negatives == 0:  # it would change nothing
             _fail("near_negative_deg", "the default 10 without near negatives (set near_negatives too)", self.near_negative_deg)
         for name in ("pick_bins", "place_bins", "pick_negatives", "place_negatives"):
             _int_at_least(name, getattr(self, name), 1)
