@@ -91,6 +91,33 @@ def test_a_unit_whose_recipe_changed_since_is_refused_then_retrained_on_request(
     run_benchmark(grid, out, workers=1, progress=False)  # nothing changed any more
 
 
+def test_a_unit_whose_inference_alone_changed_is_evaluated_again_not_trained_again(store, tmp_path):
+    out = copy_of(store, tmp_path)
+    db_path = out / "benchmark.sqlite"
+    rows = {r["unit"]: r for r in read_rows(db_path)}
+    key = sorted(rows)[1]
+    old = json.loads(rows[key]["settings"])
+    old["inference"]["subpixel"] = True  # as if the recipe had read the place's peak below a pixel when this unit ran
+    with sqlite3.connect(db_path) as db:
+        db.execute("UPDATE results SET settings = ?, inference = ? WHERE unit = ?", (json.dumps(old), json.dumps(old["inference"]), key))
+    run_dir = out / "units" / key
+    snapshot = run_dir / "step-000001.pt"
+    trained = snapshot.read_bytes()
+    marker = run_dir / "left-from-the-old-run"
+    marker.write_text("")
+    grid = load_benchmark(grid_file(tmp_path, SMALL))
+    with pytest.raises(BenchmarkError, match=rf"{key} \(inference.subpixel: True -> False\)"):
+        run_benchmark(grid, out, workers=1, progress=False)
+    run_benchmark(grid, out, workers=1, progress=False, rerun_changed=True)
+    after = {r["unit"]: r for r in read_rows(db_path)}[key]
+    assert marker.exists() and snapshot.read_bytes() == trained  # the run directory was kept, the model not trained again
+    assert json.loads(after["settings"]) == json.loads(rows[key]["settings"])  # the row holds today's recipe
+    assert json.loads(after["inference"])["subpixel"] is False
+    assert after["train_seconds"] == rows[key]["train_seconds"]  # the training's time, not the evaluation's
+    assert after["episodes"] == rows[key]["episodes"]  # the same model and inference as the first run: the same episodes
+    run_benchmark(grid, out, workers=1, progress=False)  # nothing changed any more
+
+
 def test_a_rerun_of_a_changed_unit_the_grid_does_not_list_empties_its_cell(store, tmp_path):
     out = copy_of(store, tmp_path)
     with sqlite3.connect(out / "benchmark.sqlite") as db:

@@ -221,13 +221,15 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> di
     model_cfg = recipe.model_config(grid.preset, Demonstrations(train_dir).workspace)
     train_cfg = recipe.train_config(seed=unit.seed, **({"steps": grid.steps} if grid.steps else {}))
     run_dir = root / "units" / unit.key
+    trained = (run_dir / f"step-{train_cfg.steps:06d}.pt").is_file()  # evaluated again after its recipe's inference changed
     t0 = time.perf_counter()
     ckpt = train(train_dir, run_dir, model_cfg, train_cfg, episodes=unit.demos, precision=grid.precision, progress=False, recipe=recipe.name, inference=recipe.inference)
     seconds = time.perf_counter() - t0  # of this call: a resumed unit counts its last part only
     timing = run_dir / "train-seconds.json"
     done = json.loads(timing.read_text()) if timing.exists() else {}
-    done[str(train_cfg.steps)] = done.get(str(train_cfg.steps), 0.0) + seconds
-    atomic_write(timing, lambda p: p.write_text(json.dumps(done)))
+    if not trained or str(train_cfg.steps) not in done:
+        done[str(train_cfg.steps)] = done.get(str(train_cfg.steps), 0.0) + seconds
+        atomic_write(timing, lambda p: p.write_text(json.dumps(done)))
     model, _ = load_checkpoint(ckpt)
     result = evaluate(model, test_dir, recipe.inference, episodes=grid.test_episodes, progress=False)
     s = result["summary"]
@@ -272,14 +274,21 @@ def changed_units(grid: BenchmarkGrid, db: sqlite3.Connection) -> dict[str, list
     return changed
 
 
+def inference_only(changes: list[str]) -> bool:
+    """Whether the changes `_changes` lists touch the inference alone: the trained model still holds,
+    only its evaluation is stale."""
+    return all(change.startswith("inference.") for change in changes)
+
+
 def run_benchmark(
     grid: BenchmarkGrid, out: str | os.PathLike, workers: int | None = None, use_ray: bool = False, ray_address: str | None = None,
     progress: bool = True, rerun_changed: bool = False, threads: int | None = None,
 ) -> Path:
     """Runs every unit not yet done (failed ones again); returns the store's path. A done unit whose
     recipe has changed since raises a BenchmarkError naming the changes, before anything runs; with
-    `rerun_changed` such units lose their rows and are trained again from scratch (a changed unit the
-    grid does not list loses its row and stays empty until a grid that lists it runs). `threads`:
+    `rerun_changed` such units lose their rows and are trained again from scratch, or, where only the
+    recipe's inference changed, evaluated again from the final snapshot their run directory keeps (a
+    changed unit the grid does not list loses its row and stays empty until a grid that lists it runs). `threads`:
     torch threads per local worker (default: the cores split between the workers)."""
     from .data import generate
     from .sweep.executors import _run_pool, _run_ray, check_pool, usable_cores
@@ -303,9 +312,13 @@ def run_benchmark(
     if changed and not rerun_changed:
         db.close()
         listed = "; ".join(f"{key} ({', '.join(diff)})" for key, diff in changed.items())
-        raise BenchmarkError(f"{out}: {len(changed)} done unit(s) were trained with other settings of their recipe: {listed}. Rerun them with --rerun-changed (their rows are replaced) or use another directory")
-    for key in changed:  # trained again from step 0: the old run directory would resume the old settings
-        shutil.rmtree(out / "units" / key, ignore_errors=True)
+        raise BenchmarkError(f"{out}: {len(changed)} done unit(s) were trained with other settings of their recipe: {listed}. Rerun them with --rerun-changed (their rows are replaced; a unit whose inference alone changed is evaluated again from its kept snapshot, the others are trained again) or use another directory")
+    for key, diff in changed.items():
+        # A unit whose inference alone changed keeps its run directory: training returns its final
+        # snapshot at once and only the evaluation runs again. Any other change trains again from step
+        # 0, since the old run directory would resume the old settings.
+        if not inference_only(diff):
+            shutil.rmtree(out / "units" / key, ignore_errors=True)
         with db:  # the old row goes too: a rerun that fails leaves the cell empty, not stale
             db.execute("DELETE FROM units WHERE unit = ?", (key,))
             db.execute("DELETE FROM results WHERE unit = ?", (key,))

@@ -479,7 +479,7 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--threads", type=int, default=None, help="torch threads per local worker (default: the cores split between the workers; 1 leaves a core to a second run beside this one)")
     bm.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the units as Ray tasks (on the cluster at ADDRESS, else a local Ray; default: the local pool)")
     bm.add_argument("--table-only", action="store_true", help="run nothing: the table of the units done so far")
-    bm.add_argument("--rerun-changed", action="store_true", help="train again the done units whose recipe has changed since (default: refuse, naming them)")
+    bm.add_argument("--rerun-changed", action="store_true", help="train again the done units whose recipe has changed since, or evaluate them again from their kept snapshot where only its inference changed (default: refuse, naming them)")
     bm.add_argument("--markdown", help="also write the table to this file (default: print only)")
     bm.add_argument("--latex", help="also write the table as LaTeX (booktabs) to this file (default: none)")
     bm.add_argument("--plot", help="also plot success against demonstrations per task to this PNG (default: none)")
