@@ -36,6 +36,15 @@ def test_no_flags_train_the_p3_recipe():
     assert inference == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6, place_n=12, subpixel=True, turned_view=True)
 
 
+def test_p3_fast_is_evaluated_with_the_four_turns_of_the_scene_and_p3_with_the_turned_view():
+    *_, fast = resolved("--recipe", "p3-fast")
+    assert fast == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6, place_n=12, subpixel=True, turned_view=True, quarter_views=True)
+    *_, default = resolved()
+    assert default.turned_view and not default.quarter_views
+    *_, fewer = resolved("--recipe", "p3-fast", "--no-quarter-views")
+    assert fewer.turned_view and not fewer.quarter_views
+
+
 def test_baseline_recipe_is_the_papers_baseline_with_its_pick_anchor():
     _, model, cfg, inference = resolved("--recipe", "baseline")
     assert (model.attention, model.transport, model.place_anchor) == ("ic", "cr", "pick")

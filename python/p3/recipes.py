@@ -10,9 +10,12 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
   45% plain, 70% turned on 40 new episodes), though by less than on the 20 usual ones; it doubles the
   inference.
 - `p3-fast`: the `p3` recipe trained for 1000 steps with a cosine learning rate (warmed up over 100
-  steps) and 11 random place negatives instead of 35 (1.47x cheaper steps): what the quickstart
-  trains. On the cube from 10 demonstrations about what the `p3` recipe has at 1000 steps, short of its
-  5000 (RESULTS.md, "Fewer steps").
+  steps), 11 random place negatives instead of 35 (1.47x cheaper steps) and symmetric labels: what the
+  quickstart trains. On the cube from 10 demonstrations about what the `p3` recipe has at 1000 steps,
+  short of its 5000 (RESULTS.md, "Fewer steps"). Its inference adds the quarter views to the turned
+  view (the four turns of the scene): on the validation episodes of 14 models of it and its near-negative
+  variant (cube and L) 4.6 points above the turned view on average (7 higher, 4 level, 3 lower), the
+  execution's position error lower in every group; it doubles the turned view's inference again.
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.
@@ -91,7 +94,7 @@ RECIPES: Mapping[str, Recipe] = _recipes(
     ),
     Recipe(
         "p3-fast",
-        "the p3 recipe in a fifth of the steps: 1000, cosine learning rate, 11 place negatives, symmetric labels",
+        "the p3 recipe in a fifth of the steps: 1000, cosine learning rate, 11 place negatives, symmetric labels, the four turns of the scene",
         preset="cpu",
         model=dict(attention="ic", transport="qr", place_anchor="crop"),
         # Symmetric labels: a cube from one demonstration 41 +- 20% against 12-18% without (RESULTS.md,
@@ -100,7 +103,7 @@ RECIPES: Mapping[str, Recipe] = _recipes(
             method="exact", steps=1000, batch_size=1, lr=1e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True,
             position_sigma=0.5, ema=0.999,
         ),
-        inference=InferenceConfig.iterative(4, 4, turned_view=True),
+        inference=InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True),
     ),
     Recipe(
         "paper",
