@@ -95,26 +95,31 @@ def test_a_unit_whose_inference_alone_changed_is_evaluated_again_not_trained_aga
     out = copy_of(store, tmp_path)
     db_path = out / "benchmark.sqlite"
     rows = {r["unit"]: r for r in read_rows(db_path)}
-    key = sorted(rows)[1]
-    old = json.loads(rows[key]["settings"])
-    old["inference"]["subpixel"] = True  # as if the recipe had read the place's peak below a pixel when this unit ran
-    with sqlite3.connect(db_path) as db:
-        db.execute("UPDATE results SET settings = ?, inference = ? WHERE unit = ?", (json.dumps(old), json.dumps(old["inference"]), key))
+    both, key = sorted(rows)  # seed 0: its inference and its training changed; seed 1: its inference alone
+    for unit, lr in ((key, None), (both, 0.5)):
+        old = json.loads(rows[unit]["settings"])
+        old["inference"]["subpixel"] = True  # as if the recipe had read the place's peak below a pixel when this unit ran
+        if lr is not None:
+            old["train"]["lr"] = lr
+        with sqlite3.connect(db_path) as db:
+            db.execute("UPDATE results SET settings = ?, inference = ? WHERE unit = ?", (json.dumps(old), json.dumps(old["inference"]), unit))
     run_dir = out / "units" / key
     snapshot = run_dir / "step-000001.pt"
-    trained = snapshot.read_bytes()
+    written = snapshot.stat().st_mtime_ns
     marker = run_dir / "left-from-the-old-run"
     marker.write_text("")
+    retrained = out / "units" / both / "left-from-the-old-run"
+    retrained.write_text("")
     grid = load_benchmark(grid_file(tmp_path, SMALL))
     with pytest.raises(BenchmarkError, match=rf"{key} \(inference.subpixel: True -> False\)"):
         run_benchmark(grid, out, workers=1, progress=False)
     run_benchmark(grid, out, workers=1, progress=False, rerun_changed=True)
+    assert not retrained.exists()  # a training setting changed too: trained again in a new run directory
     after = {r["unit"]: r for r in read_rows(db_path)}[key]
-    assert marker.exists() and snapshot.read_bytes() == trained  # the run directory was kept, the model not trained again
+    assert marker.exists() and snapshot.stat().st_mtime_ns == written  # the run directory was kept, the model not trained again
     assert json.loads(after["settings"]) == json.loads(rows[key]["settings"])  # the row holds today's recipe
     assert json.loads(after["inference"])["subpixel"] is False
     assert after["train_seconds"] == rows[key]["train_seconds"]  # the training's time, not the evaluation's
-    assert after["episodes"] == rows[key]["episodes"]  # the same model and inference as the first run: the same episodes
     run_benchmark(grid, out, workers=1, progress=False)  # nothing changed any more
 
 

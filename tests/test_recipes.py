@@ -1,11 +1,11 @@
 """The recipes are the defaults: `p3 train` and `p3 eval` without flags use the `p3` recipe, flags
 override single settings, checkpoints record what they were trained with, and `p3 eval` uses it."""
 
+import argparse
+import dataclasses
 import json
 import subprocess
 import sys
-
-import argparse
 
 import pytest
 
@@ -42,7 +42,7 @@ def test_p3_fast_is_evaluated_with_the_four_turns_of_the_scene_and_p3_with_the_t
     *_, default = resolved()
     assert default.turned_view and not default.quarter_views
     *_, fewer = resolved("--recipe", "p3-fast", "--no-quarter-views")
-    assert fewer.turned_view and not fewer.quarter_views
+    assert fewer == dataclasses.replace(fast, quarter_views=False)  # that one setting, the rest the recipe's
 
 
 def test_baseline_recipe_is_the_papers_baseline_with_its_pick_anchor():

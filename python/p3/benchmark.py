@@ -227,7 +227,7 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> di
     seconds = time.perf_counter() - t0  # of this call: a resumed unit counts its last part only
     timing = run_dir / "train-seconds.json"
     done = json.loads(timing.read_text()) if timing.exists() else {}
-    if not trained or str(train_cfg.steps) not in done:
+    if not trained or str(train_cfg.steps) not in done:  # a snapshot without its time (lost to a crash right after training) gets this call's
         done[str(train_cfg.steps)] = done.get(str(train_cfg.steps), 0.0) + seconds
         atomic_write(timing, lambda p: p.write_text(json.dumps(done)))
     model, _ = load_checkpoint(ckpt)
@@ -312,7 +312,7 @@ def run_benchmark(
     if changed and not rerun_changed:
         db.close()
         listed = "; ".join(f"{key} ({', '.join(diff)})" for key, diff in changed.items())
-        raise BenchmarkError(f"{out}: {len(changed)} done unit(s) were trained with other settings of their recipe: {listed}. Rerun them with --rerun-changed (their rows are replaced; a unit whose inference alone changed is evaluated again from its kept snapshot, the others are trained again) or use another directory")
+        raise BenchmarkError(f"{out}: {len(changed)} done unit(s) ran with other settings of their recipe: {listed}. Rerun them with --rerun-changed (their rows are replaced; a unit whose inference alone changed is evaluated again from its kept snapshot, the others are trained again) or use another directory")
     for key, diff in changed.items():
         # A unit whose inference alone changed keeps its run directory: training returns its final
         # snapshot at once and only the evaluation runs again. Any other change trains again from step
