@@ -13,9 +13,10 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
   steps), 11 random place negatives instead of 35 (1.47x cheaper steps) and symmetric labels: what the
   quickstart trains. On the cube from 10 demonstrations about what the `p3` recipe has at 1000 steps,
   short of its 5000 (RESULTS.md, "Fewer steps"). Its inference adds the quarter views to the turned
-  view (the four turns of the scene): on the validation episodes of 14 models of it and its near-negative
-  variant (cube and L) 4.6 points above the turned view on average (7 higher, 4 level, 3 lower), the
-  execution's position error lower in every group; it doubles the turned view's inference again.
+  view (the four turns of the scene): on the validation episodes of 17 models of it and its near-negative
+  variant (cube from 10 and from 1 demonstration, L) 4.4 points above the turned view on average (9
+  higher, 5 level, 3 lower), the execution's position error lower in every group; it doubles the turned
+  view's inference again.
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.
