@@ -68,3 +68,4 @@ def test_quickstart_runs_the_whole_pipeline(tmp_path, order):
     assert json.loads((out / "eval-exact-turned.json").read_text())["inference"]["turned_view"] is True
     ckpt = torch.load(out / "model-exact" / "step-000003.pt", map_location="cpu", weights_only=True)
     assert ckpt["recipe"] == "p3-fast" and (ckpt["train"]["lr_schedule"], ckpt["train"]["place_negatives"], ckpt["train"]["symmetric_labels"]) == ("cosine", 11, True)
+    assert ckpt["inference"]["quarter_views"] and ckpt["inference"]["turned_view"]  # `p3 eval` of it uses the recipe's views, not the table's plain row

@@ -199,7 +199,7 @@ def run(
         ours_inference = ours.inference_config(turned_view=False, quarter_views=False)
         ckpt = train(
             train_dir, root / "model-exact", ours.model_config(preset), ours.train_config(steps=steps), progress=sys.stderr.isatty(),
-            on_step=take_the_cores_back, recipe=ours.name, inference=ours_inference,
+            on_step=take_the_cores_back, recipe=ours.name, inference=ours.inference,  # what `p3 eval` of the model uses: the recipe's views
         )
         _log(f"  trained {names['exact']} ({time.perf_counter() - t0:.0f} s)")
         if pending is not None:
