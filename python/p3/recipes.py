@@ -16,8 +16,8 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
   view (the four turns of the scene): on the validation episodes of 17 models of it and its near-negative
   variant (cube from 10 and from 1 demonstration, L) 4.4 points above the turned view on average (9
   higher, 5 level, 3 lower), the execution's position error lower in every group; it doubles the turned
-  view's inference again. On four insertion tasks never used for a choice (one model each, 20
-  episodes) the views split +15, -10, +10 and -25 points: the choice is open (RESULTS.md).
+  view's inference again. On five insertion tasks never used for a choice (one model each, 20
+  episodes) the views split +15, -10, +10, -25 and 0 points: the choice is open (RESULTS.md).
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.
