@@ -123,6 +123,30 @@ def test_a_unit_whose_inference_alone_changed_is_evaluated_again_not_trained_aga
     run_benchmark(grid, out, workers=1, progress=False)  # nothing changed any more
 
 
+def test_a_kept_snapshot_of_an_older_p3_has_an_unknown_training_time_not_its_evaluation_time(store, tmp_path):
+    import torch
+
+    out = copy_of(store, tmp_path)
+    db_path = out / "benchmark.sqlite"
+    rows = {r["unit"]: r for r in read_rows(db_path)}
+    timed, untimed = sorted(rows)
+    for key in (timed, untimed):  # the inference changed since: both are evaluated again from their snapshots
+        old = json.loads(rows[key]["settings"])
+        old["inference"]["subpixel"] = True
+        with sqlite3.connect(db_path) as db:
+            db.execute("UPDATE results SET settings = ? WHERE unit = ?", (json.dumps(old), key))
+        (out / "units" / key / "train-seconds.json").unlink()  # lost to a crash right after training
+    snapshot = out / "units" / untimed / "step-000001.pt"
+    state = torch.load(snapshot, weights_only=True)
+    del state["train_seconds"]  # written by a p3 that did not record it
+    torch.save(state, snapshot)
+    run_benchmark(load_benchmark(grid_file(tmp_path, SMALL)), out, workers=1, progress=False, rerun_changed=True)
+    after = {r["unit"]: r for r in read_rows(db_path)}
+    assert after[timed]["train_seconds"] == pytest.approx(torch.load(out / "units" / timed / "step-000001.pt", weights_only=True)["train_seconds"])
+    assert after[untimed]["train_seconds"] is None
+    assert " | 1 | - |" in table_markdown(list(after.values()))  # the seeds' mean time is unknown
+
+
 def test_a_rerun_of_a_changed_unit_the_grid_does_not_list_empties_its_cell(store, tmp_path):
     out = copy_of(store, tmp_path)
     with sqlite3.connect(out / "benchmark.sqlite") as db:

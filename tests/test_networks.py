@@ -325,9 +325,11 @@ def test_training_resumes_and_checkpoints_are_checked(one_demo, tmp_path):
     cfg = TrainConfig(steps=2, batch_size=1)
     first = train(one_demo, tmp_path, CFG, cfg, progress=False)
     assert first.name == "step-000002.pt"
+    _, before = load_checkpoint(first)
     second = train(one_demo, tmp_path, CFG, TrainConfig(steps=3, batch_size=1, snapshots=(1,)), progress=False)
     _, ckpt = load_checkpoint(second)
     assert ckpt["step"] == 3
+    assert ckpt["train_seconds"] > before["train_seconds"] > 0  # the steps' time over both parts, not the last part's
     with pytest.raises(CheckpointError, match="other settings"):
         train(one_demo, tmp_path, ModelConfig.preset("tiny", transport="qr"), TrainConfig(steps=4, batch_size=1), progress=False)
     bad = tmp_path / "bad.pt"

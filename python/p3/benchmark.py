@@ -224,13 +224,17 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> di
     trained = (run_dir / f"step-{train_cfg.steps:06d}.pt").is_file()  # evaluated again after its recipe's inference changed
     t0 = time.perf_counter()
     ckpt = train(train_dir, run_dir, model_cfg, train_cfg, episodes=unit.demos, precision=grid.precision, progress=False, recipe=recipe.name, inference=recipe.inference)
-    seconds = time.perf_counter() - t0  # of this call: a resumed unit counts its last part only
+    seconds = time.perf_counter() - t0
+    model, state = load_checkpoint(ckpt)
     timing = run_dir / "train-seconds.json"
     done = json.loads(timing.read_text()) if timing.exists() else {}
-    if not trained or str(train_cfg.steps) not in done:  # a snapshot without its time (lost to a crash right after training) gets this call's
-        done[str(train_cfg.steps)] = done.get(str(train_cfg.steps), 0.0) + seconds
+    if str(train_cfg.steps) not in done:
+        # The snapshot's own record of its steps' time, over every resumed part; a snapshot of an
+        # older p3 has none: this call's time if it trained (a resumed unit: its last part only),
+        # unknown if the snapshot was already there (it was only loaded).
+        recorded = state.get("train_seconds")
+        done[str(train_cfg.steps)] = recorded if recorded is not None else None if trained else seconds
         atomic_write(timing, lambda p: p.write_text(json.dumps(done)))
-    model, _ = load_checkpoint(ckpt)
     result = evaluate(model, test_dir, recipe.inference, episodes=grid.test_episodes, progress=False)
     s = result["summary"]
     config = json.loads((run_dir / "config.json").read_text())
@@ -383,6 +387,15 @@ def _cell(values: list[float], percent: str = "%") -> str:
     return f"{v.mean():.0f}{percent} (n = 1)" if len(v) == 1 else f"{v.mean():.0f} ± {v.std(ddof=1):.0f}{percent} (n = {len(v)})"
 
 
+def _mean_minutes(seconds: list[float | None]) -> float | None:
+    """The mean training time in minutes; None where any seed's time is unknown."""
+    return None if any(s is None for s in seconds) else float(np.mean(seconds)) / 60
+
+
+def _minutes(line: _Line) -> str:
+    return "-" if line.minutes is None else f"{line.minutes:.0f}"
+
+
 def _anchor_family(task: str) -> str | None:
     return "assembling-kits" if task.startswith("assembling-kits") else "block-insertion" if task.startswith("block-insertion") else None
 
@@ -413,7 +426,7 @@ def _lines(rows: list[dict]) -> tuple[list[int], list[_Line]]:
                 cells.append(([r["success"] for r in at], [r["loose_success"] for r in at]) if at else None)
             last = [r for r in mine if r["demos"] == max(r2["demos"] for r2 in mine)]
             execution = (float(np.nanmean([r["execution_mm"] for r in last])), float(np.nanmean([r["execution_deg"] for r in last])))
-            lines.append(_Line(task, recipe, cells, execution=execution, steps=last[0]["steps"], minutes=float(np.mean([r["train_seconds"] for r in last])) / 60))
+            lines.append(_Line(task, recipe, cells, execution=execution, steps=last[0]["steps"], minutes=_mean_minutes([r["train_seconds"] for r in last])))
         family = _anchor_family(task)
         for name, published in ANCHORS.items():
             if family in published:
@@ -446,7 +459,7 @@ def table_markdown(rows: list[dict]) -> str:
         else:
             cells = [f"{_cell(c[0])} / {_cell(c[1])}" if c else "-" for c in line.cells]
             mm, deg = line.execution
-            out.append(f"| {line.task} | {line.model} | " + " | ".join(cells) + f" | {mm:.2f} / {deg:.2f} | {line.steps} | {line.minutes:.0f} |")
+            out.append(f"| {line.task} | {line.model} | " + " | ".join(cells) + f" | {mm:.2f} / {deg:.2f} | {line.steps} | {_minutes(line)} |")
     return "\n".join(out) + "\n\n" + _caption(rows) + "\n"
 
 
@@ -470,7 +483,7 @@ def table_latex(rows: list[dict]) -> str:
         else:
             cells = [f"{tex(_cell(c[0]))} & {tex(_cell(c[1]))}" if c else "-- & --" for c in line.cells]
             mm, deg = line.execution
-            out.append(f"{tex(line.task)} & {tex(line.model)} & " + " & ".join(cells) + f" & {mm:.2f} / {deg:.2f} & {line.steps} & {line.minutes:.0f} \\\\")
+            out.append(f"{tex(line.task)} & {tex(line.model)} & " + " & ".join(cells) + f" & {mm:.2f} / {deg:.2f} & {line.steps} & {_minutes(line)} \\\\")
     out += ["\\bottomrule", "\\end{tabular}", "% " + _caption(rows)]
     return "\n".join(out) + "\n"
 

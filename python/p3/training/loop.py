@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -114,6 +115,7 @@ def train(
     state.model.attention.train()
     state.model.transport.train()
     shown = bar(train_cfg.steps, "training", "step", progress, initial=state.step)
+    start, before = time.perf_counter(), state.seconds
     while state.step < train_cfg.steps:
         la, lt = train_step(state, steps, train_cfg, dev, precision)
         shown.update(1)
@@ -122,6 +124,8 @@ def train(
             on_step(state.step, train_cfg.steps, la, lt)
         if state.averaged is not None and train_cfg.average_check_every and state.step % train_cfg.average_check_every == 0:
             _record_average_check(out, check_average(state, demos, episodes))
+        if before is not None:
+            state.seconds = before + time.perf_counter() - start
         if state.step in snapshots:
             latest = state.save(out / f"step-{state.step:06d}.pt", model_cfg, train_cfg, extra)
         elif resume_every and state.step % resume_every == 0:

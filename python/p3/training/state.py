@@ -64,6 +64,9 @@ class TrainingState:
     generator: torch.Generator
     step: int = 0
     averaged: Transporter | None = None  # the weights' moving average (TrainConfig.ema > 0)
+    # Wall time of the steps so far, over every resumed part (the time between the last save and an
+    # interruption is lost with its steps); None: resumed from a checkpoint of a p3 that did not record it.
+    seconds: float | None = 0.0
 
     @staticmethod
     def new(model: Transporter, train_cfg: TrainConfig) -> TrainingState:
@@ -115,6 +118,7 @@ class TrainingState:
         state.opt_transport.load_state_dict(ckpt["opt_transport"])
         state.generator.set_state(ckpt["generator"])
         state.step = ckpt["step"]
+        state.seconds = ckpt.get("train_seconds")
         if state.averaged is not None:
             if "attention_ema" not in ckpt:
                 raise CheckpointError(f"{path}: has no weight average to resume")
@@ -129,6 +133,7 @@ class TrainingState:
             **(extra or {}),
             "format": CHECKPOINT_FORMAT,
             "step": self.step,
+            "train_seconds": self.seconds,
             "model": model_cfg.to_dict(),
             "train": train_cfg.to_dict(),
             "attention": self.model.attention.state_dict(),
