@@ -74,8 +74,8 @@ def table() -> str:
         "(p3's physical test), in %. `four - turned`: the paired difference; wins / losses: episodes that only "
         "one of the two got right.",
         "",
-        "| unit | episodes | plain | turned view | four turns | four - turned | wins / losses | loose: turned / four |",
-        "|---|---|---|---|---|---|---|---|",
+        "| unit | episodes | plain | turned view | four turns | four - turned | wins / losses | loose: turned / four | execution mm / deg: turned; four |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     total_wins = total_losses = total_n = 0
     diffs = []
@@ -98,7 +98,8 @@ def table() -> str:
         diffs.append(diff)
         total_wins, total_losses, total_n = total_wins + wins, total_losses + losses, total_n + len(seeds)
         plain = f"{rate['plain']:.0f}" if "plain" in rate else "-"
-        lines.append(f"| {unit_dir.name} | {len(seeds)} | {plain} | {rate['turned']:.0f} | {rate['four']:.0f} | {diff:+.1f} | {wins} / {losses} | {loose['turned']:.0f} / {loose['four']:.0f} |")
+        execution = "; ".join(f"{runs[v]['summary']['execution_mm']:.2f} / {runs[v]['summary']['execution_deg']:.2f}" for v in ("turned", "four"))
+        lines.append(f"| {unit_dir.name} | {len(seeds)} | {plain} | {rate['turned']:.0f} | {rate['four']:.0f} | {diff:+.1f} | {wins} / {losses} | {loose['turned']:.0f} / {loose['four']:.0f} | {execution} |")
     if diffs:
         mean = sum(diffs) / len(diffs)
         sd = math.sqrt(sum((d - mean) ** 2 for d in diffs) / (len(diffs) - 1)) if len(diffs) > 1 else float("nan")

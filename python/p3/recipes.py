@@ -16,8 +16,10 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
   view (the four turns of the scene): on the validation episodes of 17 models of it and its near-negative
   variant (cube from 10 and from 1 demonstration, L) 4.4 points above the turned view on average (9
   higher, 5 level, 3 lower), the execution's position error lower in every group; it doubles the turned
-  view's inference again. On five insertion tasks never used for a choice (one model each, 20
-  episodes) the views split +15, -10, +10, -25 and 0 points: the choice is open (RESULTS.md).
+  view's inference again. Checked on 60 fresh test episodes (seeds never used for a choice) of each
+  of the seven insertion tasks' benchmark models: +9.0 points over the turned view pooled (79 episodes
+  won, 41 lost, sign test p = 0.001), higher on five tasks, level on the cube, 5 lower on the double L
+  (RESULTS.md, "The four turns of the scene on fresh episodes").
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.
