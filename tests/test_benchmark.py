@@ -147,6 +147,25 @@ def test_a_kept_snapshot_of_an_older_p3_has_an_unknown_training_time_not_its_eva
     assert " | 1 | - |" in table_markdown(list(after.values()))  # the seeds' mean time is unknown
 
 
+def test_units_copied_into_a_benchmark_with_other_test_episodes_are_evaluated_not_trained_again(store, tmp_path):
+    """How a table on more or other test episodes reuses trained units (examples/benchmarks/cpu.toml):
+    their run directories copied over, each unit only loads its final snapshot."""
+    import shutil
+
+    _, root = store
+    old = read_rows(root / "out" / "benchmark.sqlite")
+    out = tmp_path / "more-episodes"
+    shutil.copytree(root / "out" / "units", out / "units")
+    snapshots = {p: p.stat().st_mtime_ns for p in (out / "units").glob("*/step-*.pt")}
+    grid = SMALL.replace("test_episodes = 2", "test_episodes = 3\ntest_seed_start = 100")
+    rows = read_rows(run_benchmark(load_benchmark(grid_file(tmp_path, grid)), out, workers=1, progress=False))
+    assert {p: p.stat().st_mtime_ns for p in snapshots} == snapshots and len(snapshots) == 2  # not trained again
+    assert [r["unit"] for r in rows] == [r["unit"] for r in old]
+    for before, after in zip(old, rows):
+        assert {e["seed"] for e in json.loads(after["episodes"])} == {101, 103, 105}
+        assert after["train_seconds"] == before["train_seconds"]  # the training's time travels with its directory
+
+
 def test_a_rerun_of_a_changed_unit_the_grid_does_not_list_empties_its_cell(store, tmp_path):
     out = copy_of(store, tmp_path)
     with sqlite3.connect(out / "benchmark.sqlite") as db:
