@@ -11,7 +11,7 @@ candidates per task and pooled (with the exact two-sided sign test on the episod
     python benchmarks/results_views.py --table-only
 
 Per-episode rows (with seeds) go to results/views/<unit>/eval-<view>.{json,csv}; the table to
-results/views/table.md. Resumable: an evaluation on disk is not redone.
+results/views/table.md, the figure to results/views/views.png. Resumable: an evaluation on disk is not redone.
 """
 
 from __future__ import annotations
@@ -112,6 +112,40 @@ def table() -> str:
     return "\n".join(lines) + "\n"
 
 
+def figure(path: Path) -> None:
+    """Strict success per model under the three views, with the exact binomial 95% interval of each rate."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+    from scipy.stats import binomtest
+
+    units = [d for d in sorted(OUT.iterdir()) if d.is_dir() and all((d / f"eval-{v}.json").is_file() for v in VIEWS)]
+    fig, ax = plt.subplots(figsize=(1.3 * len(units) + 2, 3.6))
+    width = 0.27
+    for i, view in enumerate(VIEWS):
+        rates, low, high = [], [], []
+        for d in units:
+            summary = json.loads((d / f"eval-{view}.json").read_text())
+            n = len(summary["episodes"])
+            k = sum(bool(e["success"]) for e in summary["episodes"])
+            interval = binomtest(k, n).proportion_ci()
+            rates.append(100 * k / n)
+            low.append(100 * (k / n - interval.low))
+            high.append(100 * (interval.high - k / n))
+        x = [j + (i - 1) * width for j in range(len(units))]
+        ax.bar(x, rates, width, yerr=[low, high], capsize=2, color=f"C{i}", label={"plain": "plain", "turned": "turned view", "four": "four turns (the recipe's)"}[view])
+    ax.set_xticks(range(len(units)), [d.name.removeprefix("block-insertion-").split("-n10-")[0] for d in units], rotation=20)
+    ax.set_ylabel("strict success (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title(f"p3-fast, seed 0, on fresh test episodes (seeds from {FIRST_SEED}); bars: exact 95% intervals", fontsize=9)
+    ax.legend(fontsize=8, loc="upper right", ncols=3)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    atomic_write(path, lambda p: fig.savefig(p, dpi=120, format="png"))
+    plt.close(fig)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=Path, default=Path("runs/benchmark-ten"), help="a `p3 benchmark` output directory")
@@ -130,6 +164,7 @@ def main() -> None:
     text = table()
     OUT.mkdir(parents=True, exist_ok=True)
     atomic_write(OUT / "table.md", lambda p: p.write_text(text))
+    figure(OUT / "views.png")
     print(text)
 
 
