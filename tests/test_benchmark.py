@@ -166,6 +166,29 @@ def test_units_copied_into_a_benchmark_with_other_test_episodes_are_evaluated_no
         assert after["train_seconds"] == before["train_seconds"]  # the training's time travels with its directory
 
 
+def test_a_copied_unit_trained_on_adds_its_time_to_the_snapshots_and_one_of_an_older_p3_has_none(store, tmp_path):
+    import shutil
+
+    import torch
+
+    _, root = store
+    out = tmp_path / "longer"
+    shutil.copytree(root / "out" / "units", out / "units")
+    timed, untimed = sorted(p.name for p in (out / "units").iterdir())
+    (out / "units" / untimed / "train-seconds.json").unlink()
+    (out / "units" / timed / "train-seconds.json").write_text('{"2": 12345.0}')  # stale: the snapshot's own record wins
+    first = torch.load(out / "units" / timed / "step-000001.pt", weights_only=True)["train_seconds"]
+    old = out / "units" / untimed / "step-000001.pt"
+    state = torch.load(old, weights_only=True)
+    del state["train_seconds"]  # written by a p3 that did not record it
+    torch.save(state, old)
+    grid = SMALL.replace("steps = 1", "steps = 2")  # trained on from the copied snapshots
+    rows = {r["unit"]: r for r in read_rows(run_benchmark(load_benchmark(grid_file(tmp_path, grid)), out, workers=1, progress=False))}
+    assert rows[timed]["steps"] == 2 and rows[timed]["train_seconds"] > first
+    assert rows[timed]["train_seconds"] == torch.load(out / "units" / timed / "step-000002.pt", weights_only=True)["train_seconds"]
+    assert rows[untimed]["train_seconds"] is None  # its first step's time is not known: not the second step's alone
+
+
 def test_a_rerun_of_a_changed_unit_the_grid_does_not_list_empties_its_cell(store, tmp_path):
     out = copy_of(store, tmp_path)
     with sqlite3.connect(out / "benchmark.sqlite") as db:

@@ -221,19 +221,16 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> di
     model_cfg = recipe.model_config(grid.preset, Demonstrations(train_dir).workspace)
     train_cfg = recipe.train_config(seed=unit.seed, **({"steps": grid.steps} if grid.steps else {}))
     run_dir = root / "units" / unit.key
-    trained = (run_dir / f"step-{train_cfg.steps:06d}.pt").is_file()  # evaluated again after its recipe's inference changed
-    t0 = time.perf_counter()
     ckpt = train(train_dir, run_dir, model_cfg, train_cfg, episodes=unit.demos, precision=grid.precision, progress=False, recipe=recipe.name, inference=recipe.inference)
-    seconds = time.perf_counter() - t0
     model, state = load_checkpoint(ckpt)
+    # The training time is the snapshot's own record of its steps' time, over every resumed part. A
+    # snapshot of an older p3 has none: then what train-seconds.json held for it, else unknown (None),
+    # never this call's time, which was the evaluation's load or a resumed run's last part.
     timing = run_dir / "train-seconds.json"
     done = json.loads(timing.read_text()) if timing.exists() else {}
-    if str(train_cfg.steps) not in done:
-        # The snapshot's own record of its steps' time, over every resumed part; a snapshot of an
-        # older p3 has none: this call's time if it trained (a resumed unit: its last part only),
-        # unknown if the snapshot was already there (it was only loaded).
-        recorded = state.get("train_seconds")
-        done[str(train_cfg.steps)] = recorded if recorded is not None else None if trained else seconds
+    recorded = state.get("train_seconds")
+    if recorded is not None or str(train_cfg.steps) not in done:
+        done[str(train_cfg.steps)] = recorded
         atomic_write(timing, lambda p: p.write_text(json.dumps(done)))
     result = evaluate(model, test_dir, recipe.inference, episodes=grid.test_episodes, progress=False)
     s = result["summary"]
