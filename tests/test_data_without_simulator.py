@@ -107,6 +107,16 @@ def test_turning_objects_needs_their_shapes_and_says_so_before_training(recorded
     assert not (tmp_path / "m" / "config.json").exists()
 
 
+def test_grasp_set_labels_need_the_scene_and_say_so_before_training(recorded, tmp_path):
+    from p3 import InvalidParameterError
+
+    _, rec = recorded
+    recipe = recipes.get("p3")
+    with pytest.raises(InvalidParameterError, match="pick_labels='grasp-set' needs the picked objects' shapes"):
+        train(rec, tmp_path / "m", recipe.model_config("tiny"), recipe.train_config(steps=1, pick_labels="grasp-set"), progress=False)
+    assert not (tmp_path / "m" / "config.json").exists()
+
+
 def test_recorded_errors_measure_offsets_and_know_continuous_symmetry(recorded, tmp_path, monkeypatch):
     # Predictions 10 mm and 45 degrees off the recorded poses; for a ring (order 0) no rotation is wrong.
     from p3 import evaluation

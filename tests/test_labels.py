@@ -231,3 +231,70 @@ def test_the_crop_anchored_place_label_is_where_the_object_motion_takes_the_crop
     motion = compose(place, inverse(pick))
     expected = np.stack([transform_points(m, c[None])[0] for m, c in zip(motion, centre)])
     np.testing.assert_allclose(label, expected, atol=1e-4 * ps)  # float32 pixels
+
+
+def _to_set(batch: Batch) -> torch.Tensor:
+    """Each sample's distance in pixels from its pick label to the nearest point of its grasp set."""
+    d = torch.linalg.norm(batch.pick_set_rc - batch.continuous("pick")[:, None], dim=-1)
+    return torch.where(batch.pick_set_valid, d, torch.inf).min(dim=1).values
+
+
+def test_the_grasp_set_holds_the_demonstrated_pick_and_moves_with_it(l_demos):
+    """The pick labels of `pick_labels="grasp-set"`: the picked object's grasp segments, sampled; the
+    oracle's pick is one of their points, and augmentation and turning the object keep it so."""
+    from p3.training.labels import GRASP_SET_SPACING
+
+    data = LabelledSteps(l_demos, CFG)
+    original = data.batch(torch.arange(len(data)).repeat(4))
+    g = torch.Generator().manual_seed(0)
+    for batch in (original, augment(original, g), turn_objects(original, g)):
+        assert bool((_to_set(batch) <= GRASP_SET_SPACING / 2 + 1e-3).all()), _to_set(batch)
+        # Every grasp centre lies on the object: the height there is the block's (40 mm), wherever
+        # the scene or the object was turned.
+        px = torch.floor(batch.pick_set_rc).long()
+        rows = px[..., 0].clamp(0, batch.obs.shape[2] - 1)
+        cols = px[..., 1].clamp(0, batch.obs.shape[3] - 1)
+        heights = batch.obs[torch.arange(len(px))[:, None], 3, rows, cols]
+        assert bool((heights[batch.pick_set_valid] > 0.035).all())
+    # The L's four segments, one of which the oracle picked: most of the set is elsewhere.
+    assert int(original.pick_set_valid[0].sum()) >= 4 * 2
+    spread = torch.linalg.norm(original.pick_set_rc[0][original.pick_set_valid[0]] - original.continuous("pick")[0], dim=-1)
+    assert float(spread.max()) > 3.0
+
+
+def test_a_grasp_set_label_is_the_mean_of_its_points_labels():
+    from p3.training.labels import position_targets, set_targets
+
+    rc = torch.tensor([[[3.2, 4.7], [10.5, 2.5], [99.0, 99.0]]])
+    valid = torch.tensor([[True, True, False]])  # the third point is padding
+    target = set_targets(rc, valid, 16, 12, 0.5)
+    torch.testing.assert_close(target.sum(1), torch.ones(1))
+    torch.testing.assert_close(target, (position_targets(rc[0, :1], 16, 12, 0.5) + position_targets(rc[0, 1:2], 16, 12, 0.5)) / 2)
+
+
+def test_an_unknown_kind_of_pick_label_is_named():
+    with pytest.raises(p3.InvalidParameterError, match="pick_labels"):
+        TrainConfig(pick_labels="everywhere")
+
+
+def test_grasp_set_labels_change_the_attentions_position_loss_alone(l_demos):
+    from torch.nn import functional as F
+
+    from p3.training.labels import position_targets, set_targets
+    from p3.training.losses import attention_loss
+
+    torch.manual_seed(0)
+    model = Transporter.new(CFG)
+    batch = LabelledSteps(l_demos, CFG).batch(torch.arange(3))
+    losses = {}
+    for labels in ("demonstrated", "grasp-set"):
+        cfg = TrainConfig(method="exact", position_sigma=0.5, pick_labels=labels)
+        with torch.no_grad():
+            losses[labels] = float(attention_loss(model, batch, cfg, torch.Generator().manual_seed(0)))
+    with torch.no_grad():
+        logits = model.attention.features(batch.obs)[0].reshape(3, -1).float()
+    h, w = CFG.image_shape
+    by_set = F.cross_entropy(logits, set_targets(batch.pick_set_rc, batch.pick_set_valid, h, w, 0.5))
+    by_pick = F.cross_entropy(logits, position_targets(batch.continuous("pick"), h, w, 0.5))
+    assert losses["grasp-set"] - losses["demonstrated"] == pytest.approx(float(by_set - by_pick), abs=1e-4)
+    assert abs(float(by_set - by_pick)) > 1e-3  # the two labels differ

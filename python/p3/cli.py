@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from p3 import recipes
-from p3.config import PRESETS, InferenceConfig
+from p3.config import PICK_LABELS, PRESETS, InferenceConfig
 
 
 class _HelpFormatter(argparse.HelpFormatter):
@@ -24,7 +24,7 @@ class _HelpFormatter(argparse.HelpFormatter):
 # The options that override one of a recipe's settings, each named as the ModelConfig / TrainConfig
 # field it sets (--preset is the preset's name).
 MODEL_FLAGS = ("attention", "transport", "place_anchor", "backbone")
-TRAIN_FLAGS = ("method", "batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "near_negatives", "near_negative_deg", "augment", "turn_objects", "symmetric_labels", "position_sigma", "ema", "average_check_every", "seed", "steps")
+TRAIN_FLAGS = ("method", "batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "near_negatives", "near_negative_deg", "augment", "turn_objects", "symmetric_labels", "pick_labels", "position_sigma", "ema", "average_check_every", "seed", "steps")
 
 
 def _recipe_default(field: str) -> str:
@@ -403,6 +403,10 @@ def _add_model_options(p: argparse.ArgumentParser, steps: bool = True) -> None:
     p.add_argument(
         "--symmetric-labels", action=argparse.BooleanOptionalAction, default=None,
         help=f"places equivalent under the object's symmetry are correct, not negatives ({d('symmetric_labels')})",
+    )
+    p.add_argument(
+        "--pick-labels", choices=PICK_LABELS, default=None,
+        help=f"the pick's position label: the demonstrated pick, or every valid grasp centre of the picked object (simulator data) ({d('pick_labels')})",
     )
     p.add_argument(
         "--position-sigma", type=float, default=None,

@@ -25,6 +25,7 @@ TRANSPORT_VARIANTS = ("cr", "qr")  # crop rotated / query rotated
 PLACE_ANCHORS = ("crop", "pick")
 BACKBONES = ("resnet43", "c4")  # the plain ResNet43-8s, or its C4-equivariant version
 TRAINING_METHODS = ("discrete", "exact")
+PICK_LABELS = ("demonstrated", "grasp-set")
 LR_SCHEDULES = ("constant", "cosine")
 MODULES = ("attention", "transport")
 INFERENCE_METHODS = ("discrete", "iterative")
@@ -216,7 +217,13 @@ class TrainConfig:
     drawn near the label's rotation instead of anywhere, between 1 degree and `near_negative_deg`
     to either side, so that the rotation scores learn to tell small turns apart (not in the paper).
     With symmetric labels, whose other negatives keep 5 degrees from every positive, the place's near
-    ones are drawn about a random positive, inside that margin."""
+    ones are drawn about a random positive, inside that margin.
+    `pick_labels`: the pick's position label. "demonstrated": the demonstration's pick (as in the
+    paper). "grasp-set": every valid grasp centre of the picked object (its grasp segments, sampled
+    every half pixel, equal weights), from the simulator's scene (not in the paper): the attention
+    learns the whole set where ten scattered demonstrated picks teach a blur over the object, whose
+    peak on a T or a double L lies off every segment (RESULTS.md). The pick's rotation label stays the
+    demonstrated one. Needs demonstrations with a scene (recordings have none)."""
 
     method: str = "discrete"
     steps: int = 1000
@@ -234,6 +241,7 @@ class TrainConfig:
     turn_objects: bool = False
     symmetric_labels: bool = False
     position_sigma: float = 0.0
+    pick_labels: str = "demonstrated"
     ema: float = 0.0
     average_check_every: int = 500
     snapshots: tuple[int, ...] = ()
@@ -242,6 +250,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         _choice("method", self.method, TRAINING_METHODS)
+        _choice("pick_labels", self.pick_labels, PICK_LABELS)
         if isinstance(self.modules, str) or not self.modules or any(m not in MODULES for m in self.modules) or len(set(self.modules)) != len(self.modules):
             _fail("modules", f"a non-empty selection of {MODULES}", self.modules)
         _int_at_least("steps", self.steps, 1)

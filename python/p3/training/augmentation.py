@@ -89,6 +89,11 @@ def augment(batch: Batch, generator: torch.Generator, tries: int = 10) -> Batch:
         moved_batch.equivalent_px[..., 1].clamp_(max=w - 1)
         moved_batch.equivalent_rotations = batch.equivalent_rotations
         moved_batch.equivalent_valid = batch.equivalent_valid & inside
+    if batch.pick_set_rc is not None:
+        k = batch.pick_set_rc.shape[1]
+        points = moved_rc(batch.pick_set_rc.reshape(b * k, 2), phi.repeat_interleave(k), shift.repeat_interleave(k, dim=0))
+        moved_batch.pick_set_rc = points.view(b, k, 2)
+        moved_batch.pick_set_valid = batch.pick_set_valid & within(points).view(b, k)
     return moved_batch
 
 
@@ -123,5 +128,9 @@ def turn_objects(batch: Batch, generator: torch.Generator) -> Batch:
     turned = Batch(*batch.tensors())
     turned.obs = _sample_nearest(batch.obs, sx, sy, "border")
     turned.pick_theta = batch.pick_theta + alpha
+    if batch.pick_set_rc is not None:  # the grasp set turns with the object, about the pick
+        ex, ey = rotate(batch.pick_set_rc[..., 1] - pick[:, 1, None], batch.pick_set_rc[..., 0] - pick[:, 0, None], alpha[:, None])
+        turned.pick_set_rc = torch.stack([ey + pick[:, 0, None], ex + pick[:, 1, None]], dim=-1)
+        turned.pick_set_valid = batch.pick_set_valid & (turned.pick_set_rc[..., 0] >= 0) & (turned.pick_set_rc[..., 0] < h) & (turned.pick_set_rc[..., 1] >= 0) & (turned.pick_set_rc[..., 1] < w)
     return turned
 

@@ -31,7 +31,9 @@ class Batch:
     `equivalent_px` (B, J, 2) gripper pixels of the object turned about its centre by
     `equivalent_rotations` (B, J) radians, where `equivalent_valid` (B, J) (objects of lower order, or
     outside the image, have invalid rows). `object_radius` (B,): the radius in pixels, about the pick, of a
-    disc that holds the whole picked object (for `turn_objects`)."""
+    disc that holds the whole picked object (for `turn_objects`). `pick_set_rc` (B, K, 2) and
+    `pick_set_valid` (B, K): continuous pixel coordinates of the picked object's valid grasp centres
+    (its grasp segments, sampled), for `TrainConfig.pick_labels = "grasp-set"`."""
 
     obs: torch.Tensor
     pick_px: torch.Tensor
@@ -44,6 +46,8 @@ class Batch:
     pick_rc: torch.Tensor | None = None
     place_rc: torch.Tensor | None = None
     object_radius: torch.Tensor | None = None
+    pick_set_rc: torch.Tensor | None = None
+    pick_set_valid: torch.Tensor | None = None
 
     def to(self, device: torch.device) -> Batch:
         return Batch(*(None if t is None else t.to(device) for t in self.tensors()))
@@ -61,6 +65,8 @@ class Batch:
             self.pick_rc,
             self.place_rc,
             self.object_radius,
+            self.pick_set_rc,
+            self.pick_set_valid,
         )
 
     def select(self, index: torch.Tensor) -> Batch:
@@ -72,6 +78,25 @@ class Batch:
         rc = self.pick_rc if which == "pick" else self.place_rc
         px = self.pick_px if which == "pick" else self.place_px
         return rc if rc is not None else px.to(torch.float32) + 0.5
+
+
+GRASP_SET_SPACING = 0.5  # pixels between the samples of a grasp segment
+
+
+def grasp_set(shape: str, pose: np.ndarray, pixel_size: float) -> np.ndarray:
+    """(K, 2) world (x, y) of the valid grasp centres of one object alone at `pose` (x, y, theta): its
+    grasp segments sampled every `GRASP_SET_SPACING` pixels, ends included (arcs, the ring's, are not
+    sampled: empty for an object with none)."""
+    from .._core import SE2, Scene
+
+    points = []
+    for g in Scene([(shape, SE2(*map(float, pose)))]).grasp_segments():
+        if g.kind != "segment":
+            continue
+        start, end = np.array(g.start), np.array(g.end)
+        n = max(2, int(math.ceil(np.linalg.norm(end - start) / (GRASP_SET_SPACING * pixel_size))) + 1)
+        points.append(start + np.linspace(0.0, 1.0, n)[:, None] * (end - start))
+    return np.concatenate(points) if points else np.zeros((0, 2))
 
 
 def equivalent_places(objects: np.ndarray, picks: np.ndarray, places: np.ndarray, orders: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -135,6 +160,20 @@ class LabelledSteps:
         self.object_radius = torch.as_tensor(reach / cfg.pixel_size + 1.5, dtype=torch.float32)  # + a margin of 1.5 px; NaN: unknown
         self.cfg = cfg
         self.episodes = len(chosen)
+        self.pick_set_xy = self.pick_set_valid = None
+        if all(demos[i].scene is not None for i in chosen):
+            sets = []
+            for i in chosen:
+                ep = demos[i]
+                for o in ep.object_index:
+                    name, pose = ep.scene["objects"][int(o)]
+                    sets.append(grasp_set(name, np.asarray(pose), cfg.pixel_size))
+            k = max(1, max(len(g) for g in sets))
+            self.pick_set_xy = torch.zeros(len(sets), k, 2, dtype=torch.float64)
+            self.pick_set_valid = torch.zeros(len(sets), k, dtype=torch.bool)
+            for n, g in enumerate(sets):
+                self.pick_set_xy[n, : len(g)] = torch.as_tensor(g)
+                self.pick_set_valid[n, : len(g)] = True
 
     def __len__(self) -> int:
         return len(self.obs)
@@ -162,11 +201,32 @@ class LabelledSteps:
             pick_rc=continuous(self.pick[index]),
             place_rc=continuous(self.place[index]),
             object_radius=self.object_radius[index],
+            **self._pick_set(index),
         )
+
+    def _pick_set(self, index: torch.Tensor) -> dict:
+        """The picked objects' grasp sets as continuous pixel coordinates, where the scene is known."""
+        if self.pick_set_xy is None:
+            return {}
+        grid = self.cfg.workspace
+        xy = self.pick_set_xy[index]
+        rc = torch.stack(to_continuous(xy[..., 0], xy[..., 1], grid.bounds, grid.pixel_size), dim=-1).float()
+        h, w = self.cfg.image_shape
+        inside = (rc[..., 0] >= 0) & (rc[..., 0] < h) & (rc[..., 1] >= 0) & (rc[..., 1] < w)
+        return {"pick_set_rc": rc, "pick_set_valid": self.pick_set_valid[index] & inside}
 
 
 def _pixel_targets(px: torch.Tensor, w: int) -> torch.Tensor:
     return px[:, 0] * w + px[:, 1]
+
+
+def set_targets(rc: torch.Tensor, valid: torch.Tensor, h: int, w: int, sigma: float) -> torch.Tensor:
+    """Soft position labels (B, H * W) of point sets: the mean over each sample's valid points `rc`
+    (B, K, 2) of their `position_targets`. A sample with no valid point gets zeros (no label)."""
+    b, k, _ = rc.shape
+    each = position_targets(rc.reshape(b * k, 2), h, w, sigma).view(b, k, h * w)
+    weights = valid.to(each.dtype)
+    return (each * weights[..., None]).sum(1) / weights.sum(1).clamp(min=1)[:, None]
 
 
 def position_targets(rc: torch.Tensor, h: int, w: int, sigma: float) -> torch.Tensor:

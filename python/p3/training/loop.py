@@ -109,6 +109,8 @@ def train(
     steps = LabelledSteps(demos, model_cfg, episodes)
     if train_cfg.turn_objects and torch.isnan(steps.object_radius).any():
         raise InvalidParameterError("turn_objects needs the picked objects' shapes and poses, which recordings without a scene do not have; train without it")
+    if train_cfg.pick_labels == "grasp-set" and steps.pick_set_xy is None:
+        raise InvalidParameterError("pick_labels='grasp-set' needs the picked objects' shapes and poses, which recordings without a scene do not have; train with 'demonstrated'")
     run = {**extra, "model": model_cfg.to_dict(), "train": train_cfg.to_dict(), "device": str(dev), "precision": precision}
     atomic_write(out / "config.json", lambda p: p.write_text(json.dumps(run, indent=2)))
     snapshots = set(train_cfg.snapshots) | {train_cfg.steps}

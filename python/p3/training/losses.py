@@ -13,9 +13,10 @@ import math
 import torch
 from torch.nn import functional as F
 
+from .._core import InvalidParameterError
 from ..config import TrainConfig
 from ..model import Transporter
-from .labels import Batch, _floor_pixels, _pixel_targets, _place_label, crop_centre_offset, position_targets
+from .labels import GRASP_SET_SPACING, Batch, _floor_pixels, _pixel_targets, _place_label, crop_centre_offset, position_targets, set_targets
 
 TAU = 2 * math.pi
 
@@ -54,7 +55,17 @@ def attention_loss(model: Transporter, batch: Batch, cfg: TrainConfig, generator
     logits, maps = model.attention.features(batch.obs)  # (B, H, W)
     b, h, w = logits.shape
     dev = logits.device
-    position = _position_loss(logits, batch, "pick", cfg.position_sigma)
+    if cfg.pick_labels == "grasp-set":
+        if batch.pick_set_rc is None:
+            raise InvalidParameterError("pick_labels='grasp-set' needs the picked objects' shapes and poses, which recordings without a scene do not have; train with 'demonstrated'")
+        # One-hot labels have no sub-pixel form: a set's points are Gaussians of half a pixel at least.
+        target = set_targets(batch.pick_set_rc, batch.pick_set_valid, h, w, cfg.position_sigma or GRASP_SET_SPACING)
+        empty = ~batch.pick_set_valid.any(1)  # an object without segments (the ring) or out of the image: its demonstrated pick
+        if empty.any():
+            target[empty] = position_targets(batch.continuous("pick")[empty], h, w, cfg.position_sigma or GRASP_SET_SPACING)
+        position = F.cross_entropy(logits.reshape(b, h * w).float(), target)
+    else:
+        position = _position_loss(logits, batch, "pick", cfg.position_sigma)
     theta = torch.remainder(batch.pick_theta, math.pi)  # the 2-jaw gripper: angles mod pi
     if cfg.method == "discrete":
         n = cfg.pick_bins
