@@ -3,6 +3,7 @@ segment of its object (the attention error of DESIGN.md) for the episodes won an
 figure of the T's pick logits (softmax, the recipe's four views) over its grasp segments.
 
     python benchmarks/diagnose_picks.py                       # after results_views.py; about a minute
+    python benchmarks/diagnose_picks.py --grasp-set runs/grasp-set/t-s0   # and the grasp-set model's picture
 
 Reads results/views/<unit>/eval-four.json and the fresh episodes under runs/benchmark-ten/data/;
 writes results/views/picks.md and results/views/t-pick-logits.png.
@@ -56,7 +57,9 @@ def table() -> str:
     return "\n".join(lines) + "\n"
 
 
-def figure(runs: Path, seeds: list[int], path: Path) -> None:
+def figure(checkpoint: Path, rows_file: Path, data: Path, seeds: list[int], path: Path, title: str) -> None:
+    """The T's pick probability in a window about the block for the episodes `seeds` of `data`, with
+    its grasp segments, the model's pick and the oracle's; each titled with its row of `rows_file`."""
     import matplotlib
     import torch
 
@@ -67,9 +70,9 @@ def figure(runs: Path, seeds: list[int], path: Path) -> None:
     from p3.policy import Policy
 
     torch.set_num_threads(1)
-    policy = Policy.load(runs / "units" / "block-insertion-t-n10-p3-fast-s0" / "step-001000.pt", device="cpu")
-    demos = {e.seed: e for e in Demonstrations(runs / "data" / "block-insertion-t-fresh50001")}
-    rows = {s["seed"]: s for s in json.loads((OUT / "block-insertion-t-n10-p3-fast-s0" / "eval-four.json").read_text())["steps"]}
+    policy = Policy.load(checkpoint, device="cpu")
+    demos = {e.seed: e for e in Demonstrations(data)}
+    rows = {s["seed"]: s for s in json.loads(rows_file.read_text())["steps"]}
     bounds, size = policy.workspace.bounds, policy.workspace.pixel_size
 
     def pixel(x: float, y: float) -> tuple[float, float]:  # continuous (row, col), pixel centres at integers
@@ -97,7 +100,7 @@ def figure(runs: Path, seeds: list[int], path: Path) -> None:
         ax.set_title(f"seed {seed}: {'won' if step['success'] else 'lost'}\npick {step['attention_mm']:.1f} mm off", fontsize=8)
         ax.set_xticks([])
         ax.set_yticks([])
-    fig.suptitle("T, p3-fast seed 0: pick probability (four views), grasp segments (red), its pick (+), the oracle's (x)", fontsize=9)
+    fig.suptitle(f"{title}: pick probability (four views), grasp segments (red), its pick (+), the oracle's (x)", fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.9))
     atomic_write(path, lambda p: fig.savefig(p, dpi=110, format="png"))
     plt.close(fig)
@@ -107,11 +110,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=Path, default=Path("runs/benchmark-ten"))
     parser.add_argument("--seeds", default="50013,50043,50101,50029,50015,50117")
+    parser.add_argument("--grasp-set", type=Path, default=None, help="also draw this T model trained with --pick-labels grasp-set (its run directory, evaluated into results/grasp-set/t-s0/)")
     args = parser.parse_args()
     text = table()
     atomic_write(OUT / "picks.md", lambda p: p.write_text(text))
     print(text)
-    figure(args.runs, [int(s) for s in args.seeds.split(",")], OUT / "t-pick-logits.png")
+    seeds = [int(s) for s in args.seeds.split(",")]
+    data = args.runs / "data" / "block-insertion-t-fresh50001"
+    unit = "block-insertion-t-n10-p3-fast-s0"
+    figure(args.runs / "units" / unit / "step-001000.pt", OUT / unit / "eval-four.json", data, seeds, OUT / "t-pick-logits.png", "T, p3-fast seed 0")
+    if args.grasp_set is not None:
+        results = OUT.parent / "grasp-set" / "t-s0"
+        figure(args.grasp_set / "step-001000.pt", results / "eval-four.json", data, seeds, results / "pick-logits.png", "T, p3-fast with grasp-set pick labels, seed 0")
 
 
 if __name__ == "__main__":
