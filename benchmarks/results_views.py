@@ -95,8 +95,9 @@ def table() -> str:
         rate = {v: 100 * r["summary"]["success_rate"] for v, r in runs.items()}
         loose = {v: 100 * r["summary"]["loose_success_rate"] for v, r in runs.items()}
         diff = 100 * (wins - losses) / len(seeds)
-        diffs.append(diff)
-        total_wins, total_losses, total_n = total_wins + wins, total_losses + losses, total_n + len(seeds)
+        if unit_dir.name.startswith("block-insertion"):  # kits are scored by the fraction of objects (loose): not pooled
+            diffs.append(diff)
+            total_wins, total_losses, total_n = total_wins + wins, total_losses + losses, total_n + len(seeds)
         plain = f"{rate['plain']:.0f}" if "plain" in rate else "-"
         execution = "; ".join(f"{runs[v]['summary']['execution_mm']:.2f} / {runs[v]['summary']['execution_deg']:.2f}" for v in ("turned", "four"))
         lines.append(f"| {unit_dir.name} | {len(seeds)} | {plain} | {rate['turned']:.0f} | {rate['four']:.0f} | {diff:+.1f} | {wins} / {losses} | {loose['turned']:.0f} / {loose['four']:.0f} | {execution} |")
@@ -105,7 +106,7 @@ def table() -> str:
         sd = math.sqrt(sum((d - mean) ** 2 for d in diffs) / (len(diffs) - 1)) if len(diffs) > 1 else float("nan")
         lines += [
             "",
-            f"Pooled over {len(diffs)} models and {total_n} episodes: four - turned {100 * (total_wins - total_losses) / total_n:+.1f} points "
+            f"Pooled over the {len(diffs)} insertion models and {total_n} episodes: four - turned {100 * (total_wins - total_losses) / total_n:+.1f} points "
             f"(per model {mean:+.1f} ± {sd:.1f}, sample sd, n = {len(diffs)}); wins / losses {total_wins} / {total_losses}, "
             f"exact sign test p = {sign_test(total_wins, total_losses):.3f}.",
         ]
@@ -120,7 +121,7 @@ def figure(path: Path) -> None:
     from matplotlib import pyplot as plt
     from scipy.stats import binomtest
 
-    units = [d for d in sorted(OUT.iterdir()) if d.is_dir() and all((d / f"eval-{v}.json").is_file() for v in VIEWS)]
+    units = [d for d in sorted(OUT.iterdir()) if d.name.startswith("block-insertion") and all((d / f"eval-{v}.json").is_file() for v in VIEWS)]
     fig, ax = plt.subplots(figsize=(1.3 * len(units) + 2, 3.6))
     width = 0.27
     for i, view in enumerate(VIEWS):
