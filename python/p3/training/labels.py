@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .._core import shape_info
+from .._core import shape_info, shape_names
 from ..config import ModelConfig
 from ..data import Demonstrations
 from ..grid import rotate, to_continuous
@@ -161,7 +161,8 @@ class LabelledSteps:
         self.cfg = cfg
         self.episodes = len(chosen)
         self.pick_set_xy = self.pick_set_valid = None
-        if all(demos[i].scene is not None for i in chosen):
+        known = set(shape_names())  # the library's shapes: the only ones the core has grasp segments of
+        if all(demos[i].scene is not None and all(o[0] in known for o in demos[i].scene["objects"]) for i in chosen):
             sets = []
             for i in chosen:
                 ep = demos[i]
