@@ -222,8 +222,9 @@ class TrainConfig:
     paper). "grasp-set": every valid grasp centre of the picked object (its grasp segments, sampled
     every half pixel, equal weights), from the simulator's scene (not in the paper): the attention
     learns the whole set where ten scattered demonstrated picks teach a blur over the object, whose
-    peak on a T or a double L lies off every segment (RESULTS.md). The pick's rotation label stays the
-    demonstrated one. Needs demonstrations with a scene (recordings have none)."""
+    peak on a T or a double L lies off every segment. On the T (one seed) it removed the turned picks
+    but not the strict failures, whose picks still fall between segments (RESULTS.md). The pick's
+    rotation label stays the demonstrated one. Needs demonstrations with a scene (recordings have none)."""
 
     method: str = "discrete"
     steps: int = 1000
