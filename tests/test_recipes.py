@@ -36,11 +36,11 @@ def test_no_flags_train_the_p3_recipe():
     assert inference == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6, place_n=12, subpixel=True, turned_view=True)
 
 
-def test_p3_fast_is_evaluated_with_the_four_turns_of_the_scene_and_p3_with_the_turned_view():
+def test_p3_fast_is_evaluated_with_the_four_turns_and_pick_candidates_and_p3_with_the_turned_view():
     *_, fast = resolved("--recipe", "p3-fast")
-    assert fast == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6, place_n=12, subpixel=True, turned_view=True, quarter_views=True)
+    assert fast == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6, place_n=12, subpixel=True, turned_view=True, quarter_views=True, pick_candidates=49)
     *_, default = resolved()
-    assert default.turned_view and not default.quarter_views
+    assert default.turned_view and not default.quarter_views and default.pick_candidates == 1
     *_, fewer = resolved("--recipe", "p3-fast", "--no-quarter-views")
     assert fewer == dataclasses.replace(fast, quarter_views=False)  # that one setting, the rest the recipe's
 

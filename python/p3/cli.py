@@ -135,7 +135,7 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
         fresh = InferenceConfig.discrete() if method == "discrete" else InferenceConfig.iterative()
         base = dataclasses.replace(
             fresh, pick=dataclasses.replace(fresh.pick, refine=base.pick.refine), place=dataclasses.replace(fresh.place, refine=base.place.refine),
-            subpixel=base.subpixel, turned_view=base.turned_view, quarter_views=base.quarter_views,
+            subpixel=base.subpixel, turned_view=base.turned_view, quarter_views=base.quarter_views, pick_candidates=base.pick_candidates,
         )
     if method == "discrete":
         given = [f"--{name.replace('_', '-')}" for name in ("iterations", "pick_scale", "place_scale") if getattr(args, name) is not None]
@@ -164,7 +164,10 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
         turned_view = args.turned_view
     if not turned_view and quarter_views:  # --no-turned-view over a checkpoint's quarter views
         quarter_views = False
-    return InferenceConfig(pick, place, subpixel, turned_view, quarter_views)
+    pick_candidates = base.pick_candidates if args.pick_candidates is None else args.pick_candidates
+    if pick_candidates < 1:
+        raise SystemExit(f"p3 {args.command}: error: --pick-candidates must be at least 1 (1: the position logits' argmax), got {pick_candidates}")
+    return InferenceConfig(pick, place, subpixel, turned_view, quarter_views, pick_candidates)
 
 
 def _describe(inference: InferenceConfig) -> str:
@@ -173,7 +176,7 @@ def _describe(inference: InferenceConfig) -> str:
 
     extras = [
         name for name, on in (("sub-pixel", inference.subpixel), ("sub-angle", inference.pick.refine or inference.place.refine), ("turned view", inference.turned_view), ("quarter views", inference.quarter_views)) if on
-    ]
+    ] + ([f"pick among {inference.pick_candidates} candidates"] if inference.pick_candidates > 1 else [])
     return f"{inference.pick.method}: pick {search(inference.pick)}, place {search(inference.place)}" + "".join(f", {e}" for e in extras)
 
 
@@ -446,6 +449,10 @@ def _add_inference_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument(
         "--quarter-views", action=argparse.BooleanOptionalAction, default=None,
         help=f"add the logits of the scene turned by +-90 degrees (two more looks, with the turned view the four turns of the scene; not in the paper) (default: {default})",
+    )
+    p.add_argument(
+        "--pick-candidates", type=int, default=None, metavar="K",
+        help=f"choose the pick among the K highest pixels of the position logits by position and rotation scores together; 1: the argmax (not in the paper) (default: {default})",
     )
 
 

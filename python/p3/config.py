@@ -330,27 +330,45 @@ class InferenceConfig:
     the image with its sides swapped; with `turned_view`, which they need, the four turns of the
     scene). Several views' logits are averaged. The four views' prediction turns exactly with the
     scene where each search's first round holds the quarter turn among its candidates (an even
-    number of pick candidates, a multiple of 4 of place candidates, as in every recipe)."""
+    number of pick candidates, a multiple of 4 of place candidates, as in every recipe).
+    `pick_candidates` (not in the paper): the pick pixel is chosen among that many highest pixels of
+    the position logits by the joint score log sum_theta exp(position + rotation score) over 36 grasp
+    angles, so that the rotation estimator can move a pick that the position's blur put between two
+    grasps onto one of them; 1 (the paper's) takes the position's argmax."""
 
     pick: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 18))
     place: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 36))
     subpixel: bool = True
     turned_view: bool = False
     quarter_views: bool = False
+    pick_candidates: int = 1
 
     def __post_init__(self) -> None:
         for flag in ("subpixel", "turned_view", "quarter_views"):
             if not isinstance(getattr(self, flag), bool):
                 _fail(flag, "True or False", getattr(self, flag))
+        if isinstance(self.pick_candidates, bool) or not isinstance(self.pick_candidates, int) or self.pick_candidates < 1:
+            _fail("pick_candidates", "an integer >= 1 (1: the position logits' argmax)", self.pick_candidates)
         if self.quarter_views and not self.turned_view:
             _fail("quarter_views", "False without the turned view (the quarter views and the turned view are the four turns of the scene; three are no group)", True)
 
     @staticmethod
     def discrete(
-        pick_bins: int = 18, place_bins: int = 36, subpixel: bool = True, turned_view: bool = False, subangle: bool = False, quarter_views: bool = False
+        pick_bins: int = 18,
+        place_bins: int = 36,
+        subpixel: bool = True,
+        turned_view: bool = False,
+        subangle: bool = False,
+        quarter_views: bool = False,
+        pick_candidates: int = 1,
     ) -> InferenceConfig:
         return InferenceConfig(
-            RotationSearch("discrete", pick_bins, refine=subangle), RotationSearch("discrete", place_bins, refine=subangle), subpixel, turned_view, quarter_views
+            RotationSearch("discrete", pick_bins, refine=subangle),
+            RotationSearch("discrete", place_bins, refine=subangle),
+            subpixel,
+            turned_view,
+            quarter_views,
+            pick_candidates,
         )
 
     @staticmethod
@@ -364,6 +382,7 @@ class InferenceConfig:
         turned_view: bool = False,
         subangle: bool = False,
         quarter_views: bool = False,
+        pick_candidates: int = 1,
     ) -> InferenceConfig:
         """The paper's settings: picking 3 x 6 with s in {6, 4, 2}; placing 3 x 12 with s in {12, 8, 4}.
         `subangle` refines both searches' last angle (`RotationSearch.refine`)."""
@@ -373,12 +392,20 @@ class InferenceConfig:
             subpixel,
             turned_view,
             quarter_views,
+            pick_candidates,
         )
 
     @staticmethod
     def from_dict(d: dict) -> InferenceConfig:
         """The inverse of `to_dict`."""
-        return InferenceConfig(RotationSearch(**d["pick"]), RotationSearch(**d["place"]), d.get("subpixel", True), d.get("turned_view", False), d.get("quarter_views", False))
+        return InferenceConfig(
+            RotationSearch(**d["pick"]),
+            RotationSearch(**d["place"]),
+            d.get("subpixel", True),
+            d.get("turned_view", False),
+            d.get("quarter_views", False),
+            d.get("pick_candidates", 1),
+        )
 
     def to_dict(self) -> dict:
         return asdict(self)

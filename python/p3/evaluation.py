@@ -21,7 +21,7 @@ from .config import InferenceConfig
 from .data import Demonstrations
 from .files import atomic_write
 from .progress import bar
-from .inference import predict_pick, predict_place
+from .inference import infer_pick, infer_place
 from .model import Transporter, prepare_observations
 from .sim import make_env
 
@@ -43,7 +43,7 @@ class Policy(Protocol):
 
 
 class ModelPolicy:
-    """A trained model's policy: `predict_pick` and `predict_place` under an inference setting, on the
+    """A trained model's policy: `infer_pick` and `infer_place` under an inference setting, on the
     model's device. The observation is prepared once per step, not once per question."""
 
     def __init__(self, model: Transporter, inference: InferenceConfig) -> None:
@@ -62,11 +62,11 @@ class ModelPolicy:
 
     def pick(self, obs: Observation, scene: Scene) -> SE2:
         inf = self.inference
-        return predict_pick(self.model, self._prepared(obs), inf.pick, subpixel=inf.subpixel, turned_view=inf.turned_view, quarter_views=inf.quarter_views)[0]
+        return infer_pick(self.model, self._prepared(obs), inf)[0]
 
     def place(self, obs: Observation, scene: Scene, pick: SE2) -> SE2:
         inf = self.inference
-        return predict_place(self.model, self._prepared(obs), pick, inf.place, subpixel=inf.subpixel, turned_view=inf.turned_view, quarter_views=inf.quarter_views)[0]
+        return infer_place(self.model, self._prepared(obs), pick, inf)[0]
 
 
 def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, inference: InferenceConfig, episodes: int | None = None, progress: bool = True) -> dict:
@@ -157,10 +157,10 @@ def evaluate_module(
             true_place = oracle.sample_place(i, true_pick)
             x = prepare_observations(obs.height, obs.color, model.cfg.downsample).to(device)
             if module == "attention":
-                pick, _ = predict_pick(model, x, inference.pick, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
+                pick, _ = infer_pick(model, x, inference)
                 err = metrics.attention_error(scene, [pick.as_array()])
             else:
-                place, _ = predict_place(model, x, true_pick, inference.place, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
+                place, _ = infer_place(model, x, true_pick, inference)
                 err = metrics.transport_error(scene, i, true_pick, [place.as_array()])
             rows.append({"seed": ep.seed, "step": t, f"{module}_mm": float(err[0][0]), f"{module}_deg": float(err[1][0]), "hit": bool(err[2][0])})
             result = env.step(true_pick, true_place)
@@ -200,10 +200,10 @@ def evaluate_recorded(model: Transporter, data: str | os.PathLike | Demonstratio
             x = prepare_observations(ep.height[t], ep.color[t], model.cfg.downsample).to(device)
             recorded_pick = SE2(*ep.pick[t])
             if module == "attention":
-                pose, _ = predict_pick(model, x, inference.pick, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
+                pose, _ = infer_pick(model, x, inference)
                 label, order = ep.pick[t], 2
             else:
-                pose, _ = predict_place(model, x, recorded_pick, inference.place, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
+                pose, _ = infer_place(model, x, recorded_pick, inference)
                 label, order = ep.place[t], int(ep.symmetry[t])  # 0: continuous symmetry, any rotation is right
             mm = 1000.0 * float(np.hypot(pose.x - label[0], pose.y - label[1]))
             deg = 0.0 if order == 0 else float(np.degrees(se2.angle_distance(pose.theta, label[2], order)))

@@ -18,7 +18,7 @@ from .model import Transporter
 from .networks import pixels_of
 from .networks.transport import correlate
 
-__all__ = ["candidate_angles", "predict", "predict_pick", "predict_place", "refine_angle", "refine_peak"]
+__all__ = ["CANDIDATE_ANGLES", "candidate_angles", "infer_pick", "infer_place", "predict", "predict_pick", "predict_place", "refine_angle", "refine_peak"]
 
 
 def _round_step(search: RotationSearch, span: float, iteration: int) -> float:
@@ -117,28 +117,88 @@ def view_turns(turned_view: bool, quarter_views: bool) -> tuple[int, ...]:
 
 
 def _pick_scores(model: Transporter, maps: torch.Tensor, px: torch.Tensor, angles: torch.Tensor, k: int, quarter_views: bool) -> torch.Tensor:
-    """The rotation scores (n,) of the grasps at `angles` (1, n), read in the view turned by k quarter
-    turns (its `maps` and pick pixel `px`). The turned view alone scores the turned scene's crops at
-    the same angles: a grasp is the same turned by pi. With the quarter views, the grasp at yaw phi is
-    the view's at phi + k pi/2, and each view scores both of its crops, at phi + k pi/2 and that plus
-    pi: the mean over the four turns is then the same for a scene and its quarter turn, exactly (a
-    search over [0, pi) cannot follow a shift by pi of a score that is not pi-periodic)."""
+    """The rotation scores (B, n) of the grasps at `angles` (B, n) at the pick pixels `px` (B, 2), read
+    in the view turned by k quarter turns (its `maps`, of batch 1, and pixels). The turned view alone
+    scores the turned scene's crops at the same angles: a grasp is the same turned by pi. With the
+    quarter views, the grasp at yaw phi is the view's at phi + k pi/2, and each view scores both of its
+    crops, at phi + k pi/2 and that plus pi: the mean over the four turns is then the same for a scene
+    and its quarter turn, exactly (a search over [0, pi) cannot follow a shift by pi of a score that is
+    not pi-periodic)."""
     if not quarter_views:
-        return model.attention.rotation_logits(maps, px, angles)[0].float()
+        return model.attention.rotation_logits(maps, px, angles).float()
     turn = k * math.pi / 2
     both = torch.cat([angles + turn, angles + turn + math.pi], dim=1)
-    return model.attention.rotation_logits(maps, px, both)[0].float().view(2, -1).mean(0)
+    return model.attention.rotation_logits(maps, px, both).float().view(px.shape[0], 2, -1).mean(1)
+
+
+CANDIDATE_ANGLES = 36  # 5 degrees apart over [0, pi): the grid a candidate's grasp scores are summed over (even: it holds the quarter turn)
+
+
+def _joint_scorer(model: Transporter, logits: torch.Tensor, views: list, quarter_views: bool):
+    """The joint score of pick pixels (B, 2) of the scene, as a function: log sum over the
+    CANDIDATE_ANGLES grasp angles phi of exp(position logit + rotation score), each the mean over the
+    views; the position logits `logits` (H, W) and every view's (turn, maps) as `predict_pick` has
+    them. The rotation scores are `_pick_scores`'s, read through `Attention.rotation_kernels` (one
+    kernel per angle, made once, not one crop per pixel and angle). With the quarter views, view k's
+    grasp at phi is its crops at phi + k pi/2 and that plus pi, both on the grid of 2n angles over 2 pi."""
+    n = CANDIDATE_ANGLES
+    h, w = logits.shape
+    device = logits.device
+    kernels = model.attention.rotation_kernels(torch.arange(2 * n if quarter_views else n, device=device) * (math.pi / n), views[0][1].dtype)
+    j = torch.arange(n, device=device)
+
+    def joint(pixels: torch.Tensor) -> torch.Tensor:
+        rotation = 0
+        for turn, maps in views:
+            scores = model.attention.window_logits(maps, _turned_pixels(pixels, (h, w), turn), kernels).float()
+            if quarter_views:
+                first = (j + turn * n // 2) % (2 * n)
+                scores = (scores[:, first] + scores[:, (first + n) % (2 * n)]) / 2
+            rotation = rotation + scores
+        return logits[pixels[:, 0], pixels[:, 1]].float() + torch.logsumexp(rotation / len(views), dim=1)
+
+    return joint
+
+
+def _best_candidate(model: Transporter, logits: torch.Tensor, views: list, candidates: int, subpixel: bool, quarter_views: bool) -> tuple[int, int, float, float]:
+    """The pick pixel (row, col) among the `candidates` highest pixels of the position logits (H, W)
+    that maximises the joint score of position and rotation (`_joint_scorer`), and its sub-pixel
+    offsets: the vertex of the parabola through the joint scores of the pixel and its two neighbours
+    along each axis (0 at the border or without `subpixel`). Why: where demonstrations spread over
+    several short grasp segments (the T's), the position logits blur into one peak between them,
+    while the rotation estimator, a template over the crop, scores a crop centred on a valid grasp far
+    above one that is not."""
+    h, w = logits.shape
+    joint = _joint_scorer(model, logits, views, quarter_views)
+    top = torch.topk(logits.reshape(-1), min(candidates, h * w)).indices
+    pixels = torch.stack([top // w, top % w], dim=1)
+    row, col = (int(v) for v in pixels[int(torch.argmax(joint(pixels)))])
+    if not subpixel:
+        return row, col, 0.0, 0.0
+    around = torch.tensor([[row, col], [row - 1, col], [row + 1, col], [row, col - 1], [row, col + 1]], device=logits.device)
+    inside = ((around[:, 0] >= 0) & (around[:, 0] < h) & (around[:, 1] >= 0) & (around[:, 1] < w)).all()
+    if not inside:
+        return row, col, 0.0, 0.0
+    mid, up, down, left, right = (float(v) for v in joint(around))
+    return row, col, _vertex(up, mid, down), _vertex(left, mid, right)
 
 
 @torch.no_grad()
 def predict_pick(
-    model: Transporter, obs: torch.Tensor, search: RotationSearch, subpixel: bool = True, turned_view: bool = False, quarter_views: bool = False
+    model: Transporter,
+    obs: torch.Tensor,
+    search: RotationSearch,
+    subpixel: bool = True,
+    turned_view: bool = False,
+    quarter_views: bool = False,
+    candidates: int = 1,
 ) -> tuple[SE2, torch.Tensor]:
     """The pick of one observation (1, 4, H, W): its gripper pose and the position logits (H, W).
     `subpixel=False` keeps the plain argmax (the pixel centre). `turned_view` and `quarter_views`: the
     logits are the mean of those of the scene and of the scene turned by pi (and by +-pi/2), turned
     back, positions and rotations alike (see `_pick_scores`); a mean, so that their softmax reads as
-    one view's would."""
+    one view's would. `candidates` > 1: the pick pixel is the best of that many highest position
+    pixels by position and rotation scores together (`_best_candidate`); 1 is the position's argmax."""
     turns = view_turns(turned_view, quarter_views)
     h, w = obs.shape[-2:]
     views = []
@@ -149,19 +209,35 @@ def predict_pick(
         view_logits = _turned(view_logits.float(), -turn)
         logits = view_logits if logits is None else logits + view_logits
     logits = logits / len(turns)
-    flat = int(torch.argmax(logits.reshape(-1)))
-    row, col = flat // w, flat % w
+    if candidates > 1:
+        row, col, d_row, d_col = _best_candidate(model, logits[0], views, candidates, subpixel, quarter_views)
+    else:
+        flat = int(torch.argmax(logits.reshape(-1)))
+        row, col = flat // w, flat % w
+        d_row, d_col = refine_peak(logits[0], row, col) if subpixel else (0.0, 0.0)
     px = torch.tensor([[row, col]], device=obs.device)
     best = 0.0
     for i in range(_rounds(search)):
         angles = torch.tensor([candidate_angles(search, math.pi, i, best)], dtype=torch.float32, device=obs.device)
-        scores = sum(_pick_scores(model, maps, _turned_pixels(px, (h, w), turn), angles, turn, quarter_views) for turn, maps in views) / len(views)
+        scores = sum(_pick_scores(model, maps, _turned_pixels(px, (h, w), turn), angles, turn, quarter_views)[0] for turn, maps in views) / len(views)
         k_best = int(torch.argmax(scores))
         best = float(angles[0, k_best])
     if search.refine:
         best += refine_angle(scores, k_best, _round_step(search, math.pi, i), cyclic=i == 0)
-    x, y = _position(model, logits[0], row, col, subpixel)
+    x, y = _world(model, row + 0.5 + d_row, col + 0.5 + d_col)
     return SE2(x, y, math.remainder(best, math.pi)), logits[0]
+
+
+def infer_pick(model: Transporter, obs: torch.Tensor, inference: InferenceConfig) -> tuple[SE2, torch.Tensor]:
+    """`predict_pick` with every setting of `inference`."""
+    return predict_pick(
+        model, obs, inference.pick, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views, candidates=inference.pick_candidates
+    )
+
+
+def infer_place(model: Transporter, obs: torch.Tensor, pick: SE2, inference: InferenceConfig) -> tuple[SE2, torch.Tensor]:
+    """`predict_place` with every setting of `inference`."""
+    return predict_place(model, obs, pick, inference.place, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
 
 
 @torch.no_grad()
@@ -209,6 +285,6 @@ def predict_place(
 
 def predict(model: Transporter, obs: torch.Tensor, cfg: InferenceConfig) -> tuple[SE2, SE2]:
     """Pick and place of one observation (1, 4, H, W)."""
-    pick, _ = predict_pick(model, obs, cfg.pick, subpixel=cfg.subpixel, turned_view=cfg.turned_view, quarter_views=cfg.quarter_views)
-    place, _ = predict_place(model, obs, pick, cfg.place, subpixel=cfg.subpixel, turned_view=cfg.turned_view, quarter_views=cfg.quarter_views)
+    pick, _ = infer_pick(model, obs, cfg)
+    place, _ = infer_place(model, obs, pick, cfg)
     return pick, place

@@ -21,7 +21,7 @@ import torch
 from ._core import SE2, NonFiniteError, ShapeError, Workspace
 from ._validate import float_array, uint8_array
 from .config import InferenceConfig
-from .inference import predict_pick, predict_place
+from .inference import infer_pick, infer_place
 from .model import Transporter, load_checkpoint, prepare_observations, training_device
 from .training.precision import autocast, resolve_precision
 
@@ -105,8 +105,8 @@ class Policy:
             x = x.contiguous(memory_format=torch.channels_last)
         inf = self.inference
         with autocast(self.precision, self.device):
-            pick, pick_logits = predict_pick(self.model, x, inf.pick, subpixel=inf.subpixel, turned_view=inf.turned_view, quarter_views=inf.quarter_views)
-            place, place_logits = predict_place(self.model, x, pick, inf.place, subpixel=inf.subpixel, turned_view=inf.turned_view, quarter_views=inf.quarter_views)
+            pick, pick_logits = infer_pick(self.model, x, inf)
+            place, place_logits = infer_place(self.model, x, pick, inf)
         return Action(
             pick,
             place,

@@ -22,7 +22,7 @@ from .data import Demonstrations, generate
 from .files import atomic_write
 from .grid import to_continuous
 from .evaluation import evaluate, format_table, write_results
-from .inference import predict_pick, predict_place
+from .inference import infer_pick, infer_place
 from .model import Transporter, load_checkpoint, prepare_observations
 from .training import train
 
@@ -63,8 +63,8 @@ def heatmap_png(model: Transporter, demos: Demonstrations, inference: InferenceC
 
     ep = demos[0]
     x = prepare_observations(ep.height[:1], ep.color[:1], model.cfg.downsample)
-    pick, pick_logits = predict_pick(model, x, inference.pick, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
-    place, place_logits = predict_place(model, x, pick, inference.place, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
+    pick, pick_logits = infer_pick(model, x, inference)
+    place, place_logits = infer_place(model, x, pick, inference)
     full = model.cfg.data_workspace
     rows, cols = full.shape
 

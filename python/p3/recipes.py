@@ -19,7 +19,12 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
   view's inference again. Checked on 60 fresh test episodes (seeds never used for a choice) of each
   of the seven insertion tasks' benchmark models: +9.0 points over the turned view pooled (79 episodes
   won, 41 lost, sign test p = 0.001), higher on five tasks, level on the cube, 5 lower on the double L
-  (RESULTS.md, "The four turns of the scene on fresh episodes").
+  (RESULTS.md, "The four turns of the scene on fresh episodes"). Its pick is chosen among the 49
+  highest pixels of the position logits by position and rotation scores together
+  (`InferenceConfig.pick_candidates`): chosen on validation episodes of the T, the double L, the L and
+  the cube, then on 60 fresh test episodes of each insertion task's model (RESULTS.md, "The pick among
+  candidates"), where it lifted the T and the double L most, whose position logits blur between short
+  grasp segments.
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.
@@ -98,7 +103,7 @@ RECIPES: Mapping[str, Recipe] = _recipes(
     ),
     Recipe(
         "p3-fast",
-        "the p3 recipe in a fifth of the steps: 1000, cosine learning rate, 11 place negatives, symmetric labels, the four turns of the scene",
+        "the p3 recipe in a fifth of the steps: 1000, cosine learning rate, 11 place negatives, symmetric labels, the four turns of the scene, the pick among 49 candidates",
         preset="cpu",
         model=dict(attention="ic", transport="qr", place_anchor="crop"),
         # Symmetric labels: a cube from one demonstration 41 +- 20% against 12-18% without (RESULTS.md,
@@ -107,7 +112,7 @@ RECIPES: Mapping[str, Recipe] = _recipes(
             method="exact", steps=1000, batch_size=1, lr=1e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True,
             position_sigma=0.5, ema=0.999,
         ),
-        inference=InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True),
+        inference=InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True, pick_candidates=49),
     ),
     Recipe(
         "paper",

@@ -19,8 +19,11 @@ from ..grid import from_continuous, to_continuous
 def rotated_crops(x: torch.Tensor, centres: torch.Tensor, angles: torch.Tensor, size: int) -> torch.Tensor:
     """Crops of `x` (B, C, H, W) of side `size` (odd) centred on the integer pixels `centres` (B, 2) as
     (row, col), each rotated by every angle of `angles` (B, R) (radians). Returns (B, R, C, size, size);
-    outside the image is zero."""
-    b, c, h, w = x.shape
+    outside the image is zero. An `x` of batch 1 serves every centre (several crops of one image)."""
+    b = centres.shape[0]
+    _, c, h, w = x.shape
+    if x.shape[0] not in (1, b):
+        raise ValueError(f"rotated_crops: {x.shape[0]} images for {b} centres (expected {b} or 1)")
     r = angles.shape[1]
     half = size // 2
     x = x.contiguous()  # NCHW for the window gather, whatever the caller's memory format
@@ -33,7 +36,8 @@ def rotated_crops(x: torch.Tensor, centres: torch.Tensor, angles: torch.Tensor, 
     idx = torch.arange(big, device=x.device)
     row_idx = (rows[:, None] + idx[None, :]).clamp(0, h + 2 * pad - 1)  # (B, big)
     col_idx = (cols[:, None] + idx[None, :]).clamp(0, w + 2 * pad - 1)
-    windows = padded[torch.arange(b, device=x.device)[:, None, None], :, row_idx[:, :, None], col_idx[:, None, :]]
+    image = torch.arange(b, device=x.device) if x.shape[0] == b else torch.zeros(b, dtype=torch.long, device=x.device)
+    windows = padded[image[:, None, None], :, row_idx[:, :, None], col_idx[:, None, :]]
     windows = windows.permute(0, 3, 1, 2)  # (B, C, big, big)
     offsets = torch.arange(-half, half + 1, device=x.device, dtype=x.dtype)
     dy, dx = torch.meshgrid(offsets, offsets, indexing="ij")  # output offsets (rows, cols)

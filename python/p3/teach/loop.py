@@ -33,7 +33,7 @@ from .._core import SE2, ShapeError
 from .._validate import int_at_least
 from ..config import InferenceConfig, ModelConfig, TrainConfig
 from ..data import demonstration_metadata, write_episode
-from ..inference import predict_pick, predict_place
+from ..inference import infer_pick, infer_place
 from ..model import prepare_observations
 from ..sim import split_seed
 from .background import BackgroundTrainer, _Weights
@@ -205,14 +205,14 @@ def _teach_step(robot: Robot, operator: Operator, weights: _Weights, view, infer
             "(fuse onto the robot's workspace: p3.projection.fuse(cameras, colors, depths, robot.workspace))"
         )
     x = prepare_observations(view.height, view.color, downsample).to(device)
-    proposed_pick, _ = predict_pick(model, x, inference.pick, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
+    proposed_pick, _ = infer_pick(model, x, inference)
     robot.move_to_pre_pose(proposed_pick)
     pick_fix = operator.correct(Proposal("pick", proposed_pick, view, demo, step))
     pick = robot.servo(pick_fix.pose)
     held = robot.grasp()
     entry = {"weights_step": weights.step, "pick": _correction_entry(proposed_pick, pick, pick_fix.accepted, 2), "place": None, "held": held, "stored": held is not None}
     if held is not None:
-        proposed_place, _ = predict_place(model, x, pick, inference.place, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views)
+        proposed_place, _ = infer_place(model, x, pick, inference)
         robot.move_to_pre_pose(proposed_place)
         place_fix = operator.correct(Proposal("place", proposed_place, view, demo, step, pick=pick))
         place = robot.servo(place_fix.pose)
