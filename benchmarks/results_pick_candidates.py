@@ -73,6 +73,7 @@ def table() -> str:
             "| unit | episodes | K | strict | loose | against K = 1: won / lost (sign test p) | pick > 1.5 mm off every segment (first attempts) | attention mm (median) | execution mm / deg | evaluation s |",
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
+        pooled: dict[int, list[int]] = {}  # K -> [won, lost, episodes] against K = 1
         for unit_dir in sorted(p for p in root.iterdir() if p.is_dir()):
             runs = {int(p.stem.removeprefix("eval-k")): json.loads(p.read_text()) for p in unit_dir.glob("eval-k*.json")}
             if 1 not in runs:
@@ -91,11 +92,16 @@ def table() -> str:
                 att = sorted(s["attention_mm"] for s in first.values())
                 s = run["summary"]
                 versus = "-" if k == 1 else f"{wins} / {losses} (p = {sign_test(wins, losses):.3f})"
+                if k != 1:
+                    total = pooled.setdefault(k, [0, 0, 0])
+                    total[0], total[1], total[2] = total[0] + wins, total[1] + losses, total[2] + len(seeds)
                 lines.append(
                     f"| {unit_dir.name} | {len(seeds)} | {k} | {100 * s['success_rate']:.0f}% | {100 * s['loose_success_rate']:.0f}% | {versus} | "
                     f"{off} of {len(first)} | {att[len(att) // 2]:.2f} | {s['execution_mm']:.2f} / {s['execution_deg']:.2f} | {run.get('seconds', float('nan')):.0f} |"
                 )
-        lines.append("")
+        for k, (wins, losses, n) in sorted(pooled.items()):
+            lines += ["", f"Pooled, K = {k} against 1: {wins} episodes won, {losses} lost of {n} ({100 * (wins - losses) / n:+.1f} points), exact sign test p = {sign_test(wins, losses):.4f}."]
+        lines += ["", "Evaluation seconds: wall time of the whole evaluation on a shared machine (other runs beside it), not a benchmark.", ""]
     return "\n".join(lines)
 
 
