@@ -350,8 +350,13 @@ def run_benchmark(
 
 
 def _unit_line(row: dict, seconds: float) -> str:
+    """One landed unit: both tests, execution error, steps, its training's time (from its checkpoint,
+    over every session it ran in; unknown for units of an older p3) and this run's time for it
+    (training and testing, or testing alone for a unit trained before)."""
+    trained = "unknown" if row.get("train_seconds") is None else f"{row['train_seconds'] / 60:.1f} min"
     return (f"strict {100 * row['success']:.0f}%, loose {100 * row['loose_success']:.0f}% on {row['test_episodes']} test episodes, "
-            f"execution {row['execution_mm']:.2f} mm / {row['execution_deg']:.2f} deg, {row['steps']} steps, {seconds / 60:.1f} min")
+            f"execution {row['execution_mm']:.2f} mm / {row['execution_deg']:.2f} deg, {row['steps']} steps, training {trained}, "
+            f"{seconds / 60:.1f} min in this run")
 
 
 def read_rows(path: str | os.PathLike) -> list[dict]:
