@@ -48,12 +48,15 @@ def test_the_pick_is_the_best_joint_score_among_the_top_position_pixels(seed):
     assert best != 0
     assert pixel_of(model, pick) == pixels[best]
     assert pixel_of(model, argmax_pick) == pixels[0]  # one candidate: the position's argmax
+    # Exactly K candidates: with the best one's rank as K it is just out, and the pick is the best of the rest.
+    fewer, _ = predict_pick(model, obs, search, subpixel=False, candidates=best)
+    assert pixel_of(model, fewer) == pixels[max(range(best), key=scores.__getitem__)]
 
 
 def test_the_sub_pixel_step_is_the_parabola_of_the_joint_score():
     """The offset from the chosen pixel's centre along each axis is the vertex of the parabola through
     the joint scores of the pixel and its two neighbours (candidates or not)."""
-    torch.manual_seed(3)
+    torch.manual_seed(7)  # weights whose joint score is curved along both axes at the chosen pixel
     model = Transporter.new(CFG).eval()
     obs = torch.rand(1, 4, *CFG.image_shape)
     h, w = CFG.image_shape
@@ -65,9 +68,31 @@ def test_the_sub_pixel_step_is_the_parabola_of_the_joint_score():
     up, mid, down, left, right = brute_force_scores(model, obs, [(row - 1, col), (row, col), (row + 1, col), (row, col - 1), (row, col + 1)])
     size = model.workspace.pixel_size
     # Rows run along world y, columns along world x.
-    assert refined.y - centre.y == pytest.approx(size * _vertex(up, mid, down), abs=1e-5)
-    assert refined.x - centre.x == pytest.approx(size * _vertex(left, mid, right), abs=1e-5)
-    assert (refined.x, refined.y) != pytest.approx((centre.x, centre.y))
+    assert refined.y - centre.y == pytest.approx(size * _vertex(up, mid, down), abs=1e-5 * size)
+    assert refined.x - centre.x == pytest.approx(size * _vertex(left, mid, right), abs=1e-5 * size)
+    assert abs(refined.y - centre.y) > 0.05 * size and abs(refined.x - centre.x) > 0.05 * size  # both axes refined
+
+
+@pytest.mark.parametrize("seed", [8, 9])  # weights whose chosen pixel lies in the first row (8), the first column (9)
+def test_a_pick_on_the_border_is_refined_along_the_axis_inside_the_image(seed):
+    torch.manual_seed(seed)
+    model = Transporter.new(CFG).eval()
+    obs = torch.rand(1, 4, *CFG.image_shape)
+    h, w = CFG.image_shape
+    search = InferenceConfig.iterative().pick
+    centre, _ = predict_pick(model, obs, search, subpixel=False, candidates=8)
+    refined, _ = predict_pick(model, obs, search, subpixel=True, candidates=8)
+    row, col = pixel_of(model, centre)
+    size = model.workspace.pixel_size
+    assert (row == 0) != (col == 0) and 0 < row + col
+    if row == 0:
+        assert refined.y == centre.y
+        left, mid, right = brute_force_scores(model, obs, [(row, col - 1), (row, col), (row, col + 1)])
+        assert refined.x - centre.x == pytest.approx(size * _vertex(left, mid, right), abs=1e-5 * size) and refined.x != centre.x
+    else:
+        assert refined.x == centre.x
+        up, mid, down = brute_force_scores(model, obs, [(row - 1, col), (row, col), (row + 1, col)])
+        assert refined.y - centre.y == pytest.approx(size * _vertex(up, mid, down), abs=1e-5 * size) and refined.y != centre.y
 
 
 @pytest.mark.parametrize("seed", [0, 3])  # weights under which the candidates move the pick off the position peak
@@ -118,13 +143,15 @@ def test_the_setting_round_trips_and_old_checkpoints_read_as_one_candidate():
 
 
 def test_the_command_line_sets_candidates_over_the_recipe_and_refuses_zero():
-    def resolved(*argv):
+    def resolved(*argv, base=InferenceConfig.iterative(turned_view=True, quarter_views=True, pick_candidates=49)):
         args = build_parser().parse_args(["eval", "--model", "m", "--data", "d", *argv])
-        return _inference(args, InferenceConfig.iterative(turned_view=True, quarter_views=True))
+        return _inference(args, base)
 
-    assert resolved().pick_candidates == 1
-    chosen = resolved("--pick-candidates", "49")
-    assert chosen.pick_candidates == 49 and chosen.quarter_views  # the rest stays the base's
+    assert resolved().pick_candidates == 49  # the base's (a recipe's or a checkpoint's)
+    assert resolved("--inference", "discrete").pick_candidates == 49  # switching the search keeps it
+    assert resolved("--pick-candidates", "1").pick_candidates == 1  # the flag over the base
+    chosen = resolved("--pick-candidates", "9", base=InferenceConfig.iterative(turned_view=True, quarter_views=True))
+    assert chosen.pick_candidates == 9 and chosen.quarter_views  # the rest stays the base's
     assert resolved("--inference", "discrete", "--pick-candidates", "9").pick_candidates == 9
     with pytest.raises(SystemExit, match="--pick-candidates must be at least 1"):
         resolved("--pick-candidates", "0")
@@ -170,3 +197,24 @@ def test_candidate_scores_are_the_views_mean_rotation_scores(views):
         rotation = sum(_pick_scores(model, maps, _turned_pixels(pixels, (h, w), turn), grid, turn, quarter) for turn, maps in found) / len(found)
         expected = logits[pixels[:, 0], pixels[:, 1]] + torch.logsumexp(rotation, dim=1)
         assert torch.allclose(_joint_scorer(model, logits, found, quarter)(pixels), expected, atol=1e-3)
+
+
+@pytest.mark.parametrize("attention", ["ic", "fc"])
+def test_kernel_scores_stay_fp32_under_bf16_autocast_and_inference_mode(attention):
+    """`p3.Policy` infers under bf16 autocast where the processor has it, and callers may use
+    torch.inference_mode: the kernels are made in fp32 regardless, so their scores of bf16 maps
+    are the fp32 scores of those maps, not bf16 approximations."""
+    torch.manual_seed(0)
+    cfg = ModelConfig.preset("tiny", attention=attention)
+    model = Transporter.new(cfg).eval()
+    h, w = cfg.image_shape
+    pixels = torch.tensor([[5, 5], [h // 2, w // 2]])
+    angles = torch.arange(12) * (math.pi / 6)
+    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
+        _, maps = model.attention.features(torch.rand(1, 4, h, w))
+        kernels = model.attention.rotation_kernels(angles)
+        scores = model.attention.window_logits(maps, pixels, kernels)
+    assert kernels.dtype == torch.float32 and scores.dtype == torch.float32
+    with torch.no_grad():
+        exact = model.attention.rotation_logits(maps.float(), pixels, angles.expand(len(pixels), -1))
+    assert torch.allclose(scores, exact, atol=1e-4 * float(exact.abs().max()))

@@ -144,7 +144,7 @@ def _joint_scorer(model: Transporter, logits: torch.Tensor, views: list, quarter
     n = CANDIDATE_ANGLES
     h, w = logits.shape
     device = logits.device
-    kernels = model.attention.rotation_kernels(torch.arange(2 * n if quarter_views else n, device=device) * (math.pi / n), views[0][1].dtype)
+    kernels = model.attention.rotation_kernels(torch.arange(2 * n if quarter_views else n, device=device) * (math.pi / n))
     j = torch.arange(n, device=device)
 
     def joint(pixels: torch.Tensor) -> torch.Tensor:
@@ -164,7 +164,7 @@ def _best_candidate(model: Transporter, logits: torch.Tensor, views: list, candi
     """The pick pixel (row, col) among the `candidates` highest pixels of the position logits (H, W)
     that maximises the joint score of position and rotation (`_joint_scorer`), and its sub-pixel
     offsets: the vertex of the parabola through the joint scores of the pixel and its two neighbours
-    along each axis (0 at the border or without `subpixel`). Why: where demonstrations spread over
+    along each axis (0 along an axis where the pixel is at the border, or without `subpixel`). Why: where demonstrations spread over
     several short grasp segments (the T's), the position logits blur into one peak between them,
     while the rotation estimator, a template over the crop, scores a crop centred on a valid grasp far
     above one that is not."""
@@ -175,12 +175,13 @@ def _best_candidate(model: Transporter, logits: torch.Tensor, views: list, candi
     row, col = (int(v) for v in pixels[int(torch.argmax(joint(pixels)))])
     if not subpixel:
         return row, col, 0.0, 0.0
-    around = torch.tensor([[row, col], [row - 1, col], [row + 1, col], [row, col - 1], [row, col + 1]], device=logits.device)
-    inside = ((around[:, 0] >= 0) & (around[:, 0] < h) & (around[:, 1] >= 0) & (around[:, 1] < w)).all()
-    if not inside:
-        return row, col, 0.0, 0.0
+    # The pixel and its neighbours, clamped into the image: a clamped neighbour is the pixel itself,
+    # and the axis it lies on is then left unrefined.
+    around = torch.tensor([[row, col], [max(row - 1, 0), col], [min(row + 1, h - 1), col], [row, max(col - 1, 0)], [row, min(col + 1, w - 1)]], device=logits.device)
     mid, up, down, left, right = (float(v) for v in joint(around))
-    return row, col, _vertex(up, mid, down), _vertex(left, mid, right)
+    d_row = _vertex(up, mid, down) if 0 < row < h - 1 else 0.0
+    d_col = _vertex(left, mid, right) if 0 < col < w - 1 else 0.0
+    return row, col, d_row, d_col
 
 
 @torch.no_grad()

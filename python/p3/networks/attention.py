@@ -40,30 +40,32 @@ class Attention(nn.Module):
         b, r = angles.shape
         return self.rotation(crops.flatten(0, 1)).view(b, r)
 
-    def rotation_kernels(self, angles: torch.Tensor, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    def rotation_kernels(self, angles: torch.Tensor) -> torch.Tensor:
         """One kernel (R, C, W, W) per angle of `angles` (R,) over the window `rotated_crops` samples a
         crop from (W = the crop's side times sqrt 2): the crop sampling's adjoint applied to the rotation
         estimator's weights. The estimator is linear in the crop and the crop in its window, so the
-        window's product with an angle's kernel, plus the bias, is `rotation_logits` at that angle."""
+        window's product with an angle's kernel, plus the bias, is `rotation_logits` at that angle.
+        Always fp32, outside autocast and inference mode (bf16 angles alone would be 0.9 degrees off)."""
         s = self.cfg.crop_size
         big = int(math.ceil(s * math.sqrt(2.0))) | 1
-        weight = self.rotation.weight[0].detach().to(dtype)
+        weight = self.rotation.weight[0].detach().float()
         r = angles.shape[0]
-        with torch.enable_grad():
-            blank = torch.zeros(r, weight.shape[0], big, big, dtype=dtype, device=weight.device, requires_grad=True)
+        with torch.inference_mode(False), torch.enable_grad(), torch.autocast(weight.device.type, enabled=False):
+            blank = torch.zeros(r, weight.shape[0], big, big, device=weight.device, requires_grad=True)
             centre = torch.full((r, 2), big // 2, device=weight.device)
-            crops = rotated_crops(blank, centre, -angles[:, None].to(dtype), s)[:, 0]  # (R, C, S, S)
+            crops = rotated_crops(blank, centre, -angles.float().clone()[:, None], s)[:, 0]  # (R, C, S, S)
             (kernels,) = torch.autograd.grad((crops * weight).sum(), blank)
         return kernels
 
     def window_logits(self, maps: torch.Tensor, pixels: torch.Tensor, kernels: torch.Tensor) -> torch.Tensor:
         """The rotation scores (B, R) of one map (1, C, H, W) at `pixels` (B, 2) for the angles of
-        `kernels` (`rotation_kernels`): one product of each pixel's window with every kernel."""
+        `kernels` (`rotation_kernels`): one product of each pixel's window with every kernel, in fp32."""
         big = kernels.shape[-1]
         pad = big // 2
-        padded = F.pad(maps[0].contiguous(), (pad, pad, pad, pad))
-        idx = torch.arange(big, device=maps.device)
-        rows = pixels[:, 0].long()[:, None] + idx
-        cols = pixels[:, 1].long()[:, None] + idx
-        windows = padded[:, rows[:, :, None], cols[:, None, :]].permute(1, 0, 2, 3)  # (B, C, W, W)
-        return windows.flatten(1) @ kernels.to(windows.dtype).flatten(1).T + self.rotation.bias.to(windows.dtype)
+        with torch.autocast(maps.device.type, enabled=False):
+            padded = F.pad(maps[0].float().contiguous(), (pad, pad, pad, pad))
+            idx = torch.arange(big, device=maps.device)
+            rows = pixels[:, 0].long()[:, None] + idx
+            cols = pixels[:, 1].long()[:, None] + idx
+            windows = padded[:, rows[:, :, None], cols[:, None, :]].permute(1, 0, 2, 3)  # (B, C, W, W)
+            return windows.flatten(1) @ kernels.float().flatten(1).T + self.rotation.bias.float()
