@@ -89,8 +89,8 @@ def test_recorded_errors_are_zero_for_the_recorded_poses_and_respect_symmetry(re
 
     _, rec = recorded
     ep = rec[0]
-    monkeypatch.setattr(evaluation, "predict_pick", lambda *a, **k: (SE2(*ep.pick[0]), None))
-    monkeypatch.setattr(evaluation, "predict_place", lambda *a, **k: (SE2(ep.place[0][0], ep.place[0][1], ep.place[0][2] + np.pi / 2), None))
+    monkeypatch.setattr(evaluation, "infer_pick", lambda *a, **k: (SE2(*ep.pick[0]), None))
+    monkeypatch.setattr(evaluation, "infer_place", lambda *a, **k: (SE2(ep.place[0][0], ep.place[0][1], ep.place[0][2] + np.pi / 2), None))
     model = Transporter.new(recipes.get("p3").model_config("tiny"))
     for module in ("attention", "transport"):
         row = evaluate_recorded(model, rec, module, recipes.get("p3").inference, episodes=1)["steps"][0]
@@ -129,8 +129,8 @@ def test_recorded_errors_measure_offsets_and_know_continuous_symmetry(recorded, 
     def off(pose):
         return SE2(pose[0] + 0.006, pose[1] + 0.008, pose[2] + np.pi / 4), None
 
-    monkeypatch.setattr(evaluation, "predict_pick", lambda *a, **k: off(ep.pick[0]))
-    monkeypatch.setattr(evaluation, "predict_place", lambda *a, **k: off(ep.place[0]))
+    monkeypatch.setattr(evaluation, "infer_pick", lambda *a, **k: off(ep.pick[0]))
+    monkeypatch.setattr(evaluation, "infer_place", lambda *a, **k: off(ep.place[0]))
     model = Transporter.new(recipes.get("p3").model_config("tiny"))
     for order, place_deg in ((1, 45.0), (4, 45.0), (8, 0.0), (0, 0.0)):
         rec = Demonstrations(recordings(sim, tmp_path / f"order-{order}", symmetry=order))

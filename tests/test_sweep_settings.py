@@ -73,6 +73,7 @@ def test_combined_models_are_searched_as_p3_eval_searches_the_recipes():
         "subpixel": False,
         "turned_view": False,
         "quarter_views": False,
+        "pick_candidates": 1,
     }
     assert COMBINED_INFERENCE["iterative"].to_dict() == {
         "pick": {"method": "iterative", "n": 6, "iterations": 3, "scale": 4, "refine": False},
@@ -80,6 +81,7 @@ def test_combined_models_are_searched_as_p3_eval_searches_the_recipes():
         "subpixel": True,
         "turned_view": False,
         "quarter_views": False,
+        "pick_candidates": 1,
     }
 
 
