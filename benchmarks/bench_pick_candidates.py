@@ -1,9 +1,11 @@
 """The pick among candidates, side by side in one run.
 
 1. The joint score of 49 pick candidates under the four views (`InferenceConfig.pick_candidates`):
-   through one kernel per angle (`Attention.rotation_kernels`, what inference runs) against rotated
+   through one kernel per angle, made for the call, (`Attention.rotation_kernels`, what inference runs) against rotated
    crops of every candidate at every angle (`_pick_scores`, the rotation search's path).
 2. `p3.inference.infer_pick` with the `p3-fast` recipe's inference, 1 and 49 candidates.
+3. `infer_pick` with 49 candidates, the kernels kept between picks (what inference does: the
+   weights do not change) against made anew for every pick (the cache emptied before each).
 
     python benchmarks/bench_pick_candidates.py --repeats 5
 
@@ -57,6 +59,7 @@ def main() -> None:
             return logits[pixels[:, 0], pixels[:, 1]] + torch.logsumexp(rotation, 1)
 
         def by_kernels():
+            model.attention._kernel_cache = None  # the kernels made as well: what the first pick pays
             return _joint_scorer(model, logits, views, True)(pixels)
 
         assert torch.allclose(by_kernels(), by_crops(), atol=1e-3)
@@ -68,6 +71,14 @@ def main() -> None:
         many = best_time(lambda: infer_pick(model, obs, dataclasses.replace(inference, pick_candidates=49)), args.repeats)
         print("\n| infer_pick, p3-fast's inference (four views) | 49 candidates | 1 (the argmax) | ratio |\n|---|---|---|---|")
         print(f"| cpu preset, random weights | {many * 1e3:.0f} ms | {one * 1e3:.0f} ms | {one / many:.2f}x |", flush=True)
+
+        def made_anew():
+            model.attention._kernel_cache = None
+            return infer_pick(model, obs, dataclasses.replace(inference, pick_candidates=49))
+
+        anew = best_time(made_anew, args.repeats)
+        print("\n| infer_pick, 49 candidates, four views | kernels kept | kernels made anew | ratio |\n|---|---|---|---|")
+        print(f"| cpu preset, random weights | {many * 1e3:.0f} ms | {anew * 1e3:.0f} ms | {anew / many:.2f}x |", flush=True)
 
 
 if __name__ == "__main__":

@@ -218,3 +218,39 @@ def test_kernel_scores_stay_fp32_under_bf16_autocast_and_inference_mode(attentio
     with torch.no_grad():
         exact = model.attention.rotation_logits(maps.float(), pixels, angles.expand(len(pixels), -1))
     assert torch.allclose(scores, exact, atol=1e-4 * float(exact.abs().max()))
+
+
+def test_kernels_are_kept_until_the_weights_or_angles_change():
+    """`rotation_kernels` keeps the last kernels for the weights' in-place version and the angles:
+    the same object while nothing changed, new kernels (those of the new weights) after an optimiser
+    step, after `load_state_dict`, and for other angles."""
+    torch.manual_seed(0)
+    model = Transporter.new(CFG).eval()
+    attention = model.attention
+    angles = torch.arange(12) * (math.pi / 6)
+    first = attention.rotation_kernels(angles)
+    assert attention.rotation_kernels(angles) is first
+    attention.rotation.weight.grad = torch.randn_like(attention.rotation.weight)
+    torch.optim.SGD(attention.rotation.parameters(), lr=1.0).step()
+    stepped = attention.rotation_kernels(angles)
+    assert not torch.allclose(stepped, first)
+    assert torch.equal(stepped, attention._make_rotation_kernels(angles))
+    torch.manual_seed(1)
+    other = Transporter.new(CFG).eval()
+    attention.load_state_dict(other.attention.state_dict())
+    assert torch.equal(attention.rotation_kernels(angles), other.attention._make_rotation_kernels(angles))
+    assert torch.equal(attention.rotation_kernels(angles + 0.1), other.attention._make_rotation_kernels(angles + 0.1))
+
+
+def test_kernels_of_a_model_made_under_inference_mode_are_made_each_time():
+    """Weights made under torch.inference_mode keep no version counter: their kernels are right
+    and are not kept."""
+    torch.manual_seed(0)
+    with torch.inference_mode():
+        model = Transporter.new(CFG).eval()
+        angles = torch.arange(12) * (math.pi / 6)
+        first = model.attention.rotation_kernels(angles)
+        again = model.attention.rotation_kernels(angles)
+    assert again is not first and torch.equal(again, first)
+    torch.manual_seed(0)
+    assert torch.allclose(first, Transporter.new(CFG).attention.rotation_kernels(angles))

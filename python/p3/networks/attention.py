@@ -45,12 +45,25 @@ class Attention(nn.Module):
         crop from (W = the crop's side times sqrt 2): the crop sampling's adjoint applied to the rotation
         estimator's weights. The estimator is linear in the crop and the crop in its window, so the
         window's product with an angle's kernel, plus the bias, is `rotation_logits` at that angle.
-        Always fp32, outside autocast and inference mode (bf16 angles alone would be 0.9 degrees off)."""
+        Always fp32, outside autocast and inference mode (bf16 angles alone would be 0.9 degrees off).
+        Kept for the weights' version and the angles: inference asks for the same kernels at every pick,
+        and they cost most of a pick among candidates; an optimiser step, `load_state_dict` or any
+        other in-place change of the weights makes them anew."""
+        key = _kernel_key(self.rotation.weight, angles)
+        cached = getattr(self, "_kernel_cache", None)
+        if key is not None and cached is not None and cached[0] == key:
+            return cached[1]
+        kernels = self._make_rotation_kernels(angles)
+        if key is not None:
+            self._kernel_cache = (key, kernels)
+        return kernels
+
+    def _make_rotation_kernels(self, angles: torch.Tensor) -> torch.Tensor:
         s = self.cfg.crop_size
         big = int(math.ceil(s * math.sqrt(2.0))) | 1
-        weight = self.rotation.weight[0].detach().float()
         r = angles.shape[0]
-        with torch.inference_mode(False), torch.enable_grad(), torch.autocast(weight.device.type, enabled=False):
+        with torch.inference_mode(False), torch.enable_grad(), torch.autocast(self.rotation.weight.device.type, enabled=False):
+            weight = self.rotation.weight[0].detach().float().clone()  # a normal tensor even from weights made under inference mode
             blank = torch.zeros(r, weight.shape[0], big, big, device=weight.device, requires_grad=True)
             centre = torch.full((r, 2), big // 2, device=weight.device)
             crops = rotated_crops(blank, centre, -angles.float().clone()[:, None], s)[:, 0]  # (R, C, S, S)
@@ -69,3 +82,14 @@ class Attention(nn.Module):
             cols = pixels[:, 1].long()[:, None] + idx
             windows = padded[:, rows[:, :, None], cols[:, None, :]].permute(1, 0, 2, 3)  # (B, C, W, W)
             return windows.flatten(1) @ kernels.float().flatten(1).T + self.rotation.bias.float()
+
+
+def _kernel_key(weight: torch.Tensor, angles: torch.Tensor) -> tuple | None:
+    """What `rotation_kernels` depend on: the weight tensor (its identity, storage and in-place version
+    counter) and the angles' values. None where the weight keeps no version counter (one made under
+    `torch.inference_mode`): such kernels are not kept."""
+    try:
+        version = weight._version
+    except RuntimeError:
+        return None
+    return (id(weight), weight.data_ptr(), version, weight.dtype, str(angles.device), angles.detach().float().cpu().numpy().tobytes())
