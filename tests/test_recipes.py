@@ -11,7 +11,7 @@ import pytest
 
 from p3 import recipes
 from p3.cli import _inference, _train_configs, build_parser
-from p3.config import InferenceConfig
+from p3.config import InferenceConfig, RotationSearch
 from p3.data import generate
 from p3.evaluation import write_results
 from p3.model import CheckpointError, load_checkpoint
@@ -38,7 +38,9 @@ def test_no_flags_train_the_p3_recipe():
 
 def test_p3_fast_is_evaluated_with_the_four_turns_and_pick_candidates_and_p3_with_the_turned_view():
     *_, fast = resolved("--recipe", "p3-fast")
-    assert fast == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6, place_n=12, subpixel=True, turned_view=True, quarter_views=True, pick_candidates=49)
+    assert fast.pick == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6).pick
+    assert fast.place == RotationSearch("iterative", 36, iterations=2, scale=6)  # a first round 10 degrees apart
+    assert (fast.subpixel, fast.turned_view, fast.quarter_views, fast.pick_candidates) == (True, True, True, 49)
     *_, default = resolved()
     assert default.turned_view and not default.quarter_views and default.pick_candidates == 1
     *_, fewer = resolved("--recipe", "p3-fast", "--no-quarter-views")

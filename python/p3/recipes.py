@@ -24,7 +24,11 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
   (`InferenceConfig.pick_candidates`): chosen on validation episodes of the T, the double L, the L and
   the cube, then on 60 fresh test episodes of each insertion task's model (RESULTS.md, "The pick among
   candidates"), where it lifted the T and the double L most, whose position logits blur between short
-  grasp segments.
+  grasp segments. Its place's rotation search is 2 rounds of 36 angles (scale 6), not the paper's 3 of
+  12: the first round 10 degrees apart instead of 30, twice the place's rotations. On the T's validation
+  episodes it lifted ravens' loose success from 78% to 98% (the places turned by about 120 degrees
+  went from 8 of 40 to 1), the strict one 42% to 45%; the L's level (RESULTS.md, "The place's first
+  round").
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.
@@ -43,7 +47,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 from ._core import InvalidParameterError, Workspace
-from .config import PRESETS, InferenceConfig, ModelConfig, TrainConfig
+from .config import PRESETS, InferenceConfig, ModelConfig, RotationSearch, TrainConfig
 
 __all__ = ["DEFAULT", "RECIPES", "Recipe", "get"]
 
@@ -103,7 +107,7 @@ RECIPES: Mapping[str, Recipe] = _recipes(
     ),
     Recipe(
         "p3-fast",
-        "the p3 recipe in a fifth of the steps: 1000, cosine learning rate, 11 place negatives, symmetric labels, the four turns of the scene, the pick among 49 candidates",
+        "the p3 recipe in a fifth of the steps: 1000, cosine learning rate, 11 place negatives, symmetric labels, the four turns of the scene, the pick among 49 candidates, a place search of 2 x 36 angles",
         preset="cpu",
         model=dict(attention="ic", transport="qr", place_anchor="crop"),
         # Symmetric labels: a cube from one demonstration 41 +- 20% against 12-18% without (RESULTS.md,
@@ -112,7 +116,12 @@ RECIPES: Mapping[str, Recipe] = _recipes(
             method="exact", steps=1000, batch_size=1, lr=1e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True,
             position_sigma=0.5, ema=0.999,
         ),
-        inference=InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True, pick_candidates=49),
+        # The place's search: 2 rounds of 36 angles (10 degrees apart over the turn, then 1.67 over
+        # +-30), not 3 of 12: a first round 30 degrees apart turned a fifth of the T's places by about
+        # 120 degrees (RESULTS.md, "The place's first round").
+        inference=dataclasses.replace(
+            InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True, pick_candidates=49), place=RotationSearch("iterative", 36, iterations=2, scale=6)
+        ),
     ),
     Recipe(
         "paper",

@@ -1,0 +1,130 @@
+"""Does a finer first round of the place's rotation search win episodes? The `p3-fast` recipe searches
+the place's rotation in 3 rounds of `place_n` angles (the first over the whole turn, each next round's
+step a quarter of the last one's). With 12 angles the first round's step is 30 degrees, and the T's
+place lands turned by about 120 degrees in a fifth of its episodes. Closed-loop A/B of the same models
+(the recipe's inference otherwise: four views, 49 pick candidates) with 12 and more angles, on the
+same episodes: validation episodes (odd seeds from 60001) to choose, test episodes (odd seeds from
+70001) to check.
+
+    python benchmarks/results_place_search.py --split validation --searches 12,24,36,36x2s6 --models runs/benchmark-cpu/units/block-insertion-t-n10-p3-fast-s0
+    python benchmarks/results_place_search.py --table-only
+
+Each model directory holds a `p3 benchmark` unit (config.json, step-001000.pt). Rows with seeds go to
+results/place-search/<split>/<unit>/eval-n<SEARCH>.{json,csv}; the table to results/place-search/table.md.
+A search is N (3 rounds of N angles, each step a quarter of the last) or NxIsS (I rounds, scale S).
+Resumable: an evaluation on disk is not redone. The same runs by hand: `p3 eval --model
+UNIT/step-001000.pt --data DATA --pick-candidates 49 --place-n N [--iterations I --place-scale S] --out STEM`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import torch
+from results_pick_candidates import FIRST_SEED, sign_test
+
+from p3 import recipes
+from p3.data import generate
+from p3.evaluation import evaluate, write_results
+from p3.files import atomic_write
+from p3.model import load_checkpoint
+
+OUT = Path(__file__).resolve().parents[1] / "results" / "place-search"
+REFERENCE = "12"  # the paper's place search: 3 rounds of 12 angles
+
+
+def parse_search(spec: str) -> dict:
+    """'36' -> 36 angles a round (3 rounds, scale 4, the recipe's); '36x2s6' -> 36 angles, 2 rounds, scale 6."""
+    n, _, rest = spec.partition("x")
+    iterations, _, scale = rest.partition("s")
+    out = {"n": int(n)}
+    if iterations:
+        out |= {"iterations": int(iterations), "scale": float(scale)}
+    return out
+
+
+def evaluate_model(unit_dir: Path, split: str, searches: list[str], episodes: int, data_root: Path) -> None:
+    task = json.loads((unit_dir / "config.json").read_text())["data"]["task"]
+    snapshot = sorted(unit_dir.glob("step-*.pt"))[-1]
+    data = generate(task, episodes, "test", data_root / f"{task}-{split}{FIRST_SEED[split]}", seed_start=FIRST_SEED[split], progress=False)
+    model, _ = load_checkpoint(snapshot)
+    base = dataclasses.replace(recipes.get("p3-fast").inference, pick_candidates=49)
+    for spec in searches:
+        stem = OUT / split / unit_dir.name / f"eval-n{spec}"
+        if stem.with_suffix(".json").is_file() and json.loads(stem.with_suffix(".json").read_text())["summary"]["episodes"] >= episodes:
+            continue
+        started = time.perf_counter()
+        inference = dataclasses.replace(base, place=dataclasses.replace(base.place, **parse_search(spec)))
+        result = evaluate(model, data, inference, episodes=episodes, progress=False)
+        result["seconds"] = time.perf_counter() - started
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        write_results(result, stem)
+        s = result["summary"]
+        print(f"{split} {unit_dir.name} place {spec}: strict {100 * s['success_rate']:.0f}%, loose {100 * s['loose_success_rate']:.0f}%, {result['seconds']:.0f} s", flush=True)
+
+
+def table() -> str:
+    lines = []
+    for split in ("validation", "test"):
+        root = OUT / split
+        if not root.is_dir():
+            continue
+        lines += [
+            f"### {split} episodes (odd seeds from {FIRST_SEED[split]})",
+            "",
+            f"| unit | episodes | place search (angles x rounds) | strict | loose | against {REFERENCE}: won / lost, strict (sign test p) | loose won / lost | places off by > 60 degrees | transport deg (median) | execution mm / deg | evaluation s |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for unit_dir in sorted(p for p in root.iterdir() if p.is_dir()):
+            runs = {p.stem.removeprefix("eval-n"): json.loads(p.read_text()) for p in unit_dir.glob("eval-n*.json")}
+            if REFERENCE not in runs:
+                continue
+            ref = {e["seed"]: e for e in runs[REFERENCE]["episodes"]}
+            for n in sorted(runs, key=lambda spec: (parse_search(spec)["n"], spec)):
+                run = runs[n]
+                now = {e["seed"]: e for e in run["episodes"]}
+                seeds = sorted(set(ref) & set(now))
+                tallies = []
+                for key in ("success", "loose"):
+                    wins = sum(now[s][key] > ref[s][key] for s in seeds)  # loose is a fraction of objects (kits)
+                    losses = sum(ref[s][key] > now[s][key] for s in seeds)
+                    tallies.append((wins, losses))
+                versus = "-" if n == REFERENCE else f"{tallies[0][0]} / {tallies[0][1]} (p = {sign_test(*tallies[0]):.3f})"
+                loose = "-" if n == REFERENCE else f"{tallies[1][0]} / {tallies[1][1]}"
+                off = sum(step["transport_deg"] > 60 for step in run["steps"])
+                transport = sorted(step["transport_deg"] for step in run["steps"])
+                s = run["summary"]
+                lines.append(
+                    f"| {unit_dir.name} | {len(seeds)} | {n} | {100 * s['success_rate']:.0f}% | {100 * s['loose_success_rate']:.0f}% | {versus} | {loose} | "
+                    f"{off} of {len(run['steps'])} | {transport[len(transport) // 2]:.2f} | {s['execution_mm']:.2f} / {s['execution_deg']:.2f} | {run.get('seconds', float('nan')):.0f} |"
+                )
+        lines += ["", "Evaluation seconds: wall time of the whole evaluation on a shared machine (other runs beside it), not a benchmark.", ""]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--models", default="", help="comma-separated `p3 benchmark` unit directories")
+    parser.add_argument("--split", choices=sorted(FIRST_SEED), default="validation")
+    parser.add_argument("--searches", default="12,36", help="comma-separated place searches: N or NxIsS (see above)")
+    parser.add_argument("--episodes", type=int, default=40)
+    parser.add_argument("--data", type=Path, default=Path("runs/pick-candidates-data"))
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--table-only", action="store_true")
+    args = parser.parse_args()
+    if not args.table_only:
+        torch.set_num_threads(args.threads)
+        for unit in filter(None, args.models.split(",")):
+            evaluate_model(Path(unit), args.split, args.searches.split(","), args.episodes, args.data)
+    text = table()
+    OUT.mkdir(parents=True, exist_ok=True)
+    atomic_write(OUT / "table.md", lambda p: p.write_text(text))
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
