@@ -1,6 +1,7 @@
 """The place's rotation search with more angles per round, side by side in one run: `infer_place`
-with the `p3-fast` recipe's inference (four views, 3 rounds) at 12 angles per round (the paper's, the
-baseline) and at 24 and 36 (a first round 15 or 10 degrees apart instead of 30).
+with the `p3-fast` recipe's inference (four views) and the place searched in 3 rounds of 12 angles
+(the paper's, the baseline), of 36, and in 2 rounds of 36 at scale 6 (the recipe's since: a first
+round 10 degrees apart instead of 30).
 
     python benchmarks/bench_place_search.py --repeats 5 --threads 1
 
@@ -16,6 +17,7 @@ import math
 
 import torch
 from _common import best_time, machine
+from results_place_search import parse_search
 
 from p3 import recipes
 from p3.config import ModelConfig
@@ -29,7 +31,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    parser.add_argument("--angles", default="12,24,36", help="comma-separated angles per round; the first is the baseline")
+    parser.add_argument("--searches", default="12,36,36x2s6", help="comma-separated place searches, N or NxIsS (results_place_search.py); the first is the baseline")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -42,14 +44,14 @@ def main() -> None:
     (x0, x1), (y0, y1), _ = cfg.workspace.bounds
     pick = SE2((x0 + x1) / 2, (y0 + y1) / 2, math.pi / 7)  # the workspace's centre
     base = recipes.get("p3-fast").inference
-    counts = [int(n) for n in args.angles.split(",")]
+    counts = args.searches.split(",")
     precisions = ["fp32"] + (["bf16"] if bf16_supported(torch.device("cpu")) else [])
-    print("| precision | " + " | ".join(f"{n} angles per round" for n in counts) + " | " + " | ".join(f"{n} against {counts[0]}" for n in counts[1:]) + " |")
+    print("| precision | " + " | ".join(f"place {n}" for n in counts) + " | " + " | ".join(f"{n} against {counts[0]}" for n in counts[1:]) + " |")
     print("|---|" + "---|" * (2 * len(counts) - 1))
     for precision in precisions:
         times = []
         for n in counts:
-            inference = dataclasses.replace(base, place=dataclasses.replace(base.place, n=n))
+            inference = dataclasses.replace(base, place=dataclasses.replace(base.place, **parse_search(n)))
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
                 times.append(best_time(lambda: infer_place(model, obs, pick, inference), args.repeats))
         ratios = " | ".join(f"{t / times[0]:.2f}x the time" for t in times[1:])

@@ -1,4 +1,4 @@
-"""Does a finer first round of the place's rotation search win episodes? The `p3-fast` recipe searches
+"""Does a finer first round of the place's rotation search win episodes? The `p3-fast` recipe searched
 the place's rotation in 3 rounds of `place_n` angles (the first over the whole turn, each next round's
 step a quarter of the last one's). With 12 angles the first round's step is 30 degrees, and the T's
 place lands turned by about 120 degrees in a fifth of its episodes. Closed-loop A/B of the same models
@@ -38,13 +38,11 @@ REFERENCE = "12"  # the paper's place search: 3 rounds of 12 angles
 
 
 def parse_search(spec: str) -> dict:
-    """'36' -> 36 angles a round (3 rounds, scale 4, the recipe's); '36x2s6' -> 36 angles, 2 rounds, scale 6."""
+    """'36' -> 36 angles a round, 3 rounds, scale 4 (the paper's rounds); '36x2s6' -> 36 angles, 2
+    rounds, scale 6."""
     n, _, rest = spec.partition("x")
     iterations, _, scale = rest.partition("s")
-    out = {"n": int(n)}
-    if iterations:
-        out |= {"iterations": int(iterations), "scale": float(scale)}
-    return out
+    return {"n": int(n), "iterations": int(iterations or 3), "scale": float(scale or 4)}
 
 
 def evaluate_model(unit_dir: Path, split: str, searches: list[str], episodes: int, data_root: Path) -> None:
