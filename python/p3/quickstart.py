@@ -172,7 +172,7 @@ def run(
     short = {"lr": ours.train_config().lr, "ema": ours.train_config().ema}
     names = {
         "discrete": f"baseline (ic-cr, discrete training and inference), {baseline_steps} steps",
-        "exact": f"p3-fast recipe (ic-qr, exact training, iterative inference s=4), {steps} steps",
+        "exact": f"p3-fast recipe (ic-qr, exact training, iterative inference, pick among candidates), {steps} steps",
     }
     baseline_job = ("baseline", {**short, "steps": baseline_steps}, baseline.inference.to_dict(), preset, str(train_dir), str(test_dir), str(root / "model-discrete"))
     results = {}

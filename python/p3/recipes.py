@@ -27,8 +27,9 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
   grasp segments. Its place's rotation search is 2 rounds of 36 angles (scale 6), not the paper's 3 of
   12: the first round 10 degrees apart instead of 30, twice the place's rotations. On the T's validation
   episodes it lifted ravens' loose success from 78% to 98% (the places turned by about 120 degrees
-  went from 8 of 40 to 1), the strict one 42% to 45%; the L's level (RESULTS.md, "The place's first
-  round").
+  went from 8 of 40 to 1), the strict one 42% to 45%; the L's level. Checked on 60 test episodes:
+  the T 78% -> 97% loose and 55% -> 60% strict, the double L, the L and the cube within 2 points
+  (RESULTS.md, "The place's first round"). It doubles the place's inference (2.0x).
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.
