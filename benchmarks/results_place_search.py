@@ -104,6 +104,49 @@ def table() -> str:
     return "\n".join(lines)
 
 
+BEFORE = OUT / "cpu-toml-3x12-episodes.csv"  # cpu.toml's episodes as they stood with 3 x 12
+STORE = OUT.parent / "benchmark-cpu" / "benchmark.sqlite"
+
+
+def benchmark_table() -> str:
+    """cpu.toml's `p3-fast` units tested again with the recipe's search, against their rows with 3 x 12
+    (the episodes file kept from before), on the same 100 episodes each: the units of the store whose
+    place search is no longer 3 x 12."""
+    import csv
+    import sqlite3
+
+    if not (BEFORE.is_file() and STORE.is_file()):
+        return ""
+    before: dict[str, dict[int, tuple[float, float]]] = {}
+    with BEFORE.open() as f:
+        for row in csv.DictReader(f):
+            before.setdefault(row["unit"], {})[int(row["episode_seed"])] = (float(row["success"]), float(row["loose"]))
+    db = sqlite3.connect(STORE)
+    lines = []
+    for unit, inference, episodes in db.execute("SELECT unit, inference, episodes FROM results WHERE recipe = 'p3-fast' ORDER BY unit"):
+        place = json.loads(inference)["place"]
+        if (place["n"], place["iterations"]) == (12, 3) or unit not in before:
+            continue
+        now = {e["seed"]: (float(e["success"]), float(e["loose"])) for e in json.loads(episodes)}
+        seeds = sorted(set(now) & set(before[unit]))
+        cells = []
+        for i in (0, 1):
+            old, new = (sum(d[s][i] for s in seeds) / len(seeds) for d in (before[unit], now))
+            wins = sum(now[s][i] > before[unit][s][i] for s in seeds)
+            losses = sum(before[unit][s][i] > now[s][i] for s in seeds)
+            cells.append(f"{100 * old:.0f}% -> {100 * new:.0f}% ({wins} / {losses}, p = {sign_test(wins, losses):.3f})")
+        lines.append(f"| {unit} | {len(seeds)} | {place['iterations']} x {place['n']}, s = {place['scale']:g} | {cells[0]} | {cells[1]} |")
+    if not lines:
+        return ""
+    header = [
+        "### cpu.toml's 100 episodes (odd seeds from 100001): its `p3-fast` units tested again",
+        "",
+        "| unit | episodes | place search | strict, 3 x 12 -> now (won / lost, sign test p) | loose (kits: objects matched) |",
+        "|---|---|---|---|---|",
+    ]
+    return "\n".join(header + lines + [""])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--models", default="", help="comma-separated `p3 benchmark` unit directories")
@@ -118,7 +161,7 @@ def main() -> None:
         torch.set_num_threads(args.threads)
         for unit in filter(None, args.models.split(",")):
             evaluate_model(Path(unit), args.split, args.searches.split(","), args.episodes, args.data)
-    text = table()
+    text = table() + benchmark_table()
     OUT.mkdir(parents=True, exist_ok=True)
     atomic_write(OUT / "table.md", lambda p: p.write_text(text))
     print(text)
