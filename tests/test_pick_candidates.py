@@ -221,9 +221,9 @@ def test_kernel_scores_stay_fp32_under_bf16_autocast_and_inference_mode(attentio
 
 
 def test_kernels_are_kept_until_the_weights_or_angles_change():
-    """`rotation_kernels` keeps the last kernels for the weights' in-place version and the angles:
-    the same object while nothing changed, new kernels (those of the new weights) after an optimiser
-    step, after `load_state_dict`, and for other angles."""
+    """`rotation_kernels` keeps the last kernels for the weights and the angles: the same object while
+    nothing changed, new kernels (those of the new weights) after an optimiser step, after
+    `load_state_dict`, for other angles, and after a write through `.data`."""
     torch.manual_seed(0)
     model = Transporter.new(CFG).eval()
     attention = model.attention
@@ -240,6 +240,10 @@ def test_kernels_are_kept_until_the_weights_or_angles_change():
     attention.load_state_dict(other.attention.state_dict())
     assert torch.equal(attention.rotation_kernels(angles), other.attention._make_rotation_kernels(angles))
     assert torch.equal(attention.rotation_kernels(angles + 0.1), other.attention._make_rotation_kernels(angles + 0.1))
+    kept = attention.rotation_kernels(angles)
+    with torch.no_grad():
+        attention.rotation.weight.data.mul_(2)  # through .data: the version counter stays
+    assert torch.allclose(attention.rotation_kernels(angles), 2 * kept)
 
 
 def test_kernels_of_a_model_made_under_inference_mode_are_made_each_time():

@@ -46,9 +46,9 @@ class Attention(nn.Module):
         estimator's weights. The estimator is linear in the crop and the crop in its window, so the
         window's product with an angle's kernel, plus the bias, is `rotation_logits` at that angle.
         Always fp32, outside autocast and inference mode (bf16 angles alone would be 0.9 degrees off).
-        Kept for the weights' version and the angles: inference asks for the same kernels at every pick,
-        and they cost most of a pick among candidates; an optimiser step, `load_state_dict` or any
-        other in-place change of the weights makes them anew."""
+        Kept for the weights and the angles: inference asks for the same kernels at every pick, and
+        they cost most of a pick among candidates. An optimiser step, `load_state_dict`, a write
+        through `.data` (which keeps the version counter) or a new weight tensor makes them anew."""
         key = _kernel_key(self.rotation.weight, angles)
         cached = getattr(self, "_kernel_cache", None)
         if key is not None and cached is not None and cached[0] == key:
@@ -86,10 +86,13 @@ class Attention(nn.Module):
 
 def _kernel_key(weight: torch.Tensor, angles: torch.Tensor) -> tuple | None:
     """What `rotation_kernels` depend on: the weight tensor (its identity, storage and in-place version
-    counter) and the angles' values. None where the weight keeps no version counter (one made under
-    `torch.inference_mode`): such kernels are not kept."""
+    counter, and two sums of its values, since writes through `.data` and fused optimisers leave the
+    counter as it was) and the angles' values. None where the weight keeps no version counter (one
+    made under `torch.inference_mode`): such kernels are not kept."""
     try:
         version = weight._version
     except RuntimeError:
         return None
-    return (id(weight), weight.data_ptr(), version, weight.dtype, str(angles.device), angles.detach().float().cpu().numpy().tobytes())
+    w = weight.detach().double()
+    sums = tuple(torch.stack([w.sum(), w.square().sum()]).tolist())
+    return (id(weight), weight.data_ptr(), version, sums, weight.dtype, str(angles.device), angles.detach().float().cpu().numpy().tobytes())
