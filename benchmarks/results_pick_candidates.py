@@ -42,23 +42,30 @@ def sign_test(wins: int, losses: int) -> float:
     return min(1.0, 2 * sum(math.comb(n, k) for k in range(0, min(wins, losses) + 1)) / 2**n)
 
 
-def evaluate_model(unit_dir: Path, split: str, candidates: list[int], episodes: int, data_root: Path) -> None:
+def evaluate_variants(unit_dir: Path, split: str, variants: dict, episodes: int, data_root: Path, out: Path) -> None:
+    """Closed-loop evaluations of one `p3 benchmark` unit's last snapshot on the split's episodes, one
+    per inference of `variants` (stem -> InferenceConfig), each written to out/split/unit/stem.{json,csv};
+    one already on disk with enough episodes is not redone."""
     task = json.loads((unit_dir / "config.json").read_text())["data"]["task"]
     snapshot = sorted(unit_dir.glob("step-*.pt"))[-1]
     data = generate(task, episodes, "test", data_root / f"{task}-{split}{FIRST_SEED[split]}", seed_start=FIRST_SEED[split], progress=False)
     model, _ = load_checkpoint(snapshot)
-    base = recipes.get("p3-fast").inference
-    for k in candidates:
-        stem = OUT / split / unit_dir.name / f"eval-k{k}"
+    for name, inference in variants.items():
+        stem = out / split / unit_dir.name / name
         if stem.with_suffix(".json").is_file() and json.loads(stem.with_suffix(".json").read_text())["summary"]["episodes"] >= episodes:
             continue
         started = time.perf_counter()
-        result = evaluate(model, data, dataclasses.replace(base, pick_candidates=k), episodes=episodes, progress=False)
+        result = evaluate(model, data, inference, episodes=episodes, progress=False)
         result["seconds"] = time.perf_counter() - started
         stem.parent.mkdir(parents=True, exist_ok=True)
         write_results(result, stem)
         s = result["summary"]
-        print(f"{split} {unit_dir.name} k={k}: strict {100 * s['success_rate']:.0f}%, loose {100 * s['loose_success_rate']:.0f}%, {result['seconds']:.0f} s", flush=True)
+        print(f"{split} {unit_dir.name} {name}: strict {100 * s['success_rate']:.0f}%, loose {100 * s['loose_success_rate']:.0f}%, {result['seconds']:.0f} s", flush=True)
+
+
+def evaluate_model(unit_dir: Path, split: str, candidates: list[int], episodes: int, data_root: Path) -> None:
+    base = recipes.get("p3-fast").inference
+    evaluate_variants(unit_dir, split, {f"eval-k{k}": dataclasses.replace(base, pick_candidates=k) for k in candidates}, episodes, data_root, OUT)
 
 
 def table() -> str:

@@ -21,17 +21,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import time
 from pathlib import Path
 
 import torch
-from results_pick_candidates import FIRST_SEED, sign_test
+from results_pick_candidates import FIRST_SEED, evaluate_variants, sign_test
 
 from p3 import recipes
-from p3.data import generate
-from p3.evaluation import evaluate, write_results
 from p3.files import atomic_write
-from p3.model import load_checkpoint
 
 OUT = Path(__file__).resolve().parents[1] / "results" / "place-search"
 REFERENCE = "12"  # the paper's place search: 3 rounds of 12 angles
@@ -46,23 +42,9 @@ def parse_search(spec: str) -> dict:
 
 
 def evaluate_model(unit_dir: Path, split: str, searches: list[str], episodes: int, data_root: Path) -> None:
-    task = json.loads((unit_dir / "config.json").read_text())["data"]["task"]
-    snapshot = sorted(unit_dir.glob("step-*.pt"))[-1]
-    data = generate(task, episodes, "test", data_root / f"{task}-{split}{FIRST_SEED[split]}", seed_start=FIRST_SEED[split], progress=False)
-    model, _ = load_checkpoint(snapshot)
     base = dataclasses.replace(recipes.get("p3-fast").inference, pick_candidates=49)
-    for spec in searches:
-        stem = OUT / split / unit_dir.name / f"eval-n{spec}"
-        if stem.with_suffix(".json").is_file() and json.loads(stem.with_suffix(".json").read_text())["summary"]["episodes"] >= episodes:
-            continue
-        started = time.perf_counter()
-        inference = dataclasses.replace(base, place=dataclasses.replace(base.place, **parse_search(spec)))
-        result = evaluate(model, data, inference, episodes=episodes, progress=False)
-        result["seconds"] = time.perf_counter() - started
-        stem.parent.mkdir(parents=True, exist_ok=True)
-        write_results(result, stem)
-        s = result["summary"]
-        print(f"{split} {unit_dir.name} place {spec}: strict {100 * s['success_rate']:.0f}%, loose {100 * s['loose_success_rate']:.0f}%, {result['seconds']:.0f} s", flush=True)
+    variants = {f"eval-n{spec}": dataclasses.replace(base, place=dataclasses.replace(base.place, **parse_search(spec))) for spec in searches}
+    evaluate_variants(unit_dir, split, variants, episodes, data_root, OUT)
 
 
 def table() -> str:
