@@ -105,6 +105,7 @@ def benchmark_table() -> str:
             before.setdefault(row["unit"], {})[int(row["episode_seed"])] = (float(row["success"]), float(row["loose"]))
     db = sqlite3.connect(STORE)
     lines = []
+    pooled = [0, 0, 0]  # strict won, lost, episodes
     for unit, inference, episodes in db.execute("SELECT unit, inference, episodes FROM results WHERE recipe = 'p3-fast' ORDER BY unit"):
         place = json.loads(inference)["place"]
         if (place["n"], place["iterations"]) == (12, 3) or unit not in before:
@@ -117,6 +118,8 @@ def benchmark_table() -> str:
             wins = sum(now[s][i] > before[unit][s][i] for s in seeds)
             losses = sum(before[unit][s][i] > now[s][i] for s in seeds)
             cells.append(f"{100 * old:.0f}% -> {100 * new:.0f}% ({wins} / {losses}, p = {sign_test(wins, losses):.3f})")
+            if i == 0:
+                pooled = [pooled[0] + wins, pooled[1] + losses, pooled[2] + len(seeds)]
         lines.append(f"| {unit} | {len(seeds)} | {place['iterations']} x {place['n']}, s = {place['scale']:g} | {cells[0]} | {cells[1]} |")
     if not lines:
         return ""
@@ -126,7 +129,9 @@ def benchmark_table() -> str:
         "| unit | episodes | place search | strict, 3 x 12 -> now (won / lost, sign test p) | loose (kits: objects matched) |",
         "|---|---|---|---|---|",
     ]
-    return "\n".join(header + lines + [""])
+    won, lost, n = pooled
+    summary = f"Pooled, strict: {won} episodes won, {lost} lost of {n} ({100 * (won - lost) / n:+.1f} points), exact sign test p = {sign_test(won, lost):.4f}."
+    return "\n".join(header + lines + ["", summary, ""])
 
 
 def main() -> None:
