@@ -53,16 +53,23 @@ def test_the_pick_is_the_best_joint_score_among_the_top_position_pixels(seed):
     assert pixel_of(model, fewer) == pixels[max(range(best), key=scores.__getitem__)]
 
 
-def test_the_sub_pixel_step_is_the_parabola_of_the_joint_score():
-    """The offset from the chosen pixel's centre along each axis is the vertex of the parabola through
-    the joint scores of the pixel and its two neighbours (candidates or not)."""
-    torch.manual_seed(7)  # weights whose joint score is curved along both axes at the chosen pixel
+def picks_among_eight(seed):
+    """A model of random weights (`seed`), a random scene, and its picks among 8 candidates without
+    and with the sub-pixel step."""
+    torch.manual_seed(seed)
     model = Transporter.new(CFG).eval()
     obs = torch.rand(1, 4, *CFG.image_shape)
-    h, w = CFG.image_shape
     search = InferenceConfig.iterative().pick
     centre, _ = predict_pick(model, obs, search, subpixel=False, candidates=8)
     refined, _ = predict_pick(model, obs, search, subpixel=True, candidates=8)
+    return model, obs, centre, refined
+
+
+def test_the_sub_pixel_step_is_the_parabola_of_the_joint_score():
+    """The offset from the chosen pixel's centre along each axis is the vertex of the parabola through
+    the joint scores of the pixel and its two neighbours (candidates or not)."""
+    model, obs, centre, refined = picks_among_eight(7)  # weights whose joint score is curved along both axes at the chosen pixel
+    h, w = CFG.image_shape
     row, col = pixel_of(model, centre)
     assert 0 < row < h - 1 and 0 < col < w - 1
     up, mid, down, left, right = brute_force_scores(model, obs, [(row - 1, col), (row, col), (row + 1, col), (row, col - 1), (row, col + 1)])
@@ -75,13 +82,7 @@ def test_the_sub_pixel_step_is_the_parabola_of_the_joint_score():
 
 @pytest.mark.parametrize("seed", [8, 9])  # weights whose chosen pixel lies in the first row (8), the first column (9)
 def test_a_pick_on_the_border_is_refined_along_the_axis_inside_the_image(seed):
-    torch.manual_seed(seed)
-    model = Transporter.new(CFG).eval()
-    obs = torch.rand(1, 4, *CFG.image_shape)
-    h, w = CFG.image_shape
-    search = InferenceConfig.iterative().pick
-    centre, _ = predict_pick(model, obs, search, subpixel=False, candidates=8)
-    refined, _ = predict_pick(model, obs, search, subpixel=True, candidates=8)
+    model, obs, centre, refined = picks_among_eight(seed)
     row, col = pixel_of(model, centre)
     size = model.workspace.pixel_size
     assert (row == 0) != (col == 0) and 0 < row + col
