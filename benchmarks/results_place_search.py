@@ -18,16 +18,13 @@ UNIT/step-001000.pt --data DATA --pick-candidates 49 --place-n N [--iterations I
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 from pathlib import Path
 
-import torch
-from results_pick_candidates import FIRST_SEED, evaluate_variants, sign_test
+from results_pick_candidates import evaluate_variants, results_main, sign_test, split_tables
 
 from p3 import recipes
-from p3.files import atomic_write
 
 OUT = Path(__file__).resolve().parents[1] / "results" / "place-search"
 REFERENCE = "12"  # the paper's place search: 3 rounds of 12 angles
@@ -47,43 +44,40 @@ def evaluate_model(unit_dir: Path, split: str, searches: list[str], episodes: in
     evaluate_variants(unit_dir, split, variants, episodes, data_root, OUT)
 
 
+TABLE_HEADER = f"""| unit | episodes | place search (angles x rounds) | strict | loose | against {REFERENCE}: won / lost, strict (sign test p) | loose won / lost | places off by > 60 degrees | transport deg (median) | execution mm / deg | evaluation s |
+|---|---|---|---|---|---|---|---|---|---|---|"""
+
+
 def table() -> str:
+    return split_tables(OUT, TABLE_HEADER, split_rows)
+
+
+def split_rows(root: Path) -> list[str]:
     lines = []
-    for split in ("validation", "test"):
-        root = OUT / split
-        if not root.is_dir():
+    for unit_dir in sorted(p for p in root.iterdir() if p.is_dir()):
+        runs = {p.stem.removeprefix("eval-n"): json.loads(p.read_text()) for p in unit_dir.glob("eval-n*.json")}
+        if REFERENCE not in runs:
             continue
-        lines += [
-            f"### {split} episodes (odd seeds from {FIRST_SEED[split]})",
-            "",
-            f"| unit | episodes | place search (angles x rounds) | strict | loose | against {REFERENCE}: won / lost, strict (sign test p) | loose won / lost | places off by > 60 degrees | transport deg (median) | execution mm / deg | evaluation s |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for unit_dir in sorted(p for p in root.iterdir() if p.is_dir()):
-            runs = {p.stem.removeprefix("eval-n"): json.loads(p.read_text()) for p in unit_dir.glob("eval-n*.json")}
-            if REFERENCE not in runs:
-                continue
-            ref = {e["seed"]: e for e in runs[REFERENCE]["episodes"]}
-            for n in sorted(runs, key=lambda spec: (parse_search(spec)["n"], spec)):
-                run = runs[n]
-                now = {e["seed"]: e for e in run["episodes"]}
-                seeds = sorted(set(ref) & set(now))
-                tallies = []
-                for key in ("success", "loose"):
-                    wins = sum(now[s][key] > ref[s][key] for s in seeds)  # loose is a fraction of objects (kits)
-                    losses = sum(ref[s][key] > now[s][key] for s in seeds)
-                    tallies.append((wins, losses))
-                versus = "-" if n == REFERENCE else f"{tallies[0][0]} / {tallies[0][1]} (p = {sign_test(*tallies[0]):.3f})"
-                loose = "-" if n == REFERENCE else f"{tallies[1][0]} / {tallies[1][1]}"
-                off = sum(step["transport_deg"] > 60 for step in run["steps"])
-                transport = sorted(step["transport_deg"] for step in run["steps"])
-                s = run["summary"]
-                lines.append(
-                    f"| {unit_dir.name} | {len(seeds)} | {n} | {100 * s['success_rate']:.0f}% | {100 * s['loose_success_rate']:.0f}% | {versus} | {loose} | "
-                    f"{off} of {len(run['steps'])} | {transport[len(transport) // 2]:.2f} | {s['execution_mm']:.2f} / {s['execution_deg']:.2f} | {run.get('seconds', float('nan')):.0f} |"
-                )
-        lines += ["", "Evaluation seconds: wall time of the whole evaluation on a shared machine (other runs beside it), not a benchmark.", ""]
-    return "\n".join(lines)
+        ref = {e["seed"]: e for e in runs[REFERENCE]["episodes"]}
+        for n in sorted(runs, key=lambda spec: (parse_search(spec)["n"], spec)):
+            run = runs[n]
+            now = {e["seed"]: e for e in run["episodes"]}
+            seeds = sorted(set(ref) & set(now))
+            tallies = []
+            for key in ("success", "loose"):
+                wins = sum(now[s][key] > ref[s][key] for s in seeds)  # loose is a fraction of objects (kits)
+                losses = sum(ref[s][key] > now[s][key] for s in seeds)
+                tallies.append((wins, losses))
+            versus = "-" if n == REFERENCE else f"{tallies[0][0]} / {tallies[0][1]} (p = {sign_test(*tallies[0]):.3f})"
+            loose = "-" if n == REFERENCE else f"{tallies[1][0]} / {tallies[1][1]}"
+            off = sum(step["transport_deg"] > 60 for step in run["steps"])
+            transport = sorted(step["transport_deg"] for step in run["steps"])
+            s = run["summary"]
+            lines.append(
+                f"| {unit_dir.name} | {len(seeds)} | {n} | {100 * s['success_rate']:.0f}% | {100 * s['loose_success_rate']:.0f}% | {versus} | {loose} | "
+                f"{off} of {len(run['steps'])} | {transport[len(transport) // 2]:.2f} | {s['execution_mm']:.2f} / {s['execution_deg']:.2f} | {run.get('seconds', float('nan')):.0f} |"
+            )
+    return lines
 
 
 BEFORE = OUT / "cpu-toml-3x12-episodes.csv"  # cpu.toml's episodes as they stood with 3 x 12
@@ -135,23 +129,10 @@ def benchmark_table() -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--models", default="", help="comma-separated `p3 benchmark` unit directories")
-    parser.add_argument("--split", choices=sorted(FIRST_SEED), default="validation")
-    parser.add_argument("--searches", default="12,36", help="comma-separated place searches: N or NxIsS (see above)")
-    parser.add_argument("--episodes", type=int, default=40)
-    parser.add_argument("--data", type=Path, default=Path("runs/pick-candidates-data"))
-    parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--table-only", action="store_true")
-    args = parser.parse_args()
-    if not args.table_only:
-        torch.set_num_threads(args.threads)
-        for unit in filter(None, args.models.split(",")):
-            evaluate_model(Path(unit), args.split, args.searches.split(","), args.episodes, args.data)
-    text = table() + benchmark_table()
-    OUT.mkdir(parents=True, exist_ok=True)
-    atomic_write(OUT / "table.md", lambda p: p.write_text(text))
-    print(text)
+    results_main(
+        __doc__, OUT, lambda model, args: evaluate_model(model, args.split, args.searches.split(","), args.episodes, args.data), lambda: table() + benchmark_table(),
+        lambda parser: parser.add_argument("--searches", default="12,36", help="comma-separated place searches: N or NxIsS (see above)"),
+    )
 
 
 if __name__ == "__main__":
