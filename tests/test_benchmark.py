@@ -265,20 +265,23 @@ def test_a_store_of_an_older_p3_without_settings_is_read_and_extended(store, tmp
 
 def test_the_table_gives_mean_and_sample_sd_over_seeds_and_the_anchors():
     rows = [
-        {"task": "assembling-kits", "demos": 10, "recipe": "p3", "seed": s, "success": v, "loose_success": l, "execution_mm": 1.0, "execution_deg": 2.0, "steps": 5000, "train_seconds": 60.0 * m, "test_episodes": 100}
+        {"task": task, "demos": 10, "recipe": "p3", "seed": s, "success": v, "loose_success": l, "execution_mm": 1.0, "execution_deg": 2.0, "steps": 5000, "train_seconds": 60.0 * m, "test_episodes": 100}
+        for task in ("assembling-kits", "assembling-kits-unseen")
         for s, v, l, m in ((0, 0.2, 0.9, 30), (1, 0.4, 0.7, 40))
     ]
     table = table_markdown(rows)
     assert "| assembling-kits | p3 | 30 ± 14% (n = 2) / 80 ± 14% (n = 2) | 1.00 / 2.00 | 5000 | 35 |" in table
-    assert f"| assembling-kits | Equivariant Transporter (published, loose) | - / {ANCHORS['Equivariant Transporter']['assembling-kits'][1]:g}% (published) |" in table
-    assert "Transporter Networks (published, loose) | - / 78.6% (published)" in table
+    # The papers' kits numbers are of shapes unseen in training: beside the unseen kits only.
+    assert f"| assembling-kits-unseen | Equivariant Transporter (published, loose) | - / {ANCHORS['Equivariant Transporter']['assembling-kits-unseen'][1]:g}% (published) |" in table
+    assert "| assembling-kits-unseen | Transporter Networks (published, loose) | - / 78.6% (published)" in table
+    assert "| assembling-kits | Transporter Networks" not in table and "| assembling-kits | Equivariant" not in table
 
 
 def kits_rows():
     """Two seeds at 1 and 10 demonstrations: at 1, 30 ± 14% strict and 80 ± 14% loose; at 10, 50 ± 0%
     strict and 95 ± 7% loose."""
     return [
-        {"task": "assembling-kits", "demos": n, "recipe": "p3", "seed": s, "success": v, "loose_success": l, "execution_mm": 1.0, "execution_deg": 2.0, "steps": 5000, "train_seconds": 60.0 * m, "test_episodes": 100}
+        {"task": "assembling-kits-unseen", "demos": n, "recipe": "p3", "seed": s, "success": v, "loose_success": l, "execution_mm": 1.0, "execution_deg": 2.0, "steps": 5000, "train_seconds": 60.0 * m, "test_episodes": 100}
         for n, seeds in ((1, ((0, 0.2, 0.9, 30), (1, 0.4, 0.7, 40))), (10, ((0, 0.5, 1.0, 30), (1, 0.5, 0.9, 40))))
         for s, v, l, m in seeds
     ]
@@ -288,9 +291,9 @@ def test_the_latex_table_has_a_strict_and_a_loose_column_per_demo_count_and_the_
     tex = table_latex(kits_rows())
     assert tex.startswith("\\begin{tabular}{llrrrrrrr}") and "\\bottomrule\n\\end{tabular}" in tex
     assert "Task & Model & \\multicolumn{2}{c}{1 demos} & \\multicolumn{2}{c}{10 demos} & Execution & Steps & Training \\\\" in tex
-    row = next(line for line in tex.splitlines() if line.startswith("assembling-kits & p3 &"))
-    assert row == "assembling-kits & p3 & 30 $\\pm$ 14\\% (n = 2) & 80 $\\pm$ 14\\% (n = 2) & 50 $\\pm$ 0\\% (n = 2) & 95 $\\pm$ 7\\% (n = 2) & 1.00 / 2.00 & 5000 & 35 \\\\"
-    published = ANCHORS["Equivariant Transporter"]["assembling-kits"]
+    row = next(line for line in tex.splitlines() if line.startswith("assembling-kits-unseen & p3 &"))
+    assert row == "assembling-kits-unseen & p3 & 30 $\\pm$ 14\\% (n = 2) & 80 $\\pm$ 14\\% (n = 2) & 50 $\\pm$ 0\\% (n = 2) & 95 $\\pm$ 7\\% (n = 2) & 1.00 / 2.00 & 5000 & 35 \\\\"
+    published = ANCHORS["Equivariant Transporter"]["assembling-kits-unseen"]
     assert f"\\textit{{Equivariant Transporter}} (published) & -- & \\textit{{{published[0]:g}\\%}} & -- & \\textit{{{published[1]:g}\\%}} " in tex
     odd = table_latex([dict(r, task="kits_&_100%", recipe="p3") for r in kits_rows()])
     assert "kits\\_\\&\\_100\\% & p3 &" in odd  # names escaped as the cells are
@@ -329,14 +332,14 @@ def test_the_plot_draws_one_panel_per_task_with_both_tests_and_the_anchors(tmp_p
     with Image.open(path) as image:
         assert image.format == "PNG" and not list(tmp_path.glob(".*.tmp"))
     titles = [t for t, _ in seen["panels"]]
-    assert titles == ["assembling-kits", "block-insertion-cube"]
+    assert titles == ["assembling-kits-unseen", "block-insertion-cube"]
     for _, labels in seen["panels"]:
         assert {"p3, strict", "p3, loose", "Equivariant Transporter (published, loose)", "Transporter Networks (published, loose)"} <= set(labels)
-    kits = seen["points"]["assembling-kits"]
+    kits = seen["points"]["assembling-kits-unseen"]
     sd = lambda a, b: round(abs(a - b) / 2**0.5, 6)  # noqa: E731  (the sample sd of two values)
     assert kits["p3, strict"] == ((1.0, 10.0), (30.0, 50.0), (sd(20, 40), 0.0))  # at the demonstration counts, mean ± sample sd
     assert kits["p3, loose"] == ((1.0, 10.0), (80.0, 95.0), (sd(90, 70), sd(100, 90)))
-    assert kits["Equivariant Transporter (published, loose)"] == ((1.0, 10.0), ANCHORS["Equivariant Transporter"]["assembling-kits"][:2], ())
+    assert kits["Equivariant Transporter (published, loose)"] == ((1.0, 10.0), ANCHORS["Equivariant Transporter"]["assembling-kits-unseen"][:2], ())
     with pytest.raises(BenchmarkError, match="no benchmark rows"):
         plot_success([], tmp_path / "none.png")
 

@@ -39,9 +39,12 @@ __all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "episo
 # Published success rates (%) at 1 / 10 / 100 demonstrations, all under ravens' loose test (kits: the
 # mean fraction of objects matched): Transporter Networks (Zeng et al., CoRL 2020) and Equivariant
 # Transporter Networks (Huang et al., RSS 2022). Block insertion is ravens' L-shaped block.
+# The published kits numbers stand beside `assembling-kits-unseen`: ravens tests its kits on the shapes
+# held out of training (ravens/test.py sets the task's mode to "test", whose objects are shapes 14-19;
+# its training demonstrations come from shapes 0-13), and the equivariant code evaluates as ravens does.
 ANCHORS = {
-    "Transporter Networks": {"block-insertion": (100.0, 100.0, 100.0), "assembling-kits": (28.4, 78.6, 90.4)},
-    "Equivariant Transporter": {"block-insertion": (100.0, 100.0, 100.0), "assembling-kits": (63.8, 90.6, 98.6)},
+    "Transporter Networks": {"block-insertion": (100.0, 100.0, 100.0), "assembling-kits-unseen": (28.4, 78.6, 90.4)},
+    "Equivariant Transporter": {"block-insertion": (100.0, 100.0, 100.0), "assembling-kits-unseen": (63.8, 90.6, 98.6)},
 }
 ANCHOR_DEMOS = (1, 10, 100)
 
@@ -398,8 +401,10 @@ def _minutes(line: _Line) -> str:
     return "-" if line.minutes is None else f"{line.minutes:.0f}"
 
 
-def _anchor_family(task: str) -> str | None:
-    return "assembling-kits" if task.startswith("assembling-kits") else "block-insertion" if task.startswith("block-insertion") else None
+def _anchor_family(task: str) -> str:
+    """The key of ANCHORS whose published numbers stand beside `task` (none for the kits with the
+    training shapes, which the papers did not test)."""
+    return "block-insertion" if task.startswith("block-insertion") else task
 
 
 @dataclass(frozen=True)
@@ -443,7 +448,7 @@ def _caption(rows: list[dict]) -> str:
         f"Strict: p3's physical test (every object flat in its slot); loose: ravens' test (within 1 cm and 15 degrees of a target, "
         f"modulo the object's symmetry; kits: the fraction of objects). {'/'.join(map(str, episodes))} test episodes per unit; mean ± sample "
         "standard deviation over training seeds. Published rows are the papers' numbers under the loose test (block insertion there: "
-        "ravens' L block), not measured here. Execution error and training time at the largest number of demonstrations."
+        "ravens' L block; kits: ravens' test shapes, unseen in training, so beside assembling-kits-unseen), not measured here. Execution error and training time at the largest number of demonstrations."
     )
 
 
