@@ -6,11 +6,11 @@ of one `p3` run (1000 to 5000 steps) and a `p3-fast` model, each with both recip
 the same episodes (validation: odd seeds from 60001, to choose; test: odd seeds from 70001, to check).
 
     p3 train --data runs/benchmark-cpu/data/block-insertion-cube-train --episodes 10 --out runs/p3-cube-5000 --snapshots 1000,2000,3000
-    python benchmarks/results_default_recipe.py --split validation --models runs/p3-cube-5000,runs/benchmark-cpu/units/block-insertion-cube-n10-p3-fast-s0
+    python benchmarks/results_default_recipe.py --split validation --steps 1000,3000,5000 --models runs/p3-cube-5000,runs/benchmark-cpu/units/block-insertion-cube-n10-p3-fast-s0
     python benchmarks/results_default_recipe.py --table-only
 
-Rows with seeds go to results/default-recipe/<split>/<run>-<step>/<inference>.{json,csv}, the table to
-results/default-recipe/table.md. Resumable: an evaluation on disk is not redone.
+Rows with seeds go to results/default-recipe/<split>/<run directory's name>-<snapshot>/<inference>.{json,csv},
+the table to results/default-recipe/table.md. Resumable: an evaluation on disk is not redone.
 """
 
 from __future__ import annotations
@@ -24,17 +24,31 @@ from p3 import recipes
 
 OUT = Path(__file__).resolve().parents[1] / "results" / "default-recipe"
 INFERENCES = ("p3", "p3-fast")  # each recipe's inference, by recipe name
+REFERENCE = "block-insertion-cube-n10-p3-fast-s0-step-001000"  # cpu.toml's p3-fast cube model, what the others are paired with
 
 
-def evaluate_run(run_dir: Path, split: str, episodes: int, data_root: Path) -> None:
-    recipe = json.loads((run_dir / "config.json").read_text()).get("recipe", "?")
+def evaluate_run(run_dir: Path, split: str, episodes: int, data_root: Path, steps: set[int] | None = None) -> None:
+    """Both inferences on each snapshot of `run_dir` (only those at `steps`, when given)."""
     variants = {f"{name}-inference": recipes.get(name).inference for name in INFERENCES}
     for snapshot in sorted(run_dir.glob("step-*.pt")):
-        evaluate_variants(run_dir, split, variants, episodes, data_root, OUT, snapshot=snapshot, name=f"{recipe}-{snapshot.stem}")
+        if steps and int(snapshot.stem.removeprefix("step-")) not in steps:
+            continue
+        evaluate_variants(run_dir, split, variants, episodes, data_root, OUT, snapshot=snapshot, name=f"{run_dir.name}-{snapshot.stem}")
 
 
-TABLE_HEADER = """| recipe and snapshot | inference | episodes | strict | loose | against the `p3` inference: won / lost (sign test p) | execution mm / deg | evaluation s |
-|---|---|---|---|---|---|---|---|"""
+TABLE_HEADER = f"""| run and snapshot | recipe | inference | episodes | strict | loose | against the `p3` inference: won / lost (sign test p) | against {REFERENCE} at this inference: won / lost | execution mm / deg | evaluation s |
+|---|---|---|---|---|---|---|---|---|---|"""
+
+
+def paired(now: dict, ref: dict) -> str:
+    """Strict episodes won / lost by `now` against `ref` (seed -> success) on the seeds both have."""
+    seeds = sorted(set(ref) & set(now))
+    wins, losses = sum(now[k] > ref[k] for k in seeds), sum(ref[k] > now[k] for k in seeds)
+    return f"{wins} / {losses} of {len(seeds)} (p = {sign_test(wins, losses):.3f})" if seeds else "-"
+
+
+def successes(path: Path) -> dict:
+    return {e["seed"]: e["success"] for e in json.loads(path.read_text())["episodes"]} if path.is_file() else {}
 
 
 def table() -> str:
@@ -44,25 +58,26 @@ def table() -> str:
 def split_rows(root: Path) -> list[str]:
     lines = []
     for run_dir in sorted((p for p in root.iterdir() if p.is_dir()), key=lambda p: (p.name.split("-step-")[0], p.name)):
-        runs = {p.stem.removesuffix("-inference"): json.loads(p.read_text()) for p in run_dir.glob("*-inference.json")}
-        ref = {e["seed"]: e["success"] for e in runs.get("p3", {}).get("episodes", [])}
         for name in INFERENCES:
-            if name not in runs:
+            path = run_dir / f"{name}-inference.json"
+            if not path.is_file():
                 continue
-            run, s = runs[name], runs[name]["summary"]
-            now = {e["seed"]: e["success"] for e in run["episodes"]}
-            seeds = sorted(set(ref) & set(now))
-            wins, losses = sum(now[k] > ref[k] for k in seeds), sum(ref[k] > now[k] for k in seeds)
-            versus = "-" if name == "p3" or not seeds else f"{wins} / {losses} (p = {sign_test(wins, losses):.3f})"
+            run = json.loads(path.read_text())
+            s, now = run["summary"], successes(path)
+            versus = "-" if name == "p3" else paired(now, successes(run_dir / "p3-inference.json"))
+            against = "-" if run_dir.name == REFERENCE else paired(now, successes(root / REFERENCE / f"{name}-inference.json"))
             lines.append(
-                f"| {run_dir.name} | `{name}`'s | {len(now)} | {100 * s['success_rate']:.0f}% | {100 * s['loose_success_rate']:.0f}% | {versus} | "
+                f"| {run_dir.name} | {run.get('recipe', '?')} | `{name}`'s | {len(now)} | {100 * s['success_rate']:.0f}% | {100 * s['loose_success_rate']:.0f}% | {versus} | {against} | "
                 f"{s['execution_mm']:.2f} / {s['execution_deg']:.2f} | {run.get('seconds', float('nan')):.0f} |"
             )
     return lines
 
 
 def main() -> None:
-    results_main(__doc__, OUT, lambda model, args: evaluate_run(model, args.split, args.episodes, args.data), table)
+    results_main(
+        __doc__, OUT, lambda model, args: evaluate_run(model, args.split, args.episodes, args.data, {int(n) for n in args.steps.split(",") if n}), table,
+        lambda parser: parser.add_argument("--steps", default="", help="comma-separated snapshot steps to evaluate (default: every snapshot)"),
+    )
 
 
 if __name__ == "__main__":

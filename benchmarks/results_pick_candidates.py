@@ -87,7 +87,8 @@ def evaluate_variants(
     episodes, one per inference of `variants` (stem -> InferenceConfig), each written to
     out/split/NAME/stem.{json,csv} (NAME: the directory's name); one already on disk with enough
     episodes is not redone."""
-    task = json.loads((unit_dir / "config.json").read_text())["data"]["task"]
+    config = json.loads((unit_dir / "config.json").read_text())
+    task = config["data"]["task"]
     snapshot = snapshot or sorted(unit_dir.glob("step-*.pt"))[-1]
     data = generate(task, episodes, "test", data_root / f"{task}-{split}{FIRST_SEED[split]}", seed_start=FIRST_SEED[split], progress=False)
     model, _ = load_checkpoint(snapshot)
@@ -98,6 +99,7 @@ def evaluate_variants(
         started = time.perf_counter()
         result = evaluate(model, data, inference, episodes=episodes, progress=False)
         result["seconds"] = time.perf_counter() - started
+        result["snapshot"], result["recipe"] = str(snapshot), config.get("recipe")
         stem.parent.mkdir(parents=True, exist_ok=True)
         write_results(result, stem)
         s = result["summary"]

@@ -263,6 +263,30 @@ def test_a_store_of_an_older_p3_without_settings_is_read_and_extended(store, tmp
     assert after[0]["settings"] is after[1]["settings"] is None and json.loads(after[2]["settings"])["train"]["seed"] == 2
 
 
+KITS = SMALL.replace('tasks = ["block-insertion-cube"]', 'tasks = ["assembling-kits", "assembling-kits-unseen"]').replace("seeds = [0, 1]", "seeds = [0]").replace("test_episodes = 2", "test_episodes = 1")
+
+
+@pytest.mark.slow  # two worker processes, one started again for the unit put back: a minute or more
+def test_the_kits_of_held_out_shapes_test_the_model_of_the_training_shapes(tmp_path):
+    out = tmp_path / "out"
+    rows = {r["task"]: r for r in read_rows(run_benchmark(load_benchmark(grid_file(tmp_path, KITS)), out, workers=2, progress=False))}
+    assert set(rows) == {"assembling-kits", "assembling-kits-unseen"}
+    # One model, trained once on the training shapes (the two units ran at once and shared it), tested on both.
+    assert sorted(p.name for p in (out / "units").iterdir() if p.is_dir()) == ["assembling-kits-n1-baseline-s0"]
+    assert json.loads((out / "units" / "assembling-kits-n1-baseline-s0" / "config.json").read_text())["data"]["task"] == "assembling-kits"
+    assert sorted(p.name for p in (out / "data").iterdir()) == ["assembling-kits-test", "assembling-kits-train", "assembling-kits-unseen-test"]
+    assert rows["assembling-kits-unseen"]["train_seconds"] == rows["assembling-kits"]["train_seconds"]
+    assert [json.loads(rows[t]["settings"])["trained_on"] for t in rows] == ["assembling-kits", "assembling-kits"]
+    # A row from before, when the held-out kits trained on their own shapes, is a changed unit.
+    with sqlite3.connect(out / "benchmark.sqlite") as db:
+        for task, row in rows.items():
+            old = json.loads(row["settings"])
+            del old["trained_on"]
+            db.execute("UPDATE results SET settings = ? WHERE unit = ?", (json.dumps(old), row["unit"]))
+    with pytest.raises(BenchmarkError, match=r"1 done unit\(s\).*assembling-kits-unseen-n1-baseline-s0 \(trained_on: 'assembling-kits-unseen' -> 'assembling-kits'\)"):
+        run_benchmark(load_benchmark(grid_file(tmp_path, KITS)), out, workers=1, progress=False)
+
+
 def test_the_table_gives_mean_and_sample_sd_over_seeds_and_the_anchors():
     rows = [
         {"task": task, "demos": 10, "recipe": "p3", "seed": s, "success": v, "loose_success": l, "execution_mm": 1.0, "execution_deg": 2.0, "steps": 5000, "train_seconds": 60.0 * m, "test_episodes": 100}

@@ -14,6 +14,7 @@ sweeps do.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
@@ -39,14 +40,24 @@ __all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "episo
 # Published success rates (%) at 1 / 10 / 100 demonstrations, all under ravens' loose test (kits: the
 # mean fraction of objects matched): Transporter Networks (Zeng et al., CoRL 2020) and Equivariant
 # Transporter Networks (Huang et al., RSS 2022). Block insertion is ravens' L-shaped block.
-# The published kits numbers stand beside `assembling-kits-unseen`: ravens tests its kits on the shapes
-# held out of training (ravens/test.py sets the task's mode to "test", whose objects are shapes 14-19;
-# its training demonstrations come from shapes 0-13), and the equivariant code evaluates as ravens does.
+# The published kits numbers stand beside `assembling-kits-unseen`, whose units learn from the
+# training shapes' demonstrations and are tested on the held-out shapes (TRAINED_ON), as ravens does:
+# its demonstrations come from shapes 0-13, and ravens/test.py sets the task's mode to "test", whose
+# objects are shapes 14-19.
 ANCHORS = {
     "Transporter Networks": {"block-insertion": (100.0, 100.0, 100.0), "assembling-kits-unseen": (28.4, 78.6, 90.4)},
     "Equivariant Transporter": {"block-insertion": (100.0, 100.0, 100.0), "assembling-kits-unseen": (63.8, 90.6, 98.6)},
 }
 ANCHOR_DEMOS = (1, 10, 100)
+
+# Tasks whose units learn from another task's demonstrations: the kits of held-out shapes are a test
+# of the policy trained on the training shapes, not a task to train on.
+TRAINED_ON = {"assembling-kits-unseen": "assembling-kits"}
+
+
+def training_task(task: str) -> str:
+    """The task whose training demonstrations a unit of `task` learns from."""
+    return TRAINED_ON.get(task, task)
 
 
 class BenchmarkError(P3Error):
@@ -90,6 +101,12 @@ class BenchmarkUnit:
     @property
     def key(self) -> str:
         return f"{self.task}-n{self.demos}-{self.recipe}-s{self.seed}"
+
+    @property
+    def model_key(self) -> str:
+        """The run directory of the unit's model: its own, or, for a task tested on held-out shapes,
+        the one of the unit of the task it learns from (TRAINED_ON), which both units share."""
+        return f"{training_task(self.task)}-n{self.demos}-{self.recipe}-s{self.seed}"
 
 
 KEYS = {
@@ -164,6 +181,7 @@ def unit_settings(grid: BenchmarkGrid, unit: BenchmarkUnit) -> dict:
     for key in ("bounds", "data_pixel_size"):  # the data's, not the recipe's
         model.pop(key, None)
     settings = {
+        "trained_on": training_task(unit.task),
         "preset": preset,
         "model": model,
         "train": recipe.train_config(seed=unit.seed, **({"steps": grid.steps} if grid.steps else {})).to_dict(),
@@ -206,8 +224,17 @@ def _data_dirs(grid: BenchmarkGrid, out: Path, task: str) -> tuple[Path, Path]:
     return out / "data" / f"{task}-train", out / "data" / f"{task}-test"
 
 
-def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> dict:
-    """One unit: train (resuming), evaluate the last snapshot; its row. Runs in a worker or a Ray task."""
+class _ModelBusy(Exception):
+    """Another unit is training the model this unit shares (TRAINED_ON) right now."""
+
+
+_BUSY = "model busy"  # what _run_unit_safely returns for a unit to run again after the others
+
+
+def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1, wait: bool = True) -> dict:
+    """One unit: train (resuming), evaluate the last snapshot; its row. Runs in a worker or a Ray task.
+    A unit whose shared model another unit is training waits for it, or with `wait` False raises
+    _ModelBusy at once."""
     import torch
 
     from .data import Demonstrations
@@ -219,12 +246,17 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> di
     grid = BenchmarkGrid(**{k: tuple(v) if isinstance(v, list) else v for k, v in grid_dict.items()})
     unit = BenchmarkUnit(**unit_dict)
     root = Path(out)
-    train_dir, test_dir = _data_dirs(grid, root, unit.task)
+    train_dir, _ = _data_dirs(grid, root, training_task(unit.task))
+    _, test_dir = _data_dirs(grid, root, unit.task)
     recipe = recipes.get(unit.recipe)
     model_cfg = recipe.model_config(grid.preset, Demonstrations(train_dir).workspace)
     train_cfg = recipe.train_config(seed=unit.seed, **({"steps": grid.steps} if grid.steps else {}))
-    run_dir = root / "units" / unit.key
-    ckpt = train(train_dir, run_dir, model_cfg, train_cfg, episodes=unit.demos, precision=grid.precision, progress=False, recipe=recipe.name, inference=recipe.inference)
+    run_dir = root / "units" / unit.model_key
+    run_dir.mkdir(parents=True, exist_ok=True)
+    # Two units sharing one model (TRAINED_ON) may run at once: one trains, the other is put back
+    # (run_benchmark runs it after the others) or waits, then finds the final snapshot and evaluates.
+    with _locked(root / "units" / f".{unit.model_key}.lock", wait):
+        ckpt = train(train_dir, run_dir, model_cfg, train_cfg, episodes=unit.demos, precision=grid.precision, progress=False, recipe=recipe.name, inference=recipe.inference)
     model, state = load_checkpoint(ckpt)
     # The training time is the snapshot's own record of its steps' time, over every resumed part. A
     # snapshot of an older p3 has none: then what train-seconds.json held for it, else unknown (None),
@@ -247,10 +279,29 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> di
     }
 
 
-def _run_unit_safely(grid_dict: dict, unit_dict: dict, out: str, threads: int) -> tuple[dict | None, str | None, float]:
+@contextlib.contextmanager
+def _locked(path: Path, wait: bool = True):
+    """An exclusive lock on `path` (created if missing) for the block, across processes; one held by
+    another process is waited for, or with `wait` False raises _ModelBusy."""
+    import fcntl
+
+    with open(path, "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            raise _ModelBusy(path) from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _run_unit_safely(grid_dict: dict, unit_dict: dict, out: str, threads: int, wait: bool = False) -> tuple[dict | None, str | None, float]:
     start = time.perf_counter()
     try:
-        return run_unit(grid_dict, unit_dict, out, threads), None, time.perf_counter() - start
+        return run_unit(grid_dict, unit_dict, out, threads, wait), None, time.perf_counter() - start
+    except _ModelBusy:
+        return None, _BUSY, time.perf_counter() - start
     except Exception as e:  # a failing unit is recorded and does not stop the others
         return None, f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}", time.perf_counter() - start
 
@@ -272,7 +323,8 @@ def changed_units(grid: BenchmarkGrid, db: sqlite3.Connection) -> dict[str, list
     changed = {}
     for key, task, demos, recipe, seed, settings in db.execute("SELECT unit, task, demos, recipe, seed, settings FROM results"):
         if settings and recipe in recipes.RECIPES:
-            diff = _changes(json.loads(settings), unit_settings(grid, BenchmarkUnit(task, demos, recipe, seed)))
+            stored = {"trained_on": task, **json.loads(settings)}  # a row from before TRAINED_ON learnt from its own task
+            diff = _changes(stored, unit_settings(grid, BenchmarkUnit(task, demos, recipe, seed)))
             if diff:
                 changed[key] = diff
     return changed
@@ -295,7 +347,7 @@ def run_benchmark(
     changed unit the grid does not list loses its row and stays empty until a grid that lists it runs). `threads`:
     torch threads per local worker (default: the cores split between the workers)."""
     from .data import generate
-    from .sweep.executors import _run_pool, _run_ray, check_pool, usable_cores
+    from .sweep.executors import check_pool, usable_cores
 
     check_pool(workers, threads)
     int_at_least(grid.test_seed_start, "test_seed_start", 0)  # a grid made in Python skips load_benchmark's checks
@@ -320,23 +372,23 @@ def run_benchmark(
     for key, diff in changed.items():
         # A unit whose inference alone changed keeps its run directory: training returns its final
         # snapshot at once and only the evaluation runs again. Any other change trains again from step
-        # 0, since the old run directory would resume the old settings.
+        # 0, since the old run directory would resume the old settings. (A unit that now learns from
+        # another task's model leaves its own old directory unused; that model's unit decides on it.)
         if not inference_only(diff):
             shutil.rmtree(out / "units" / key, ignore_errors=True)
         with db:  # the old row goes too: a rerun that fails leaves the cell empty, not stale
             db.execute("DELETE FROM units WHERE unit = ?", (key,))
             db.execute("DELETE FROM results WHERE unit = ?", (key,))
     atomic_write(grid_file, lambda p: p.write_text(json.dumps(grid_dict, indent=2)))
+    for task in dict.fromkeys(training_task(t) for t in grid.tasks):
+        generate(task, max(grid.demos), "train", _data_dirs(grid, out, task)[0], render=grid.render, progress=progress)
     for task in grid.tasks:
-        train_dir, test_dir = _data_dirs(grid, out, task)
-        generate(task, max(grid.demos), "train", train_dir, render=grid.render, progress=progress)
-        generate(task, grid.test_episodes, "test", test_dir, render=grid.render, progress=progress, seed_start=grid.test_seed_start)
+        generate(task, grid.test_episodes, "test", _data_dirs(grid, out, task)[1], render=grid.render, progress=progress, seed_start=grid.test_seed_start)
     done = {k for (k,) in db.execute("SELECT unit FROM units WHERE status = 'done'")}
     units = grid.units()
     todo = [u for u in units if u.key not in done]
     shown = bar(len(units), "benchmark", "unit", progress, initial=len(units) - len(todo))
-    runs = _run_ray(_run_unit_safely, grid_dict, todo, out, ray_address) if use_ray else _run_pool(_run_unit_safely, grid_dict, todo, out, workers or usable_cores(), threads)
-    for unit, (row, error, seconds) in runs:
+    for unit, (row, error, seconds) in _run_units(todo, grid_dict, out, use_ray, ray_address, workers or usable_cores(), threads):
         with db:  # a unit's row and status in one transaction
             if row is not None:
                 cols = list(row)
@@ -350,6 +402,28 @@ def run_benchmark(
     shown.close()
     db.close()
     return db_path
+
+
+def _run_unit_waiting(grid_dict: dict, unit_dict: dict, out: str, threads: int) -> tuple[dict | None, str | None, float]:
+    return _run_unit_safely(grid_dict, unit_dict, out, threads, wait=True)
+
+
+def _run_units(todo: list[BenchmarkUnit], grid_dict: dict, out: Path, use_ray: bool, ray_address: str | None, workers: int, threads: int | None):
+    """Yields (unit, (row, error, seconds)) as the units finish. A unit whose shared model another
+    unit was training is not waited for (a worker would idle for that training): it runs again once
+    every other unit has finished, waiting then if it must."""
+    from .sweep.executors import _run_pool, _run_ray
+
+    run = _run_unit_safely
+    while todo:
+        runs = _run_ray(run, grid_dict, todo, out, ray_address) if use_ray else _run_pool(run, grid_dict, todo, out, workers, threads)
+        deferred = []
+        for unit, result in runs:
+            if result[1] == _BUSY:
+                deferred.append(unit)
+            else:
+                yield unit, result
+        todo, run = deferred, _run_unit_waiting
 
 
 def _unit_line(row: dict, seconds: float) -> str:
@@ -448,7 +522,8 @@ def _caption(rows: list[dict]) -> str:
         f"Strict: p3's physical test (every object flat in its slot); loose: ravens' test (within 1 cm and 15 degrees of a target, "
         f"modulo the object's symmetry; kits: the fraction of objects). {'/'.join(map(str, episodes))} test episodes per unit; mean ± sample "
         "standard deviation over training seeds. Published rows are the papers' numbers under the loose test (block insertion there: "
-        "ravens' L block; kits: ravens' test shapes, unseen in training, so beside assembling-kits-unseen), not measured here. Execution error and training time at the largest number of demonstrations."
+        "ravens' L block; kits: shapes held out of training, as in assembling-kits-unseen, whose units are the assembling-kits models "
+        "tested on those shapes), not measured here. Execution error and training time at the largest number of demonstrations."
     )
 
 
