@@ -15,21 +15,28 @@ the table to results/default-recipe/table.md. Resumable: an evaluation on disk i
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 from results_pick_candidates import evaluate_variants, results_main, sign_test, split_tables
 
-from p3 import recipes
+from p3.config import InferenceConfig, RotationSearch
 
 OUT = Path(__file__).resolve().parents[1] / "results" / "default-recipe"
-INFERENCES = ("p3", "p3-fast")  # each recipe's inference, by recipe name
+# Each recipe's inference as it stood when this comparison ran (pinned here, so that the stored rows
+# keep their meaning when a recipe changes): the `p3` recipe's turned view with argmax picks and the
+# paper's 3 x 12 place search; `p3-fast`'s four views, 49 pick candidates and 2 x 36 place search.
+INFERENCES = {
+    "p3": InferenceConfig.iterative(4, 4, turned_view=True),
+    "p3-fast": dataclasses.replace(InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True, pick_candidates=49), place=RotationSearch("iterative", 36, iterations=2, scale=6)),
+}
 REFERENCE = "block-insertion-cube-n10-p3-fast-s0-step-001000"  # cpu.toml's p3-fast cube model, what the others are paired with
 
 
 def evaluate_run(run_dir: Path, split: str, episodes: int, data_root: Path, steps: set[int] | None = None) -> None:
     """Both inferences on each snapshot of `run_dir` (only those at `steps`, when given)."""
-    variants = {f"{name}-inference": recipes.get(name).inference for name in INFERENCES}
+    variants = {f"{name}-inference": inference for name, inference in INFERENCES.items()}
     for snapshot in sorted(run_dir.glob("step-*.pt")):
         if steps and int(snapshot.stem.removeprefix("step-")) not in steps:
             continue
