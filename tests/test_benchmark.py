@@ -266,7 +266,6 @@ def test_a_store_of_an_older_p3_without_settings_is_read_and_extended(store, tmp
 KITS = SMALL.replace('tasks = ["block-insertion-cube"]', 'tasks = ["assembling-kits", "assembling-kits-unseen"]').replace("seeds = [0, 1]", "seeds = [0]").replace("test_episodes = 2", "test_episodes = 1")
 
 
-@pytest.mark.slow  # two worker processes, one started again for the unit put back: a minute or more
 def test_the_kits_of_held_out_shapes_test_the_model_of_the_training_shapes(tmp_path):
     out = tmp_path / "out"
     rows = {r["task"]: r for r in read_rows(run_benchmark(load_benchmark(grid_file(tmp_path, KITS)), out, workers=2, progress=False))}

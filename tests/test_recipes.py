@@ -33,16 +33,17 @@ def test_no_flags_train_the_p3_recipe():
     assert recipe.name == "p3"
     assert (model.attention, model.transport, model.place_anchor, model.width, model.downsample) == ("ic", "qr", "crop", 0.25, 1)
     assert (cfg.method, cfg.batch_size, cfg.lr, cfg.position_sigma, cfg.ema, cfg.steps) == ("exact", 1, 1e-3, 0.5, 0.999, 5000)
-    assert inference == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6, place_n=12, subpixel=True, turned_view=True)
+    four_views = InferenceConfig.iterative(4, 4, iterations=3, pick_n=6, subpixel=True, turned_view=True, quarter_views=True, pick_candidates=49)
+    assert inference == dataclasses.replace(four_views, place=RotationSearch("iterative", 36, iterations=2, scale=6))
 
 
-def test_p3_fast_is_evaluated_with_the_four_turns_and_pick_candidates_and_p3_with_the_turned_view():
+def test_p3_and_p3_fast_are_evaluated_with_the_four_turns_pick_candidates_and_2_x_36_place_angles():
     *_, fast = resolved("--recipe", "p3-fast")
     assert fast.pick == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6).pick
     assert fast.place == RotationSearch("iterative", 36, iterations=2, scale=6)  # a first round 10 degrees apart
     assert (fast.subpixel, fast.turned_view, fast.quarter_views, fast.pick_candidates) == (True, True, True, 49)
     *_, default = resolved()
-    assert default.turned_view and not default.quarter_views and default.pick_candidates == 1
+    assert default == fast  # since the 5000-step model gained from it too (RESULTS.md, "The default recipe at today's inference")
     *_, fewer = resolved("--recipe", "p3-fast", "--no-quarter-views")
     assert fewer == dataclasses.replace(fast, quarter_views=False)  # that one setting, the rest the recipe's
 

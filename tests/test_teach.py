@@ -226,7 +226,8 @@ def test_p3_teach_runs_the_loop_and_evaluates(tmp_path, capsys):
     assert main(["teach", "--task", TASK, "--out", str(out), "--evaluate", "--test", "1", "--quiet"]) == 0
     assert json.loads((out / "eval.json").read_text())["inference"] == session
     assert main(["teach", "--task", TASK, "--out", str(out), "--evaluate", "--test", "1", "--no-turned-view", "--quiet"]) == 0
-    assert json.loads((out / "eval.json").read_text())["inference"] == {**session, "turned_view": False}
+    assert session["quarter_views"] is True  # the recipe's four turns of the scene, which need the turned view
+    assert json.loads((out / "eval.json").read_text())["inference"] == {**session, "turned_view": False, "quarter_views": False}
     # The checkpoints record the recipe and the session's inference (what p3 eval then uses).
     ckpt = torch.load(out / "model" / "step-000002.pt", map_location="cpu", weights_only=True)
     assert ckpt["recipe"] == "p3" and ckpt["inference"] == session

@@ -255,7 +255,7 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1, wait:
     run_dir.mkdir(parents=True, exist_ok=True)
     # Two units sharing one model (TRAINED_ON) may run at once: one trains, the other is put back
     # (run_benchmark runs it after the others) or waits, then finds the final snapshot and evaluates.
-    with _locked(root / "units" / f".{unit.model_key}.lock", wait):
+    with _locked(run_dir / ".training.lock", wait):
         ckpt = train(train_dir, run_dir, model_cfg, train_cfg, episodes=unit.demos, precision=grid.precision, progress=False, recipe=recipe.name, inference=recipe.inference)
     model, state = load_checkpoint(ckpt)
     # The training time is the snapshot's own record of its steps' time, over every resumed part. A

@@ -429,11 +429,11 @@ def _add_model_options(p: argparse.ArgumentParser, steps: bool = True) -> None:
 def _add_inference_options(p: argparse.ArgumentParser, default: str) -> None:
     """Options over a base inference: `default` says which (the recipe's or the checkpoint's)."""
     p.add_argument("--inference", choices=("discrete", "iterative"), default=None, help=f"rotation search (default: {default})")
-    p.add_argument("--iterations", type=int, default=None, help="iterative: rounds per search, picking and placing alike (default: the checkpoint's, its recipe's; the paper's 3; p3-fast places in 2)")
+    p.add_argument("--iterations", type=int, default=None, help="iterative: rounds per search, picking and placing alike (default: the checkpoint's, its recipe's; the paper's 3; p3 and p3-fast place in 2)")
     p.add_argument("--pick-n", type=int, default=None, help="rotations per round for picking (default: 18 discrete, 6 iterative)")
-    p.add_argument("--place-n", type=int, default=None, help="rotations per round for placing (default: the checkpoint's, its recipe's; 36 discrete, 12 iterative as in the paper; p3-fast 36 iterative)")
+    p.add_argument("--place-n", type=int, default=None, help="rotations per round for placing (default: the checkpoint's, its recipe's; 36 discrete, 12 iterative as in the paper; p3 and p3-fast 36 iterative)")
     p.add_argument("--pick-scale", type=float, default=None, help="iterative: step scaling of picking (default: 4)")
-    p.add_argument("--place-scale", type=float, default=None, help="iterative: step scaling of placing (default: the checkpoint's, its recipe's; the paper's 4; p3-fast 6)")
+    p.add_argument("--place-scale", type=float, default=None, help="iterative: step scaling of placing (default: the checkpoint's, its recipe's; the paper's 4; p3 and p3-fast 6)")
     p.add_argument(
         "--subpixel", action=argparse.BooleanOptionalAction, default=None,
         help=f"refine positions between pixel centres; --no-subpixel: the paper's plain argmax (default: {default})",

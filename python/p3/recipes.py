@@ -3,12 +3,13 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
 
 - `p3` (the default): what measured best. The paper's method (ic-qr, exact training, iterative
   inference) with p3's additions: lr 1e-3 at batch 1, soft position labels (sigma 0.5 px), a moving
-  average of the weights (0.999), the crop anchor, sub-pixel peaks and the turned view. The cube from
-  10 demonstrations after 5000 steps: 70 +- 22% plain and 87 +- 3% with the turned view (mean and
-  sample standard deviation over three training seeds, 20 test episodes; RESULTS.md). The turned view
-  is on because it helped wherever it was measured, also on fresh test episodes (a 1000-step model:
-  45% plain, 70% turned on 40 new episodes), though by less than on the 20 usual ones; it doubles the
-  inference.
+  average of the weights (0.999), the crop anchor, sub-pixel peaks, and `p3-fast`'s inference (below:
+  the four turns of the scene, the pick among 49 candidates, the place in 2 x 36 angles). The cube from
+  10 demonstrations after 5000 steps: 70 +- 22% plain and 87 +- 3% with the turned view alone (mean
+  and sample standard deviation over three training seeds, 20 test episodes; RESULTS.md). With
+  `p3-fast`'s inference a 5000-step model (seed 0) went from 85% to 95% on 40 validation episodes
+  and from 87% to 90% on 60 test episodes, against the turned view alone (RESULTS.md, "The default
+  recipe at today's inference"); an action costs about 2.4 s on one CPU thread instead of 1.
 - `p3-fast`: the `p3` recipe trained for 1000 steps with a cosine learning rate (warmed up over 100
   steps), 11 random place negatives instead of 35 (1.47x cheaper steps) and symmetric labels: what the
   quickstart trains. On the cube from 10 demonstrations about what the `p3` recipe has at 1000 steps,
@@ -50,7 +51,7 @@ from types import MappingProxyType
 from ._core import InvalidParameterError, Workspace
 from .config import PRESETS, InferenceConfig, ModelConfig, RotationSearch, TrainConfig
 
-__all__ = ["DEFAULT", "RECIPES", "Recipe", "get"]
+__all__ = ["DEFAULT", "MEASURED_INFERENCE", "RECIPES", "Recipe", "get"]
 
 
 @dataclass(frozen=True)
@@ -97,14 +98,21 @@ def _recipes(*recipes: Recipe) -> Mapping[str, Recipe]:
     return MappingProxyType({r.name: r for r in recipes})
 
 
+# The inference of the `p3` and `p3-fast` recipes. The place's search: 2 rounds of 36 angles (10 degrees
+# apart over the turn, then 1.67 over +-30), not 3 of 12: a first round 30 degrees apart turned a fifth
+# of the T's places by about 120 degrees (RESULTS.md, "The place's first round").
+MEASURED_INFERENCE = dataclasses.replace(
+    InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True, pick_candidates=49), place=RotationSearch("iterative", 36, iterations=2, scale=6)
+)
+
 RECIPES: Mapping[str, Recipe] = _recipes(
     Recipe(
         "p3",
-        "what measured best: ic-qr, exact, lr 1e-3, batch 1, soft labels, weight average, turned view",
+        "what measured best: ic-qr, exact, lr 1e-3, batch 1, soft labels, weight average, 5000 steps, the four turns of the scene, the pick among 49 candidates, a place search of 2 x 36 angles",
         preset="cpu",
         model=dict(attention="ic", transport="qr", place_anchor="crop"),
         train=dict(method="exact", steps=5000, batch_size=1, lr=1e-3, position_sigma=0.5, ema=0.999),
-        inference=InferenceConfig.iterative(4, 4, turned_view=True),
+        inference=MEASURED_INFERENCE,
     ),
     Recipe(
         "p3-fast",
@@ -117,12 +125,7 @@ RECIPES: Mapping[str, Recipe] = _recipes(
             method="exact", steps=1000, batch_size=1, lr=1e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True,
             position_sigma=0.5, ema=0.999,
         ),
-        # The place's search: 2 rounds of 36 angles (10 degrees apart over the turn, then 1.67 over
-        # +-30), not 3 of 12: a first round 30 degrees apart turned a fifth of the T's places by about
-        # 120 degrees (RESULTS.md, "The place's first round").
-        inference=dataclasses.replace(
-            InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True, pick_candidates=49), place=RotationSearch("iterative", 36, iterations=2, scale=6)
-        ),
+        inference=MEASURED_INFERENCE,
     ),
     Recipe(
         "paper",

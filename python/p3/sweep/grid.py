@@ -78,11 +78,12 @@ KEYS = {
     "combined": "a list of combined models such as 'ic-cr', 'fc-qr' (both modules trained together, evaluated closed loop)",
 }
 COMBINED = tuple(f"{a}-{t}" for a in ATTENTION_VARIANTS for t in TRANSPORT_VARIANTS)
-# Closed-loop settings of combined models, as `p3 eval` runs the recipes: the baseline's discrete bins
-# (plain argmax) and the p3 recipe's iterative search without its turned view (the paper has none).
+# Closed-loop settings of combined models: the baseline's discrete bins (plain argmax) and the paper's
+# iterative search (3 x 6 / 3 x 12, s = 4) with sub-pixel peaks, one view and argmax picks (the paper
+# has none of the views or candidates that p3's recipes add).
 COMBINED_INFERENCE = {
     "discrete": recipes.get("baseline").inference,
-    "iterative": recipes.get("p3").inference_config(turned_view=False, quarter_views=False),
+    "iterative": InferenceConfig.iterative(4, 4),
 }
 # The TrainConfig settings a grid may set over its recipe (variant and method come from the units).
 TRAIN_KEYS = ("batch_size", "lr", "lr_schedule", "warmup_steps", "place_negatives", "near_negatives", "near_negative_deg", "position_sigma", "ema", "average_check_every", "augment", "turn_objects", "symmetric_labels")
