@@ -79,14 +79,14 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     rows = [(name, r, r.inference) for name, r in sorted(recipes.RECIPES.items(), key=lambda kv: kv[0] != "baseline")]
     p3 = recipes.get("p3")
-    rows.append(("p3 without the turned view", p3, p3.inference_config(turned_view=False)))
+    rows.append(("p3 with one view", p3, p3.inference_config(turned_view=False, quarter_views=False)))
     base = None
     for name, recipe, inference in rows:
         cfg = recipe.model_config()
         seconds = inference_time(cfg, inference, args.repeats)
         base = base or seconds
         search = "discrete" if inference.pick.method == "discrete" else "iterative"
-        view = ", turned view" if inference.turned_view else ""
+        view = ", four views" if inference.quarter_views else ", turned view" if inference.turned_view else ""
         print(f"| {name} | {recipe.preset} | {cfg.attention}-{cfg.transport} | {search}{view} | {seconds * 1e3:.0f} ms | {seconds / base:.2f}x |", flush=True)
 
 

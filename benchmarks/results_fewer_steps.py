@@ -29,7 +29,7 @@ import numpy as np
 from _common import machine
 
 from p3 import recipes
-from p3.config import ModelConfig, TrainConfig
+from p3.config import InferenceConfig, ModelConfig, TrainConfig
 from p3.data import generate
 from p3.evaluation import evaluate, summary_of, write_results
 from p3.files import atomic_write
@@ -78,6 +78,9 @@ def data_dir(root: Path, task: str, split: str, demos: int = 10) -> Path:
 # The inference views evaluated: the scene alone, with the turned view (the recipe's), and with the
 # quarter views too (the four turns of the scene; `--four-views`). Each is its own eval file.
 VIEWS = {"plain": {"turned_view": False}, "turned": {"turned_view": True}, "four": {"turned_view": True, "quarter_views": True}}
+# The inference these runs were evaluated with, pinned (the `p3` recipe's when they ran, before it took
+# the pick candidates and the 2 x 36 place search): iterative 3 x 6 / 3 x 12, s = 4, sub-pixel peaks.
+INFERENCE = InferenceConfig.iterative(4, 4)
 
 
 def eval_stem(results: Path, split: str, view: str) -> Path:
@@ -107,7 +110,7 @@ def run_unit(root: Path, out: Path, task: str, name: str, seed: int, splits: lis
         for view in views:
             stem = eval_stem(results, split, view)
             if not stem.with_suffix(".json").is_file():
-                result = evaluate(model, data_dir(root, task, split), recipe.inference_config(**VIEWS[view]), progress=False)
+                result = evaluate(model, data_dir(root, task, split), dataclasses.replace(INFERENCE, **VIEWS[view]), progress=False)
                 write_results(result, stem)
             summary = summary_of(json.loads(stem.with_suffix(".json").read_text()))
             rows.append({"task": task, "candidate": name, "seed": seed, "split": split, "view": view, "turned_view": view == "turned", **{k: summary[k] for k in KEYS}})

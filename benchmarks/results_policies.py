@@ -17,6 +17,7 @@ trains two runs side by side (one thread each); a run's rows land in `rows.json`
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import fcntl
 import json
 import time
@@ -41,6 +42,15 @@ MODELS = {
 }
 KEYS = ("attention_mm", "attention_deg", "transport_mm", "transport_deg", "execution_mm", "execution_deg", "success_rate")
 
+
+
+def measured_inference(recipe):
+    """The inference these runs were measured with: the recipe's, except that the `p3` recipe's is
+    pinned to what it was then (iterative 3 x 6 / 3 x 12, s = 4, sub-pixel peaks; it has since taken
+    the four views, the pick candidates and the 2 x 36 place search)."""
+    from p3.config import InferenceConfig
+
+    return InferenceConfig.iterative(4, 4) if recipe.name == "p3" else recipe.inference
 
 def curves_png(rows: list[dict], out: Path) -> None:
     import matplotlib
@@ -138,7 +148,7 @@ def run_unit(task: str, name: str, seed: int, args: dict, root: str, done: list)
         snapshot = run_dir / f"step-{step:06d}.pt"
         ckpt = snapshot if snapshot.is_file() else train(train_dir, run_dir, cfg, tc, progress=False, recipe=recipe.name, inference=recipe.inference)
         model, _ = load_checkpoint(ckpt)
-        result = evaluate(model, test_dir, recipe.inference_config(turned_view=turned), progress=False)
+        result = evaluate(model, test_dir, dataclasses.replace(measured_inference(recipe), turned_view=turned), progress=False)
         write_results(result, run_dir / f"eval-{step:06d}{'-turned' if turned else ''}")
         rows.append({"task": task, "model": name, "seed": seed, "step": step, "turned_view": turned, **{k: result["summary"][k] for k in KEYS}})
         s = result["summary"]

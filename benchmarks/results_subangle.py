@@ -36,7 +36,7 @@ def inference_of(base, setting: str, turned: bool):
         pick, place = dataclasses.replace(pick, refine=True), dataclasses.replace(place, refine=True)
     elif setting == "four-rounds":
         pick, place = dataclasses.replace(pick, iterations=pick.iterations + 1), dataclasses.replace(place, iterations=place.iterations + 1)
-    return dataclasses.replace(base, pick=pick, place=place, turned_view=turned)
+    return dataclasses.replace(base, pick=pick, place=place, turned_view=turned, quarter_views=turned and base.quarter_views)
 
 
 def run(task: str, name: str, checkpoint: Path, data: Path, out: Path, splits: list[str], settings: tuple[str, ...] = SETTINGS) -> None:

@@ -18,6 +18,7 @@ finished, and its wall time is then that of one core.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import fcntl
 import json
 from pathlib import Path
@@ -26,6 +27,7 @@ import torch
 from _common import check_models_and_workers, machine, side_by_side
 
 from p3 import recipes
+from p3.config import InferenceConfig
 from p3.files import atomic_write
 from p3.teach import SimRobot, SimulatedOperator, TeachConfig, evaluate_teaching, read_session, teach
 
@@ -74,7 +76,10 @@ def teach_and_evaluate(name: str, args: dict, root: str) -> dict:
     out = Path(root) / name
     model = recipe.model_config(args["preset"], **model_settings)
     train = recipe.train_config(seed=args["seed"], **{k: args[k] for k in ("batch_size", "lr", "ema") if args[k] is not None})
-    inference = recipe.inference_config(turned_view=args["turned_view"])
+    # Pinned to the inference Table III ran with: the `p3` recipe's then (iterative 3 x 6 / 3 x 12, s = 4,
+    # sub-pixel peaks), before it took the four views, the pick candidates and the 2 x 36 place search.
+    base = InferenceConfig.iterative(4, 4) if recipe.name == "p3" else recipe.inference
+    inference = dataclasses.replace(base, turned_view=args["turned_view"])
     robot = SimRobot(args["task"], render=args["render"])
     operator = SimulatedOperator(lambda: robot.scene, noise_mm=args["noise_mm"], noise_deg=args["noise_deg"], seed=args["seed"])
     teach(args["task"], robot, operator, out, model, train, TeachConfig(args["demos"], args["steps_per_demo"]), inference)
