@@ -79,7 +79,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     rows = [(name, r, r.inference) for name, r in sorted(recipes.RECIPES.items(), key=lambda kv: kv[0] != "baseline")]
     p3 = recipes.get("p3")
-    rows.append(("p3 with one view", p3, p3.inference_config(turned_view=False, quarter_views=False)))
+    rows.append(("p3's model, the paper's search, one view (the p3 recipe's inference before the four views)", p3, InferenceConfig.iterative(4, 4)))
     base = None
     for name, recipe, inference in rows:
         cfg = recipe.model_config()

@@ -32,8 +32,9 @@ from p3.files import atomic_write
 from p3.teach import SimRobot, SimulatedOperator, TeachConfig, evaluate_teaching, read_session, teach
 
 # name -> (recipe, model settings over it): every other setting is the recipe's (p3.recipes) unless
-# given on the command line. Table III's inference is the recipe's without the turned view (the
-# paper's protocol has none) unless --turned-view.
+# given on the command line. Table III's inference is the paper's search with one view (the `p3`
+# recipe's inference when it ran, pinned in teach_and_evaluate; the paper's protocol has no views)
+# unless --turned-view.
 MODELS = {
     "baseline": ("baseline", {}),
     "ic-cr": ("p3", {"transport": "cr"}),
@@ -113,7 +114,7 @@ def main() -> None:
         help="what the transport of every model but the baseline locates (default: the recipe's, crop; 'pick' for runs trained before it existed)",
     )
     parser.add_argument("--ema", type=float, default=None, help="decay of the weights' moving average, for every model (default: each model's recipe's; Table III: 0.999 for all)")
-    parser.add_argument("--turned-view", action="store_true", help="propose and test with the turned view (the recipe's inference; Table III has none)")
+    parser.add_argument("--turned-view", action="store_true", help="propose and test with the turned view too (Table III has none)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1, help="models taught side by side, the cores split between them")
     parser.add_argument("--out", default="runs/teaching")

@@ -78,7 +78,7 @@ def test_switching_the_search_method_starts_from_its_defaults():
     assert inference.turned_view  # the recipe's view stays
     with pytest.raises(SystemExit):
         resolved("--inference", "discrete", "--pick-scale", "3")
-    _, _, _, inference = resolved("--inference", "discrete", "--quarter-views")
+    _, _, _, inference = resolved("--recipe", "paper", "--inference", "discrete", "--quarter-views")  # a recipe with one view
     assert inference.quarter_views and inference.turned_view and inference.place.n == 36
 
 
@@ -154,7 +154,7 @@ def test_checkpoint_records_the_recipe_and_eval_uses_its_inference(cube, tmp_pat
     assert ckpt["train"] == p3_recipe.train_config(steps=2).to_dict()
     assert ckpt["model"] == p3_recipe.model_config("tiny").to_dict()
     assert ckpt["data"]["task"] == "block-insertion-cube" and ckpt["data"]["episodes"] == ["episode_000000.npz", "episode_000002.npz"]
-    # No inference flags: the recorded inference (the recipe's turned view); a flag overrides it.
+    # No inference flags: the recorded inference (the recipe's four views); a flag overrides it.
     r = p3("eval", "--model", str(tmp_path / "m" / "step-000002.pt"), "--data", str(test_dir), "--out", str(tmp_path / "e.v2"), "--quiet")
     assert r.returncode == 0, r.stderr
     result = json.loads((tmp_path / "e.v2.json").read_text())  # a dot in --out is kept, not taken as a suffix
@@ -163,10 +163,10 @@ def test_checkpoint_records_the_recipe_and_eval_uses_its_inference(cube, tmp_pat
     r = p3("eval", "--model", str(tmp_path / "m" / "step-000002.pt"), "--data", str(test_dir), "--no-turned-view", "--out", str(tmp_path / "plain"), "--quiet")
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "plain.json").read_text())["inference"]["turned_view"] is False
-    r = p3("eval", "--model", str(tmp_path / "m" / "step-000002.pt"), "--data", str(test_dir), "--quarter-views", "--out", str(tmp_path / "four"), "--quiet")
+    r = p3("eval", "--model", str(tmp_path / "m" / "step-000002.pt"), "--data", str(test_dir), "--no-quarter-views", "--out", str(tmp_path / "two"), "--quiet")
     assert r.returncode == 0, r.stderr
-    four = json.loads((tmp_path / "four.json").read_text())["inference"]
-    assert four["quarter_views"] is True and four["turned_view"] is True
+    two = json.loads((tmp_path / "two.json").read_text())["inference"]
+    assert two["quarter_views"] is False and two["turned_view"] is True  # the turned view alone
 
 
 def test_eval_uses_the_inference_the_checkpoint_recorded_not_its_recipes(cube, tmp_path):

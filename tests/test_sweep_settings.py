@@ -66,7 +66,7 @@ def test_bad_recipe_settings_name_the_key(tmp_path, extra, match):
 
 
 def test_combined_models_are_searched_as_p3_eval_searches_the_recipes():
-    # The baseline recipe's plain discrete bins, and the p3 recipe's iterative search without its turned view.
+    # The baseline recipe's plain discrete bins, and the paper's iterative search with sub-pixel peaks and one view.
     assert COMBINED_INFERENCE["discrete"].to_dict() == {
         "pick": {"method": "discrete", "n": 18, "iterations": 1, "scale": 1.0, "refine": False},
         "place": {"method": "discrete", "n": 36, "iterations": 1, "scale": 1.0, "refine": False},
