@@ -100,9 +100,11 @@ def benchmark_table() -> str:
     db = sqlite3.connect(STORE)
     lines = []
     pooled = [0, 0, 0]  # strict won, lost, episodes
-    for unit, inference, episodes in db.execute("SELECT unit, inference, episodes FROM results WHERE recipe = 'p3-fast' ORDER BY unit"):
+    for unit, task, inference, episodes, settings in db.execute("SELECT unit, task, inference, episodes, settings FROM results WHERE recipe = 'p3-fast' ORDER BY unit"):
         place = json.loads(inference)["place"]
         if (place["n"], place["iterations"]) == (12, 3) or unit not in before:
+            continue
+        if json.loads(settings or "{}").get("trained_on", task) != task:  # another model since (the unseen kits): not the search's change
             continue
         now = {e["seed"]: (float(e["success"]), float(e["loose"])) for e in json.loads(episodes)}
         seeds = sorted(set(now) & set(before[unit]))
