@@ -12,8 +12,9 @@ import dataclasses
 import json
 from pathlib import Path
 
-from results_policies import MODELS
+from results_policies import MODELS, measured_inference
 
+from p3 import recipes
 from p3.evaluation import evaluate, summary_of, write_results
 from p3.files import atomic_write
 from p3.model import load_checkpoint
@@ -44,7 +45,8 @@ def main() -> None:
             if plain.with_suffix(".json").is_file():
                 off = summary_of(json.loads(plain.with_suffix(".json").read_text()))
             else:
-                inference = dataclasses.replace(MODELS[args.model][4], subpixel=False, turned_view=turned)
+                # The inference results_policies.py evaluated the snapshot with, less the sub-pixel refinement.
+                inference = dataclasses.replace(measured_inference(recipes.get(MODELS[args.model][0])), subpixel=False, turned_view=turned)
                 off = evaluate(model, root / f"{args.task}-test-{args.test}", inference, progress=False)
                 write_results(off, plain)
                 off = off["summary"]
