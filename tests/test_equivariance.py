@@ -49,8 +49,10 @@ def test_lifting_and_group_convolutions_turn_and_shift_their_fields():
     assert torch.equal(conv.kernel(), before + 1.0)
 
 
-@pytest.mark.parametrize("shape", [(33, 41), (65, 65), (17, 9)])
-def test_the_c4_backbone_is_equivariant_on_odd_sides_and_the_plain_one_is_not(shape):
+@pytest.mark.parametrize("shape", [(33, 41), (65, 65), (17, 9), (40, 24), (64, 64), (30, 18), (33, 24), (26, 9)])
+def test_the_c4_backbone_is_equivariant_on_every_side_and_the_plain_one_is_not(shape):
+    # Odd sides (the query crops), even ones (the workspace images, 320 x 160, and the padded keys),
+    # sides that are not multiples of 8, and odd beside even.
     x = torch.randn(1, 4, *shape)
     c4 = ResNet43(4, 3, width=0.25, skips=True, group=4)
     plain = ResNet43(4, 3, width=0.25, skips=True)
@@ -70,10 +72,10 @@ def test_c4_has_a_quarter_of_the_weights_at_the_same_widths():
 
 
 @pytest.mark.parametrize("attention", ["ic", "fc"])
-def test_pick_logits_turn_with_the_scene(attention):
+@pytest.mark.parametrize("n", [37, 36])
+def test_pick_logits_turn_with_the_scene(attention, n):
     cfg = ModelConfig.preset("tiny", attention=attention, backbone="c4")
     module = Attention(cfg)
-    n = 37  # odd sides: exact
     obs = torch.rand(1, 4, n, n)
     px = torch.tensor([[12, 20]])
     angles = torch.tensor([[0.0, 0.3, 1.1, 2.0]])
@@ -87,10 +89,10 @@ def test_pick_logits_turn_with_the_scene(attention):
 
 
 @pytest.mark.parametrize("transport", ["qr", "cr"])
-def test_place_logits_turn_with_the_scene(transport):
+@pytest.mark.parametrize("n", [37, 36])  # the key network's padded sides have n's parity, the crops are odd
+def test_place_logits_turn_with_the_scene(transport, n):
     cfg = ModelConfig.preset("tiny", transport=transport, backbone="c4")
     module = Transport(cfg)
-    n = 37  # odd, and so are the key network's padded sides
     obs = torch.rand(1, 4, n, n)
     px = torch.tensor([[15, 21]])
     rotations = torch.tensor([[0.0, 0.7, math.pi / 2, 4.0]])  # between pick and place: a turn of the scene leaves them
@@ -99,12 +101,13 @@ def test_place_logits_turn_with_the_scene(transport):
     assert torch.allclose(turned, turn(logits), atol=1e-8 * float(logits.abs().max()))
 
 
-def test_the_plain_modules_are_not_equivariant():
+@pytest.mark.parametrize("n", [37, 36])
+def test_the_plain_modules_are_not_equivariant(n):
     # The same checks fail without the C4 backbone, so they test something.
     module = Transport(ModelConfig.preset("tiny", transport="qr"))
-    obs, px, rotations = torch.rand(1, 4, 37, 37), torch.tensor([[15, 21]]), torch.tensor([[0.0, 0.7]])
+    obs, px, rotations = torch.rand(1, 4, n, n), torch.tensor([[15, 21]]), torch.tensor([[0.0, 0.7]])
     logits = module.logits(obs, px, rotations)
-    assert not torch.allclose(module.logits(turn(obs), turn_pixel(px, 37), rotations), turn(logits), atol=1e-2 * float(logits.abs().max()))
+    assert not torch.allclose(module.logits(turn(obs), turn_pixel(px, n), rotations), turn(logits), atol=1e-2 * float(logits.abs().max()))
 
 
 def test_equivariance_holds_after_training_steps_and_through_a_checkpoint(tmp_path):
@@ -123,7 +126,7 @@ def test_equivariance_holds_after_training_steps_and_through_a_checkpoint(tmp_pa
     model, saved = load_checkpoint(ckpt, averaged=False)
     assert model.cfg.backbone == "c4" and saved["step"] == 3
     net = model.attention.position.double()
-    x = torch.rand(1, 4, 33, 25, dtype=torch.float64)
+    x = torch.rand(1, 4, 34, 24, dtype=torch.float64)
     y = net(x)
     assert torch.allclose(net(turn(x)), turn(y), atol=1e-10 * float(y.abs().max()))
 

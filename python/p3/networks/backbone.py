@@ -25,6 +25,31 @@ def _conv(group: int, cin: int, cout: int, k: int, padding: int = 0, lifting: bo
     return C4Conv(cin, cout, k, padding=padding, lifting=lifting)
 
 
+def halve(x: torch.Tensor) -> torch.Tensor:
+    """The C4 network's stride 2, axis by axis, so that a quarter turn about the image centre commutes
+    with it: an odd side keeps every other pixel from the first (0, 2, ..., n - 1: symmetric about the
+    centre pixel), an even side averages pixel pairs (0-1, 2-3, ...: symmetric about the centre line,
+    where keeping every other pixel would keep 0 but not its mirror n - 1)."""
+    for dim in (-2, -1):
+        if x.shape[dim] % 2:
+            x = x[..., ::2, :] if dim == -2 else x[..., ::2]
+        else:
+            x = x.unflatten(dim, (-1, 2)).mean(dim=dim)
+    return x
+
+
+def double(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """The C4 network's bilinear x2 upsampling to `size` (the skip's sides), axis by axis where the
+    sides' parities differ: corner-aligned on an odd side (n to 2n - 1, the kept pixels of `halve`
+    back in place), centre-aligned on an even one (n to 2n, each pair's mean back at the pair's
+    centre). Either alignment is symmetric about the image centre, so the turn commutes with it."""
+    h, w = size
+    if h % 2 == w % 2:
+        return F.interpolate(x, size=size, mode="bilinear", align_corners=bool(h % 2))
+    x = F.interpolate(x, size=(h, x.shape[-1]), mode="bilinear", align_corners=bool(h % 2))  # rows only
+    return F.interpolate(x, size=(h, w), mode="bilinear", align_corners=bool(w % 2))  # then columns
+
+
 class Bottleneck(nn.Module):
     """1x1 -> 3x3 -> 1x1 convolutions with a residual shortcut (a 1x1 projection when the shape
     changes). ReLU after each convolution and the sum, except after the last block of the network.
@@ -37,7 +62,9 @@ class Bottleneck(nn.Module):
         # two 1x1 convolutions that see it: the same numbers as 1x1 convolutions of stride 2, whose
         # fp32 backward is 1.3-2.7x slower in NCHW and never finishes in oneDNN's NHWC for some
         # batched shapes (BENCHMARKS.md, "Cheaper steps"). The weights are those of stride 2.
-        self.stride = stride
+        self.stride, self.group = stride, group
+        if group != 1 and stride not in (1, 2):
+            raise ValueError(f"a C4 block subsamples by 1 or 2, got stride {stride!r}")
         self.conv1 = _conv(group, cin, f1, 1)
         self.conv2 = _conv(group, f1, f2, 3, padding=1)
         self.conv3 = _conv(group, f2, f3, 1)
@@ -47,7 +74,7 @@ class Bottleneck(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if self.stride != 1:
             nhwc = x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
-            x = x[..., :: self.stride, :: self.stride]
+            x = x[..., :: self.stride, :: self.stride] if self.group == 1 else halve(x)
             if nhwc:  # a dense NHWC copy: a strided view would turn the C4 convolutions' outputs NCHW
                 x = x.contiguous(memory_format=torch.channels_last)
         # In place where autograd allows it (a convolution's backward needs its input, not its output;
@@ -73,14 +100,12 @@ class ResNet43(nn.Module):
     `group` 4 makes it C4-equivariant (`p3.networks.equivariant`): a lifting convolution, group
     convolutions with a quarter of each stage's channel count as fields (the same tensor widths, so
     about the same cost), and group pooling at the output, so that turning the input by a quarter
-    turn turns the output maps and changes nothing else. Exactly so for odd sides: the input is
-    padded to 8k + 1 pixels, whose stride-2 lattices (every other pixel, from the first) and
-    corner-aligned x2 upsamplings (n to 2n - 1) are symmetric under the turn. Not so for even sides
-    (the workspace images, 320 x 160, and the transport's padded keys): a turn about the image centre
-    maps the kept pixels of a stride-2 stage onto the dropped ones, so the turned input is sampled
-    elsewhere and the logits differ (about a quarter of their size, measured with random weights at
-    64 x 64), as a strided network is equivariant to shifts of 8 pixels only. Exact there are the
-    query network on its odd crops and turns about points of the stride-8 lattice."""
+    turn about its centre turns the output maps and changes nothing else, exactly, on every side:
+    an odd side is padded to 8k + 1 pixels and its stride-2 stages keep every other pixel from the
+    first, an even side (the workspace images, 320 x 160, and the transport's padded keys) is padded
+    to 8k and its stages average pixel pairs (`halve`, `double`). Keeping every other pixel of an
+    even side, as the plain network does, maps the kept pixels onto the dropped ones under the turn
+    (the logits then differ by about a quarter of their size), which is why the two differ there."""
 
     def __init__(self, cin: int, cout: int, width: float = 1.0, skips: bool = False, group: int = 1) -> None:
         super().__init__()
@@ -114,12 +139,12 @@ class ResNet43(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
-        # Zero-padded around to sides the three stride-2 stages divide (multiples of 8; 8k + 1 for
-        # C4, see the class) and cropped back.
+        # Zero-padded around to sides the three stride-2 stages divide (multiples of 8; for C4, 8k + 1
+        # on an odd side, 8k on an even one, see the class) and cropped back.
         if self.group == 1:
             ph, pw = (-h) % 8, (-w) % 8
-        else:
-            ph, pw = (1 - h) % 8, (1 - w) % 8
+        else:  # an even pad on each side, so that the centre stays the centre
+            ph, pw = ((h % 2 - h) % 8, (w % 2 - w) % 8)
         if ph or pw:
             x = F.pad(x, (pw // 2, pw - pw // 2, ph // 2, ph - ph // 2))
         y = F.relu(self.conv1(x), inplace=True)
@@ -131,8 +156,8 @@ class ResNet43(nn.Module):
         for decoder, skip in zip(decoders, (encoded[2], encoded[1], encoded[0])):
             if self.group == 1:
                 y = F.interpolate(y, scale_factor=2.0, mode="bilinear", align_corners=False)
-            else:  # n to 2n - 1 with corners aligned: the old pixels land on the even ones, symmetrically
-                y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=True)
+            else:
+                y = double(y, tuple(skip.shape[-2:]))
             y = decoder(y + skip if self.skips else y)
         if self.group != 1:
             y = group_pool(y)

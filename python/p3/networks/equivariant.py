@@ -10,8 +10,8 @@ group pooling (the mean over g) gives scalar channels that turn with the scene a
 The kernels are assembled from the free weights at every call, so training updates the free
 weights only and the expanded kernel runs through the ordinary (oneDNN, cuDNN) convolution: at the
 same number of tensor channels a C4 network costs what a plain one costs and has a quarter of its
-weights. Exactness on a whole network needs odd image sides; on even ones (the workspace images) the
-stride-2 stages break it (see `p3.networks.ResNet43`)."""
+weights. A whole network is exact on any image sides when its stride-2 stages and upsamplings are
+symmetric about the image centre (`p3.networks.backbone.halve` and `double`)."""
 
 from __future__ import annotations
 
