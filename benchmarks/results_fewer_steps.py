@@ -84,6 +84,17 @@ VIEWS = {"plain": {"turned_view": False}, "turned": {"turned_view": True}, "four
 # The inference these runs were evaluated with, pinned (the `p3` recipe's when they ran, before it took
 # the pick candidates and the 2 x 36 place search): iterative 3 x 6 / 3 x 12, s = 4, sub-pixel peaks.
 INFERENCE = InferenceConfig.iterative(4, 4)
+# The recipes' inference of today (`--views recipe,recipe-one`): the four turns of the scene, the pick
+# among 49 candidates and the 2 x 36 place search; and the same from the scene alone, the view a C4
+# model needs (its turned views are its own view turned, to float rounding).
+RECIPE_VIEWS = {
+    "recipe": recipes.MEASURED_INFERENCE,
+    "recipe-one": dataclasses.replace(recipes.MEASURED_INFERENCE, turned_view=False, quarter_views=False),
+}
+
+
+def inference_of(view: str) -> InferenceConfig:
+    return RECIPE_VIEWS[view] if view in RECIPE_VIEWS else dataclasses.replace(INFERENCE, **VIEWS[view])
 
 
 def eval_stem(results: Path, split: str, view: str) -> Path:
@@ -113,7 +124,7 @@ def run_unit(root: Path, out: Path, task: str, name: str, seed: int, splits: lis
         for view in views:
             stem = eval_stem(results, split, view)
             if not stem.with_suffix(".json").is_file():
-                result = evaluate(model, data_dir(root, task, split), dataclasses.replace(INFERENCE, **VIEWS[view]), progress=False)
+                result = evaluate(model, data_dir(root, task, split), inference_of(view), progress=False)
                 write_results(result, stem)
             summary = summary_of(json.loads(stem.with_suffix(".json").read_text()))
             rows.append({"task": task, "candidate": name, "seed": seed, "split": split, "view": view, "turned_view": view == "turned", **{k: summary[k] for k in KEYS}})
@@ -176,7 +187,7 @@ def table(rows: list[dict]) -> str:
         "| task | candidate | episodes | view | seeds | success (mean ± sample sd) | per seed | execution mm / deg | transport mm / deg |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    order = list(VIEWS)
+    order = [*VIEWS, *RECIPE_VIEWS]
     groups = sorted({(r["task"], r["candidate"], r["split"], order.index(r["view"])) for r in rows})
     for task, name, split, v in groups:
         view = order[v]
@@ -243,6 +254,7 @@ def main() -> None:
     parser.add_argument("--seeds", default="0")
     parser.add_argument("--final", action="store_true", help="also evaluate on the 40 fresh test episodes")
     parser.add_argument("--four-views", action="store_true", help="also evaluate with the quarter views (the four turns of the scene)")
+    parser.add_argument("--views", default=None, help=f"comma-separated, of {', '.join([*VIEWS, *RECIPE_VIEWS])} (default: plain,turned; with --four-views also four)")
     parser.add_argument("--runs", default="runs/fewer-steps", help="data and checkpoints (not committed)")
     parser.add_argument("--out", default="results/fewer-steps")
     parser.add_argument("--table-only", action="store_true")
@@ -264,10 +276,14 @@ def main() -> None:
             if task not in TASKS:
                 parser.error(f"unknown task {task!r}: expected one of {', '.join(TASKS)}")
         splits = ["val", "test"] if args.final else ["val"]
+        views = tuple(args.views.split(",")) if args.views else ("plain", "turned", "four") if args.four_views else ("plain", "turned")
+        for view in views:
+            if view not in VIEWS and view not in RECIPE_VIEWS:
+                parser.error(f"unknown view {view!r}: expected one of {', '.join([*VIEWS, *RECIPE_VIEWS])}")
         for task in args.tasks.split(","):
             for name in args.candidates.split(","):
                 for seed in map(int, args.seeds.split(",")):
-                    run_unit(root, out, task, name, seed, splits, ("plain", "turned", "four") if args.four_views else ("plain", "turned"))
+                    run_unit(root, out, task, name, seed, splits, views)
     rows = rows_on_disk(out)
     if rows:
         atomic_write(out / "table.md", lambda p: p.write_text(table(rows) + "\n"))
