@@ -287,7 +287,8 @@ def main() -> None:
     rows = rows_on_disk(out)
     if rows:
         atomic_write(out / "table.md", lambda p: p.write_text(table(rows) + "\n"))
-        figure(rows, out / "success-against-steps.png", args.seconds_per_step)
+        if any(r["split"] == "val" and r["view"] in ("plain", "turned") for r in rows):  # what the figure draws
+            figure(rows, out / "success-against-steps.png", args.seconds_per_step)
         print(table(rows))
 
 

@@ -88,9 +88,9 @@ class ModelConfig:
       network made of C4 group convolutions (`p3.networks.equivariant`): the attention's position
       network, the transport's key and query networks turn their outputs with a quarter turn of their
       input by construction (Equivariant Transporter Networks' idea, with the paper's exact training
-      and iterative inference between the group's angles) exactly on odd sides (the query crops), only
-      approximately on the even workspace images (the stride-2 stages; see `p3.networks.ResNet43`);
-      same tensor widths, a quarter of the weights.
+      and iterative inference between the group's angles), exactly, on every image side (see
+      `p3.networks.ResNet43`); same tensor widths, a quarter of the weights. Its turned views at
+      inference repeat its own view.
     - `bounds`, `data_pixel_size`: the workspace of the observations the model works on (its training
       data's, `p3.data.Demonstrations.workspace`; stored in the checkpoint and checked where an
       observation meets the model). The extents must be whole multiples of `data_pixel_size`, and the
