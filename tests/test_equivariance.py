@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from p3.config import ModelConfig
+from p3.model import Transporter
 from p3.networks import Attention, ResNet43, Transport
 from p3.networks.equivariant import C4Conv, group_pool
 
@@ -129,6 +130,20 @@ def test_equivariance_holds_after_training_steps_and_through_a_checkpoint(tmp_pa
     x = torch.rand(1, 4, 34, 24, dtype=torch.float64)
     y = net(x)
     assert torch.allclose(net(turn(x)), turn(y), atol=1e-10 * float(y.abs().max()))
+
+    # A C4 checkpoint of the network before it was exact on even sides (no version) is refused, not
+    # loaded into today's network, where its weights would give other logits; a plain one loads.
+    from p3.model import CheckpointError
+
+    old = {k: v for k, v in saved.items() if k != "c4_network"}
+    torch.save(old, tmp_path / "old-c4.pt")
+    with pytest.raises(CheckpointError, match="exact on even image sides"):
+        load_checkpoint(tmp_path / "old-c4.pt")
+    plain = Transporter.new(ModelConfig.preset("tiny", transport="qr"))
+    old.update(model=plain.cfg.to_dict(), attention=plain.attention.state_dict(), transport=plain.transport.state_dict())
+    old.pop("attention_ema", None), old.pop("transport_ema", None)
+    torch.save(old, tmp_path / "old-plain.pt")
+    assert load_checkpoint(tmp_path / "old-plain.pt")[0].cfg.backbone == "resnet43"
 
 
 @pytest.mark.parametrize("group", [1, 4])

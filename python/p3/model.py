@@ -21,6 +21,10 @@ CHECKPOINT_FORMAT = "p3-transporter-checkpoint-1"
 # What a checkpoint written before a ModelConfig setting existed was trained with: no skip connections,
 # the place read as the gripper's.
 SETTINGS_BEFORE_THEY_EXISTED = {"skips": False, "place_anchor": "pick"}
+# The C4 network a checkpoint's weights are for. Before version 2 its stride-2 stages kept every other
+# pixel of an even side too (exact on odd sides only); p3 no longer builds that network, and its
+# weights in today's would give other logits, so such checkpoints are refused rather than misread.
+C4_NETWORK = 2
 
 
 def training_device(name: str | None = None) -> torch.device:
@@ -99,7 +103,13 @@ def load_checkpoint(path: str | os.PathLike, device: str = "cpu", averaged: bool
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not a p3 checkpoint")
     # Checkpoints from before a setting existed were trained as it was then.
-    model = Transporter.new(ModelConfig(**{**SETTINGS_BEFORE_THEY_EXISTED, **ckpt["model"]}))
+    cfg = ModelConfig(**{**SETTINGS_BEFORE_THEY_EXISTED, **ckpt["model"]})
+    if cfg.backbone == "c4" and ckpt.get("c4_network") != C4_NETWORK:
+        raise CheckpointError(
+            f"{path}: a C4 model of the network before p3 made it exact on even image sides (version {ckpt.get('c4_network', 1)}, "
+            f"now {C4_NETWORK}: its stride-2 stages then kept every other pixel); its weights do not fit today's network: train it again"
+        )
+    model = Transporter.new(cfg)
     suffix = "_ema" if averaged and "attention_ema" in ckpt else ""
     model.attention.load_state_dict(ckpt["attention" + suffix])
     model.transport.load_state_dict(ckpt["transport" + suffix])

@@ -14,7 +14,7 @@ import torch
 from ..config import ModelConfig, TrainConfig
 from ..data import Demonstrations
 from ..files import atomic_write
-from ..model import CHECKPOINT_FORMAT, CheckpointError, Transporter, load_checkpoint
+from ..model import C4_NETWORK, CHECKPOINT_FORMAT, CheckpointError, Transporter, load_checkpoint
 
 
 RESUME_FILE = "resume.pt"
@@ -132,6 +132,7 @@ class TrainingState:
         state = {
             **(extra or {}),
             "format": CHECKPOINT_FORMAT,
+            "c4_network": C4_NETWORK,
             "step": self.step,
             "train_seconds": self.seconds,
             "model": model_cfg.to_dict(),
