@@ -53,6 +53,7 @@ CANDIDATES = {
     # p3-fast on the C4 backbone, exact on the workspace's even sides since the fourteenth session (the
     # c4 rows above ran on the network before, equivariant on the odd query crops only).
     "c4-fast-sym": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True),
+    "c4-fast-sym-1demo": dict(backbone="c4", demos=1, steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True),
     "c4-cos1000-near6": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
     "p3-cos1000-near6": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
     # p3-fast at batch 4 for the same wall time on a 2-core EPYC (fp32: 1.37x the samples per second of

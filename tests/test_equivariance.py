@@ -137,7 +137,7 @@ def test_equivariance_holds_after_training_steps_and_through_a_checkpoint(tmp_pa
 
     old = {k: v for k, v in saved.items() if k != "c4_network"}
     torch.save(old, tmp_path / "old-c4.pt")
-    with pytest.raises(CheckpointError, match="exact on even image sides"):
+    with pytest.raises(CheckpointError, match="exact on even image sides.*train it again"):
         load_checkpoint(tmp_path / "old-c4.pt")
     plain = Transporter.new(ModelConfig.preset("tiny", transport="qr"))
     old.update(model=plain.cfg.to_dict(), attention=plain.attention.state_dict(), transport=plain.transport.state_dict())
@@ -147,7 +147,8 @@ def test_equivariance_holds_after_training_steps_and_through_a_checkpoint(tmp_pa
 
 
 @pytest.mark.parametrize("group", [1, 4])
-def test_nhwc_inputs_stay_nhwc_through_every_block_with_either_backbone(group):
+@pytest.mark.parametrize("shape", [(33, 33), (32, 24)])  # odd sides subsample, even ones average pairs
+def test_nhwc_inputs_stay_nhwc_through_every_block_with_either_backbone(group, shape):
     """NHWC (what bf16 and fp32 CPU training use) survives the stride-2 blocks' subsampling: a C4
     convolution reads a subsampled NHWC view as NHWC, so no block falls back to NCHW."""
     from p3.networks.backbone import Bottleneck, ResNet43
@@ -161,5 +162,5 @@ def test_nhwc_inputs_stay_nhwc_through_every_block_with_either_backbone(group):
     for m in net.modules():
         if isinstance(m, Bottleneck):
             m.register_forward_hook(lambda m, i, o: nhwc.append(o.is_contiguous(memory_format=torch.channels_last) and not o.is_contiguous()))
-    net(torch.randn(1, 4, 33, 33).contiguous(memory_format=torch.channels_last))
+    net(torch.randn(1, 4, *shape).contiguous(memory_format=torch.channels_last))
     assert len(nhwc) == 16 and all(nhwc), nhwc

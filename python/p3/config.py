@@ -90,7 +90,7 @@ class ModelConfig:
       input by construction (Equivariant Transporter Networks' idea, with the paper's exact training
       and iterative inference between the group's angles), exactly, on every image side (see
       `p3.networks.ResNet43`); same tensor widths, a quarter of the weights. Its turned views at
-      inference repeat its own view.
+      inference repeat its own view, to float rounding.
     - `bounds`, `data_pixel_size`: the workspace of the observations the model works on (its training
       data's, `p3.data.Demonstrations.workspace`; stored in the checkpoint and checked where an
       observation meets the model). The extents must be whole multiples of `data_pixel_size`, and the

@@ -104,10 +104,12 @@ def load_checkpoint(path: str | os.PathLike, device: str = "cpu", averaged: bool
         raise CheckpointError(f"{path}: not a p3 checkpoint")
     # Checkpoints from before a setting existed were trained as it was then.
     cfg = ModelConfig(**{**SETTINGS_BEFORE_THEY_EXISTED, **ckpt["model"]})
-    if cfg.backbone == "c4" and ckpt.get("c4_network") != C4_NETWORK:
+    version = ckpt.get("c4_network", 1)
+    if cfg.backbone == "c4" and version != C4_NETWORK:
+        before = " (before p3 made it exact on even image sides: its stride-2 stages kept every other pixel)" if version == 1 else ""
         raise CheckpointError(
-            f"{path}: a C4 model of the network before p3 made it exact on even image sides (version {ckpt.get('c4_network', 1)}, "
-            f"now {C4_NETWORK}: its stride-2 stages then kept every other pixel); its weights do not fit today's network: train it again"
+            f"{path}: a C4 model of C4 network version {version}{before}, this p3 builds version {C4_NETWORK}; "
+            "its weights would give other logits here: train it again, into a new output directory"
         )
     model = Transporter.new(cfg)
     suffix = "_ema" if averaged and "attention_ema" in ckpt else ""

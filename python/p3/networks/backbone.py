@@ -1,7 +1,7 @@
 """The ResNet43-8s hourglass FCN of Transporter Networks: bottleneck residual blocks, three stride-2
 stages down to 1/8 resolution, three bilinear x2 upsamplings back, no batch norm; with a width
-multiplier and optional skip connections. Input and output: (B, C, H, W); sizes that are not multiples
-of 8 are padded inside.
+multiplier and optional skip connections. Input and output: (B, C, H, W); sides the three stride-2
+stages do not divide are padded inside (to multiples of 8; the C4 network's odd sides to 8k + 1).
 
 Skip connections add each encoder stage's output to the decoder's input at the same resolution (the
 channel counts already match, so no parameters are added). Without them every output pixel is decoded
@@ -58,10 +58,11 @@ class Bottleneck(nn.Module):
     def __init__(self, cin: int, filters: tuple[int, int, int], stride: int = 1, final_relu: bool = True, group: int = 1) -> None:
         super().__init__()
         f1, f2, f3 = filters
-        # The stride is taken by subsampling the input (every other pixel, from the first) before the
-        # two 1x1 convolutions that see it: the same numbers as 1x1 convolutions of stride 2, whose
-        # fp32 backward is 1.3-2.7x slower in NCHW and never finishes in oneDNN's NHWC for some
-        # batched shapes (BENCHMARKS.md, "Cheaper steps"). The weights are those of stride 2.
+        # The stride is taken by subsampling the input before the two 1x1 convolutions that see it.
+        # The plain network keeps every other pixel, from the first: the same numbers as 1x1
+        # convolutions of stride 2, whose fp32 backward is 1.3-2.7x slower in NCHW and never finishes
+        # in oneDNN's NHWC for some batched shapes (BENCHMARKS.md, "Cheaper steps"). The C4 network
+        # averages the pixel pairs of an even side instead (`halve`), which a quarter turn commutes with.
         self.stride, self.group = stride, group
         if group != 1 and stride not in (1, 2):
             raise ValueError(f"a C4 block subsamples by 1 or 2, got stride {stride!r}")
