@@ -9,6 +9,7 @@ choose anything). Resumable: a finished training or evaluation is not redone.
 
     python benchmarks/results_fewer_steps.py --candidates c4-cos1500 --tasks cube --seeds 0,1,2
     python benchmarks/results_fewer_steps.py --candidates c4-cos1500 --final          # + fresh episodes
+    python benchmarks/results_fewer_steps.py --candidates c4-fast-sym --views recipe-one --final --out results/c4-exact   # today's inference, one view
     python benchmarks/results_fewer_steps.py --table-only                             # what is done so far
     python benchmarks/results_fewer_steps.py --failures p3-fast-sym                   # what the lost episodes got wrong
 
