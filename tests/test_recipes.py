@@ -48,6 +48,22 @@ def test_p3_and_p3_fast_are_evaluated_with_the_four_turns_pick_candidates_and_2_
     assert fewer == dataclasses.replace(fast, quarter_views=False)  # that one setting, the rest the recipe's
 
 
+def test_a_c4_model_is_meant_for_one_view_unless_the_views_are_asked_for(capsys):
+    from p3.cli import _one_view_for_c4
+
+    def recorded(*argv):
+        args = build_parser().parse_args(["train", "--data", "d", "--out", "o", *argv])
+        _, model, _ = _train_configs(args)
+        return _one_view_for_c4(args, model, _inference(args, recipes.get(args.recipe).inference))
+
+    fast = recipes.get("p3-fast").inference
+    assert recorded("--recipe", "p3-fast", "--backbone", "c4") == dataclasses.replace(fast, turned_view=False, quarter_views=False)
+    assert "one view" in capsys.readouterr().err
+    assert recorded("--recipe", "p3-fast", "--backbone", "c4", "--turned-view") == fast  # asked for: the recipe's views kept
+    assert recorded("--recipe", "p3-fast", "--backbone", "c4", "--quarter-views") == fast  # asked for: kept
+    assert recorded("--recipe", "p3-fast") == fast  # the plain network keeps its recipe's four views
+
+
 def test_baseline_recipe_is_the_papers_baseline_with_its_pick_anchor():
     _, model, cfg, inference = resolved("--recipe", "baseline")
     assert (model.attention, model.transport, model.place_anchor) == ("ic", "cr", "pick")

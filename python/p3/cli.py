@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from p3 import recipes
-from p3.config import PICK_LABELS, PRESETS, InferenceConfig
+from p3.config import PICK_LABELS, PRESETS, InferenceConfig, ModelConfig
 
 
 class _HelpFormatter(argparse.HelpFormatter):
@@ -115,7 +115,7 @@ def _train(args: argparse.Namespace) -> int:
     from p3.training import train
 
     recipe, model, cfg = _train_configs(args, workspace=Demonstrations(args.data).workspace)  # the model's workspace is its data's
-    inference = _inference(args, recipe.inference)
+    inference = _one_view_for_c4(args, model, _inference(args, recipe.inference))
     path = train(
         args.data, args.out, model, cfg, episodes=args.episodes, device=args.device, precision=args.precision, progress=not args.quiet,
         recipe=recipe.name, inference=inference,
@@ -168,6 +168,18 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
     if pick_candidates < 1:
         raise SystemExit(f"p3 {args.command}: error: --pick-candidates must be at least 1 (1: the position logits' argmax), got {pick_candidates}")
     return InferenceConfig(pick, place, subpixel, turned_view, quarter_views, pick_candidates)
+
+
+def _one_view_for_c4(args: argparse.Namespace, model: ModelConfig, inference: InferenceConfig) -> InferenceConfig:
+    """A C4 model's turned views repeat its own view (to float rounding; RESULTS.md, "The C4 backbone,
+    exact"), so unless the views were asked for, it is meant to be used from one view: a quarter of the
+    inference of the recipe's four turns of the scene."""
+    import dataclasses
+
+    if model.backbone != "c4" or not inference.turned_view or args.turned_view is not None or args.quarter_views is not None:
+        return inference
+    print(f"p3 {args.command}: the C4 model is meant to be used from one view (its turned views repeat it); --turned-view keeps them", file=sys.stderr)
+    return dataclasses.replace(inference, turned_view=False, quarter_views=False)
 
 
 def _describe(inference: InferenceConfig) -> str:
@@ -229,7 +241,7 @@ def _teach(args: argparse.Namespace) -> int:
         else:
             robot = SimRobot(args.task, render=args.render)
         recipe, model, cfg = _train_configs(args, args.demos * args.steps_per_demo, robot.workspace)
-        inference = _inference(args, recipe.inference)
+        inference = _one_view_for_c4(args, model, _inference(args, recipe.inference))
         if args.operator == "browser":
             from p3.teach.web import BrowserOperator
 
