@@ -160,6 +160,18 @@ def test_an_interrupted_session_resumes_after_its_last_finished_demonstration(tm
     assert run(tmp_path, demos=3, steps=2) == last and read_log(tmp_path) == log
 
 
+def test_weights_that_stay_unreadable_are_an_error_not_the_older_policy(tmp_path):
+    from p3.model import CheckpointError
+    from p3.teach.background import _Weights
+
+    run(tmp_path, demos=1, steps=2)
+    weights = _Weights(tmp_path / "model", MODEL, TRAIN, "cpu")
+    assert weights.newest() is not None and weights.step == 2
+    (tmp_path / "model" / "step-000003.pt").write_bytes(b"not a checkpoint")  # newer than any snapshot
+    with pytest.raises(CheckpointError, match="step-000003.pt"):
+        weights.newest()
+
+
 class MissesFirst(SimulatedOperator):
     """Puts the first pick on empty table, then corrects as the simulated operator does."""
 

@@ -146,6 +146,9 @@ class _Weights:
         self._key: tuple | None = None
 
     def newest(self) -> Transporter:
+        """Raises CheckpointError when the newest file stays unreadable (corrupt, or from an older p3):
+        serving the older weights instead would hide that the operator corrects a stale policy."""
+        failed: tuple | None = None
         for _ in range(5):  # a file may be replaced between finding and reading it
             path = latest_checkpoint(self.model_dir)
             if path is None:
@@ -155,11 +158,16 @@ class _Weights:
                 return self.model
             try:
                 model, ckpt = load_checkpoint(path, device=self.device)
-            except CheckpointError:
+            except CheckpointError as e:
+                if key is not None and failed is not None and failed[0] == key:
+                    raise  # the same unchanged file failed twice: not a replacement in progress
+                failed = (key, e)
                 time.sleep(0.05)
                 continue
             self.model, self.step, self._key = model.eval(), int(ckpt["step"]), key
             return self.model
+        if failed is not None:
+            raise failed[1]
         return self.model
 
 
