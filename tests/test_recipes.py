@@ -64,6 +64,22 @@ def test_a_c4_model_is_meant_for_one_view_unless_the_views_are_asked_for(capsys)
     assert recorded("--recipe", "p3-fast") == fast  # the plain network keeps its recipe's four views
 
 
+def test_the_python_api_gives_a_c4_model_one_view_too(tmp_path):
+    import p3
+
+    fast = recipes.get("p3-fast")
+    c4 = fast.model_config("tiny", backbone="c4")
+    one_view = dataclasses.replace(fast.inference, turned_view=False, quarter_views=False)
+    assert fast.inference_config(c4) == one_view
+    assert fast.inference_config(c4, turned_view=True, quarter_views=True) == fast.inference  # asked for: kept
+    assert fast.inference_config(fast.model_config("tiny")) == fast.inference_config() == fast.inference
+    # A checkpoint trained through the API without a recorded inference: the policy falls back to its
+    # recipe's inference, from one view for C4.
+    demos = generate("block-insertion-cube", 1, "train", tmp_path / "demos", render="ortho", progress=False)
+    ckpt = train(demos, tmp_path / "model", c4, fast.train_config(steps=1, warmup_steps=0), progress=False, recipe="p3-fast")
+    assert p3.Policy.load(ckpt).inference == one_view
+
+
 def test_baseline_recipe_is_the_papers_baseline_with_its_pick_anchor():
     _, model, cfg, inference = resolved("--recipe", "baseline")
     assert (model.attention, model.transport, model.place_anchor) == ("ic", "cr", "pick")

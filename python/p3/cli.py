@@ -174,12 +174,14 @@ def _one_view_for_c4(args: argparse.Namespace, model: ModelConfig, inference: In
     """A C4 model's turned views repeat its own view (to float rounding; RESULTS.md, "The C4 backbone,
     exact"), so unless the views were asked for, it is meant to be used from one view: a quarter of the
     inference of the recipe's four turns of the scene."""
-    import dataclasses
+    from .recipes import one_view_for_c4
 
-    if model.backbone != "c4" or not inference.turned_view or args.turned_view is not None or args.quarter_views is not None:
+    if args.turned_view is not None or args.quarter_views is not None:
         return inference
-    print(f"p3 {args.command}: the C4 model is meant to be used from one view (its turned views repeat it); --turned-view keeps them", file=sys.stderr)
-    return dataclasses.replace(inference, turned_view=False, quarter_views=False)
+    one_view = one_view_for_c4(inference, model)
+    if one_view != inference:
+        print(f"p3 {args.command}: the C4 model is meant to be used from one view (its turned views repeat it); --turned-view keeps them", file=sys.stderr)
+    return one_view
 
 
 def _describe(inference: InferenceConfig) -> str:

@@ -67,7 +67,7 @@ class Policy:
         model, ckpt = load_checkpoint(checkpoint)
         if inference is None:
             stored = ckpt.get("inference")
-            inference = InferenceConfig.from_dict(stored) if stored else recipes.get(ckpt.get("recipe")).inference
+            inference = InferenceConfig.from_dict(stored) if stored else recipes.get(ckpt.get("recipe")).inference_config(model.cfg)
         return Policy(model, inference, device, precision)
 
     @property

@@ -51,7 +51,7 @@ from types import MappingProxyType
 from ._core import InvalidParameterError, Workspace
 from .config import PRESETS, InferenceConfig, ModelConfig, RotationSearch, TrainConfig
 
-__all__ = ["DEFAULT", "MEASURED_INFERENCE", "RECIPES", "Recipe", "get"]
+__all__ = ["DEFAULT", "MEASURED_INFERENCE", "RECIPES", "Recipe", "get", "one_view_for_c4"]
 
 
 @dataclass(frozen=True)
@@ -85,13 +85,25 @@ class Recipe:
     def train_config(self, **overrides) -> TrainConfig:
         return TrainConfig(**{**self.train, **overrides})
 
-    def inference_config(self, **overrides) -> InferenceConfig:
-        return dataclasses.replace(self.inference, **overrides)
+    def inference_config(self, model: ModelConfig | None = None, **overrides) -> InferenceConfig:
+        """The recipe's inference, single fields overridden; for a C4 `model`, from one view unless
+        `turned_view` or `quarter_views` is given (`one_view_for_c4`)."""
+        inference = self.inference if model is None else one_view_for_c4(self.inference, model)
+        return dataclasses.replace(inference, **overrides)
 
     def settings(self) -> dict:
         """Every resolved setting, flat: the preset, the model's and the training's fields, and the
         inference as a dict."""
         return {"preset": self.preset, **self.model_config().to_dict(), **self.train_config().to_dict(), "inference": self.inference.to_dict()}
+
+
+def one_view_for_c4(inference: InferenceConfig, model: ModelConfig) -> InferenceConfig:
+    """`inference` without the turned and quarter views for a C4 model (`backbone="c4"`), whose turned
+    views repeat its own view to float rounding (RESULTS.md, "The C4 backbone, exact"): a quarter of
+    the inference of the four turns for the same actions. Other models' inference unchanged."""
+    if model.backbone != "c4" or not (inference.turned_view or inference.quarter_views):
+        return inference
+    return dataclasses.replace(inference, turned_view=False, quarter_views=False)
 
 
 def _recipes(*recipes: Recipe) -> Mapping[str, Recipe]:

@@ -45,7 +45,7 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1) -> li
     recipe = recipes.get("baseline" if unit.is_baseline else grid.recipe)
     train(
         data["train"], run_dir, model_cfg, grid.train_config(unit, modules), episodes=unit.demos, precision=grid.precision, progress=False,
-        recipe=recipe.name, inference=recipe.inference,
+        recipe=recipe.name, inference=recipe.inference_config(model_cfg),
     )
     rows = []
     for steps in grid.snapshots:
