@@ -125,6 +125,9 @@ def step_rows(data_root: str, precision: str, repeats: int, recipe_name: str = "
         ("out-of-place ReLUs and sums (before)", {}, {}, None, block_forward(inplace=False, strided=False), None),
         ("stride-2 1x1 convolutions (before)", {}, {}, None, block_forward(inplace=True, strided=True), None),
         ("C4 backbone", {"backbone": "c4"}, {}, None, None, None),
+        # Twice the fields: the plain network's weight count (a C4 field of four channels shares one
+        # kernel), four times its convolutions' work.
+        ("C4 backbone, twice the fields", {"backbone": "c4", "width": 2 * recipe.model_config().width}, {}, None, None, None),
         ("11 place negatives (of 35)", {}, {"place_negatives": 11}, None, None, None),
     ]
     if precision == "fp32":  # bf16 always trained NHWC; fp32 on a CPU did not before

@@ -55,6 +55,9 @@ CANDIDATES = {
     # c4 rows above ran on the network before, equivariant on the odd query crops only).
     "c4-fast-sym": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True),
     "c4-fast-sym-1demo": dict(backbone="c4", demos=1, steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True),
+    # c4-fast-sym with twice the fields (width 0.5 of the cpu preset's 0.25): the plain network's weight
+    # count (1.86 M against 0.48 M), about 2.2x the step (BENCHMARKS.md, "The C4 backbone, twice the fields").
+    "c4-fast-sym-wide": dict(backbone="c4", width=0.5, steps=1000, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True),
     "c4-cos1000-near6": dict(backbone="c4", steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
     "p3-cos1000-near6": dict(steps=1000, lr_schedule="cosine", warmup_steps=100, near_negatives=6),
     # p3-fast at batch 4 for the same wall time on a 2-core EPYC (fp32: 1.37x the samples per second of
