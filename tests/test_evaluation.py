@@ -76,3 +76,74 @@ def test_evaluate_module_means_leave_out_non_finite_errors(tmp_path, monkeypatch
     assert len(calls) == 3 and summary["steps"] == 3
     assert summary["transport_mm"] == pytest.approx(np.mean([mm for mm, _ in kept]))
     assert summary["transport_deg"] == pytest.approx(np.mean([deg for _, deg in kept]))
+
+
+class Interrupting:
+    """A real model's policy that is stopped (as by Ctrl-C or the end of a session) at its `stop_at`-th
+    pick, and counts the picks it was asked for."""
+
+    def __init__(self, policy, stop_at=None):
+        self.policy, self.stop_at, self.picks = policy, stop_at, 0
+
+    def check_workspace(self, workspace, what):
+        self.policy.check_workspace(workspace, what)
+
+    def pick(self, obs, scene):
+        self.picks += 1
+        if self.picks == self.stop_at:
+            raise KeyboardInterrupt
+        return self.policy.pick(obs, scene)
+
+    def place(self, obs, scene, pick):
+        return self.policy.place(obs, scene, pick)
+
+
+def test_a_stopped_evaluation_goes_on_from_its_finished_episodes(tmp_path):
+    import json
+
+    from p3.evaluation import ModelPolicy, _evaluation_key, evaluate_policy
+
+    test = Demonstrations(generate("block-insertion-cube", 3, "test", tmp_path / "test", render="ortho", progress=False))
+    torch.manual_seed(0)
+    model = Transporter.new(ModelConfig.preset("tiny"))
+    inference = InferenceConfig.discrete(4, 8)
+    whole = evaluate(model, test, inference, progress=False)
+    first_attempts = [e["steps"] for e in whole["episodes"]]
+    resume = tmp_path / "partial.jsonl"
+    key = _evaluation_key(model, inference)
+    # Stopped in the third episode: the first two are kept.
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_policy(Interrupting(ModelPolicy(model, inference), stop_at=sum(first_attempts[:2]) + 1), test, progress=False, resume_file=resume, resume_key=key)
+    assert len(resume.read_text().splitlines()) == 1 + 2  # the header and two episodes
+    # A stop while an episode was being written leaves a cut-off line: it is dropped, not read.
+    with open(resume, "a") as f:
+        f.write('{"rows": [{"seed": ')
+    went_on = Interrupting(ModelPolicy(model, inference))
+    resumed = evaluate_policy(went_on, test, progress=False, resume_file=resume, resume_key=key)
+    assert went_on.picks == first_attempts[2]  # only the third episode was run again
+    assert json.dumps(resumed["episodes"]) == json.dumps(whole["episodes"])
+    assert json.dumps(resumed["steps"]) == json.dumps(whole["steps"]) and resumed["summary"] == whole["summary"]
+    assert not resume.exists()  # removed once complete
+
+
+def test_a_partial_evaluation_of_other_weights_or_inference_is_not_reused(tmp_path):
+    from p3.evaluation import ModelPolicy, _evaluation_key, evaluate_policy
+
+    test = Demonstrations(generate("block-insertion-cube", 2, "test", tmp_path / "test", render="ortho", progress=False))
+    torch.manual_seed(0)
+    model = Transporter.new(ModelConfig.preset("tiny"))
+    torch.manual_seed(1)
+    other = Transporter.new(ModelConfig.preset("tiny"))
+    inference = InferenceConfig.discrete(4, 8)
+    key = _evaluation_key(model, inference)
+    assert key == _evaluation_key(model, inference)
+    assert key != _evaluation_key(other, inference) and key != _evaluation_key(model, InferenceConfig.discrete(4, 12))
+    resume = tmp_path / "partial.jsonl"
+    stop_at = evaluate(other, test, inference, progress=False)["episodes"][0]["steps"] + 1  # in the second episode
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_policy(Interrupting(ModelPolicy(other, inference), stop_at=stop_at), test, progress=False, resume_file=resume, resume_key=_evaluation_key(other, inference))
+    assert len(resume.read_text().splitlines()) == 2  # the other model's first episode
+    ran = Interrupting(ModelPolicy(model, inference))
+    result = evaluate_policy(ran, test, progress=False, resume_file=resume, resume_key=key)
+    assert ran.picks == sum(e["steps"] for e in result["episodes"])  # every episode run: the other model's was not reused
+    assert result["summary"] == evaluate(model, test, inference, progress=False)["summary"]

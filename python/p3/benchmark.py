@@ -267,7 +267,10 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1, wait:
     if recorded is not None or str(train_cfg.steps) not in done:
         done[str(train_cfg.steps)] = recorded
         atomic_write(timing, lambda p: p.write_text(json.dumps(done)))
-    result = evaluate(model, test_dir, recipe.inference, episodes=grid.test_episodes, progress=False)
+    # A stopped evaluation (100 episodes of kits take an hour or more) goes on from its finished
+    # episodes, kept beside the model under the unit's name (a TRAINED_ON unit shares the directory).
+    resume_file = run_dir / f"evaluating-{unit.key}.jsonl"
+    result = evaluate(model, test_dir, recipe.inference, episodes=grid.test_episodes, progress=False, resume_file=resume_file)
     s = result["summary"]
     config = json.loads((run_dir / "config.json").read_text())
     return {

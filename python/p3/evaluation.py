@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+import torch
 
 from . import metrics, se2
 from ._core import SE2, Observation, Oracle, P3Error, Scene, Workspace
@@ -69,24 +70,84 @@ class ModelPolicy:
         return infer_place(self.model, self._prepared(obs), pick, inf)[0]
 
 
-def evaluate(model: Transporter, data: str | os.PathLike | Demonstrations, inference: InferenceConfig, episodes: int | None = None, progress: bool = True) -> dict:
+def evaluate(
+    model: Transporter, data: str | os.PathLike | Demonstrations, inference: InferenceConfig, episodes: int | None = None, progress: bool = True,
+    resume_file: str | os.PathLike | None = None,
+) -> dict:
     """Per-step errors, per-episode outcomes and their summary over the seeds of a test directory:
     errors are means over the steps (every attempt), the success rate is over the episodes.
-    Translations in mm, rotations in degrees."""
-    result = evaluate_policy(ModelPolicy(model, inference), data, episodes, progress)
+    Translations in mm, rotations in degrees. `resume_file`: where finished episodes are kept while
+    the evaluation runs, so that a stopped one goes on from them (`evaluate_policy`); keyed by the
+    model's weights, the inference and the data, so another model's partial evaluation is not reused."""
+    key = _evaluation_key(model, inference) if resume_file is not None else ""
+    result = evaluate_policy(ModelPolicy(model, inference), data, episodes, progress, resume_file=resume_file, resume_key=key)
     return {"task": result["task"], "inference": inference.to_dict(), "steps": result["steps"], "episodes": result["episodes"], "summary": result["summary"]}
 
 
-def evaluate_policy(policy: Policy, data: str | os.PathLike | Demonstrations, episodes: int | None = None, progress: bool = True) -> dict:
+def _evaluation_key(model: Transporter, inference: InferenceConfig) -> str:
+    import hashlib
+
+    digest = hashlib.sha256(json.dumps(inference.to_dict(), sort_keys=True).encode())
+    for module in (model.attention, model.transport):
+        for name, tensor in module.state_dict().items():
+            digest.update(name.encode())
+            digest.update(tensor.detach().to("cpu").contiguous().view(-1).view(torch.uint8).numpy().tobytes())
+    return digest.hexdigest()
+
+
+RESUME_FORMAT = 1  # the first line of a resume file: {"p3_evaluation": RESUME_FORMAT, "key": ...}
+
+
+def _resumed_episodes(path: Path, key: str, task: str, seeds: list[int]) -> list[dict]:
+    """The finished episodes a resume file holds for `key` on `task`, in order, as far as they are the
+    first of `seeds`; the file rewritten to exactly those (a line cut off by a stop is dropped), or
+    started afresh where it is another evaluation's or unreadable."""
+    kept: list[dict] = []
+    header = {"p3_evaluation": RESUME_FORMAT, "key": key, "task": task}
+    try:
+        lines = path.read_text().splitlines() if path.exists() else []
+    except (OSError, UnicodeDecodeError):
+        lines = []
+    try:
+        same = bool(lines) and json.loads(lines[0]) == header
+    except json.JSONDecodeError:
+        same = False
+    for line in lines[1:] if same else []:
+        try:
+            episode = json.loads(line)
+            ok = isinstance(episode, dict) and {"rows", "outcome"} <= set(episode) and len(kept) < len(seeds) and episode["outcome"]["seed"] == seeds[len(kept)]
+        except (json.JSONDecodeError, KeyError, TypeError):
+            ok = False
+        if not ok:
+            break
+        kept.append(episode)
+    text = "".join(json.dumps(line) + "\n" for line in [header, *kept])
+    atomic_write(path, lambda p: p.write_text(text))
+    return kept
+
+
+def evaluate_policy(
+    policy: Policy, data: str | os.PathLike | Demonstrations, episodes: int | None = None, progress: bool = True,
+    resume_file: str | os.PathLike | None = None, resume_key: str = "",
+) -> dict:
     """`evaluate` for any policy: the closed loop over the seeds of a test directory, with the task, the
-    per-step rows, the per-episode outcomes and their summary."""
+    per-step rows, the per-episode outcomes and their summary. With `resume_file`, each finished episode
+    is appended to it, and the episodes it holds for `resume_key` are not run again (an episode's
+    outcome depends on its seed alone, so the rows are those of an evaluation run through); the file is
+    removed when the evaluation completes."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     env = make_env(demos.task, render=demos.metadata.get("render", "cameras"))
     policy.check_workspace(env.workspace, f"the simulator of {demos.task}")
     rows, outcomes = [], []
     chosen = list(demos)[: episodes if episodes is not None else len(demos)]
+    resume = None if resume_file is None else Path(resume_file)
+    if resume is not None:
+        for episode in _resumed_episodes(resume, resume_key, demos.task, [ep.seed for ep in chosen]):
+            rows += episode["rows"]
+            outcomes.append(episode["outcome"])
     shown = bar(len(chosen), "evaluation", "episode", progress)
-    for ep in chosen:
+    shown.update(len(outcomes))
+    for ep in chosen[len(outcomes):]:
         obs = env.reset(ep.seed)
         steps_before = len(rows)
         for t in range(env.max_steps):
@@ -121,9 +182,16 @@ def evaluate_policy(policy: Policy, data: str | os.PathLike | Demonstrations, ep
         # An episode succeeds when every object ends in its slot within the task's steps (a retry after
         # a failed attempt counts, as in the simulator's episode); its steps are attempts, not trials.
         outcomes.append({"seed": ep.seed, "steps": len(rows) - steps_before, "success": not env.scene.pending(), "loose": metrics.loose_success(env.scene)})
+        if resume is not None:
+            with open(resume, "a") as f:  # NaN errors are written as NaN, which json reads back
+                f.write(json.dumps({"rows": rows[steps_before:], "outcome": outcomes[-1]}) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
         shown.update(1)
         shown.set_postfix_str(f"{sum(o['success'] for o in outcomes)} succeeded", refresh=False)
     shown.close()
+    if resume is not None:
+        resume.unlink(missing_ok=True)
     return {"task": demos.task, "steps": rows, "episodes": outcomes, "summary": summarize(rows, outcomes)}
 
 
