@@ -147,3 +147,19 @@ def test_a_partial_evaluation_of_other_weights_or_inference_is_not_reused(tmp_pa
     result = evaluate_policy(ran, test, progress=False, resume_file=resume, resume_key=key)
     assert ran.picks == sum(e["steps"] for e in result["episodes"])  # every episode run: the other model's was not reused
     assert result["summary"] == evaluate(model, test, inference, progress=False)["summary"]
+
+
+def test_without_transport_errors_the_outcomes_and_execution_are_the_same(tmp_path):
+    import math
+
+    test = Demonstrations(generate("block-insertion-cube", 2, "test", tmp_path, render="ortho", progress=False))
+    torch.manual_seed(0)
+    model = Transporter.new(ModelConfig.preset("tiny"))
+    inference = InferenceConfig.discrete(4, 8)
+    full = evaluate(model, test, inference, progress=False)
+    lean = evaluate(model, test, inference, progress=False, transport_errors=False)
+    assert lean["episodes"] == full["episodes"]
+    kept = ("seed", "step", "attention_mm", "attention_deg", "execution_mm", "execution_deg", "success", "failure")
+    assert [{k: r[k] for k in kept} for r in lean["steps"]] == [{k: r[k] for k in kept} for r in full["steps"]]
+    assert all(math.isnan(r["transport_mm"]) and math.isnan(r["transport_deg"]) for r in lean["steps"])
+    assert math.isnan(lean["summary"]["transport_mm"]) and not math.isnan(full["summary"]["transport_mm"])

@@ -269,8 +269,10 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1, wait:
         atomic_write(timing, lambda p: p.write_text(json.dumps(done)))
     # A stopped evaluation (100 episodes of kits take an hour or more) goes on from its finished
     # episodes, kept beside the model under the unit's name (a TRAINED_ON unit shares the directory).
+    # The table has no use for the transport's error from the oracle's pick: left out, the test costs
+    # about half of what it did (one place of two a step; BENCHMARKS.md, "The closed-loop test without the transport's error").
     resume_file = run_dir / f"evaluating-{unit.key}.jsonl"
-    result = evaluate(model, test_dir, recipe.inference, episodes=grid.test_episodes, progress=False, resume_file=resume_file)
+    result = evaluate(model, test_dir, recipe.inference, episodes=grid.test_episodes, progress=False, resume_file=resume_file, transport_errors=False)
     s = result["summary"]
     config = json.loads((run_dir / "config.json").read_text())
     return {

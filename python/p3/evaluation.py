@@ -72,15 +72,16 @@ class ModelPolicy:
 
 def evaluate(
     model: Transporter, data: str | os.PathLike | Demonstrations, inference: InferenceConfig, episodes: int | None = None, progress: bool = True,
-    resume_file: str | os.PathLike | None = None,
+    resume_file: str | os.PathLike | None = None, transport_errors: bool = True,
 ) -> dict:
     """Per-step errors, per-episode outcomes and their summary over the seeds of a test directory:
     errors are means over the steps (every attempt), the success rate is over the episodes.
-    Translations in mm, rotations in degrees. `resume_file`: where finished episodes are kept while
+    Translations in mm, rotations in degrees. `transport_errors` False leaves out the transport's
+    error from the oracle's pick (NaN in the rows): one place inference a step fewer, the same outcomes. `resume_file`: where finished episodes are kept while
     the evaluation runs, so that a stopped one goes on from them (`evaluate_policy`); keyed by the
     model's weights, the inference and the data, so another model's partial evaluation is not reused."""
     key = _evaluation_key(model, inference) if resume_file is not None else ""
-    result = evaluate_policy(ModelPolicy(model, inference), data, episodes, progress, resume_file=resume_file, resume_key=key)
+    result = evaluate_policy(ModelPolicy(model, inference), data, episodes, progress, resume_file=resume_file, resume_key=key, transport_errors=transport_errors)
     return {"task": result["task"], "inference": inference.to_dict(), "steps": result["steps"], "episodes": result["episodes"], "summary": result["summary"]}
 
 
@@ -98,12 +99,12 @@ def _evaluation_key(model: Transporter, inference: InferenceConfig) -> str:
 RESUME_FORMAT = 1  # the first line of a resume file: {"p3_evaluation": RESUME_FORMAT, "key": ...}
 
 
-def _resumed_episodes(path: Path, key: str, task: str, seeds: list[int]) -> list[dict]:
+def _resumed_episodes(path: Path, key: str, task: str, seeds: list[int], transport_errors: bool = True) -> list[dict]:
     """The finished episodes a resume file holds for `key` on `task`, in order, as far as they are the
     first of `seeds`; the file rewritten to exactly those (a line cut off by a stop is dropped), or
     started afresh where it is another evaluation's or unreadable."""
     kept: list[dict] = []
-    header = {"p3_evaluation": RESUME_FORMAT, "key": key, "task": task}
+    header = {"p3_evaluation": RESUME_FORMAT, "key": key, "task": task, "transport_errors": transport_errors}
     try:
         lines = path.read_text().splitlines() if path.exists() else []
     except (OSError, UnicodeDecodeError):
@@ -128,13 +129,13 @@ def _resumed_episodes(path: Path, key: str, task: str, seeds: list[int]) -> list
 
 def evaluate_policy(
     policy: Policy, data: str | os.PathLike | Demonstrations, episodes: int | None = None, progress: bool = True,
-    resume_file: str | os.PathLike | None = None, resume_key: str = "",
+    resume_file: str | os.PathLike | None = None, resume_key: str = "", transport_errors: bool = True,
 ) -> dict:
     """`evaluate` for any policy: the closed loop over the seeds of a test directory, with the task, the
     per-step rows, the per-episode outcomes and their summary. With `resume_file`, each finished episode
     is appended to it, and the episodes it holds for `resume_key` are not run again (an episode's
     outcome depends on its seed alone, so the rows are those of an evaluation run through); the file is
-    removed when the evaluation completes."""
+    removed when the evaluation completes. `transport_errors`: as in `evaluate`."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     env = make_env(demos.task, render=demos.metadata.get("render", "cameras"))
     policy.check_workspace(env.workspace, f"the simulator of {demos.task}")
@@ -142,7 +143,7 @@ def evaluate_policy(
     chosen = list(demos)[: episodes if episodes is not None else len(demos)]
     resume = None if resume_file is None else Path(resume_file)
     if resume is not None:
-        for episode in _resumed_episodes(resume, resume_key, demos.task, [ep.seed for ep in chosen]):
+        for episode in _resumed_episodes(resume, resume_key, demos.task, [ep.seed for ep in chosen], transport_errors):
             rows += episode["rows"]
             outcomes.append(episode["outcome"])
     shown = bar(len(chosen), "evaluation", "episode", progress)
@@ -156,9 +157,12 @@ def evaluate_policy(
                 break  # what is left cannot be grasped (e.g. pushed against a wall): nothing to measure
             pick = policy.pick(obs, scene)
             att = metrics.attention_error(scene, [pick.as_array()])
-            i, true_pick = Oracle(scene, seed=ep.seed * 1000 + t).sample_pick()
-            place_true = policy.place(obs, scene, true_pick)
-            tr = metrics.transport_error(scene, i, true_pick, [place_true.as_array()])
+            transport = (float("nan"), float("nan"))
+            if transport_errors:
+                i, true_pick = Oracle(scene, seed=ep.seed * 1000 + t).sample_pick()
+                place_true = policy.place(obs, scene, true_pick)
+                tr = metrics.transport_error(scene, i, true_pick, [place_true.as_array()])
+                transport = (float(tr[0][0]), float(tr[1][0]))
             place = policy.place(obs, scene, pick)
             result = env.step(pick, place)
             ex = result.execution_error or (float("nan"), float("nan"))
@@ -168,8 +172,8 @@ def evaluate_policy(
                     "step": t,
                     "attention_mm": float(att[0][0]),
                     "attention_deg": float(att[1][0]),
-                    "transport_mm": float(tr[0][0]),
-                    "transport_deg": float(tr[1][0]),
+                    "transport_mm": transport[0],
+                    "transport_deg": transport[1],
                     "execution_mm": float(ex[0]),
                     "execution_deg": float(ex[1]),
                     "success": bool(result.success),
