@@ -72,6 +72,9 @@ def test_the_python_api_gives_a_c4_model_one_view_too(tmp_path):
     one_view = dataclasses.replace(fast.inference, turned_view=False, quarter_views=False)
     assert fast.inference_config(c4) == one_view
     assert fast.inference_config(c4, turned_view=True, quarter_views=True) == fast.inference  # asked for: kept
+    assert fast.inference_config(c4, turned_view=True) == fast.inference  # either one asked for keeps the recipe's views, as in `p3 train`
+    assert fast.inference_config(c4, quarter_views=True) == fast.inference
+    assert fast.inference_config(c4, turned_view=False, quarter_views=False) == one_view
     assert fast.inference_config(fast.model_config("tiny")) == fast.inference_config() == fast.inference
     # A checkpoint trained through the API without a recorded inference: the policy falls back to its
     # recipe's inference, from one view for C4.

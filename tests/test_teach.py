@@ -160,16 +160,50 @@ def test_an_interrupted_session_resumes_after_its_last_finished_demonstration(tm
     assert run(tmp_path, demos=3, steps=2) == last and read_log(tmp_path) == log
 
 
-def test_weights_that_stay_unreadable_are_an_error_not_the_older_policy(tmp_path):
+def test_weights_that_stay_unreadable_are_an_error_not_the_older_policy(tmp_path, monkeypatch):
     from p3.model import CheckpointError
     from p3.teach.background import _Weights
+
+    from p3.teach import background
 
     run(tmp_path, demos=1, steps=2)
     weights = _Weights(tmp_path / "model", MODEL, TRAIN, "cpu")
     assert weights.newest() is not None and weights.step == 2
     (tmp_path / "model" / "step-000003.pt").write_bytes(b"not a checkpoint")  # newer than any snapshot
+    reads = []
+
+    def counted(path, **kw):
+        reads.append(path)
+        return load_checkpoint(path, **kw)
+
+    monkeypatch.setattr(background, "load_checkpoint", counted)
     with pytest.raises(CheckpointError, match="step-000003.pt"):
         weights.newest()
+    assert len(reads) == 2  # read again once (it might have been replaced meanwhile), then given up
+
+
+def test_weights_replaced_while_being_read_are_read_again(tmp_path, monkeypatch):
+    from p3.model import CheckpointError
+    from p3.teach import background
+    from p3.teach.background import _Weights
+
+    run(tmp_path, demos=1, steps=2)
+    model_dir = tmp_path / "model"
+    weights = _Weights(model_dir, MODEL, TRAIN, "cpu")
+    newer = model_dir / "step-000003.pt"
+    newer.write_bytes(b"half written")
+    reads = []
+
+    def replaced_after_the_first_read(path, **kw):
+        reads.append(path)
+        if len(reads) == 1:  # the training replaces the file with a complete one (os.replace) meanwhile
+            (model_dir / "step-000002.pt").replace(newer)
+            raise CheckpointError(f"{path}: unreadable checkpoint")
+        return load_checkpoint(path, **kw)
+
+    monkeypatch.setattr(background, "load_checkpoint", replaced_after_the_first_read)
+    weights.newest()
+    assert weights.step == 2 and len(reads) == 2  # the replacement's weights (trained to step 2), not an error
 
 
 class MissesFirst(SimulatedOperator):

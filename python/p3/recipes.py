@@ -88,7 +88,8 @@ class Recipe:
     def inference_config(self, model: ModelConfig | None = None, **overrides) -> InferenceConfig:
         """The recipe's inference, single fields overridden; for a C4 `model`, from one view unless
         `turned_view` or `quarter_views` is given (`one_view_for_c4`)."""
-        inference = self.inference if model is None else one_view_for_c4(self.inference, model)
+        views_given = {"turned_view", "quarter_views"} & overrides.keys()
+        inference = self.inference if model is None or views_given else one_view_for_c4(self.inference, model)
         return dataclasses.replace(inference, **overrides)
 
     def settings(self) -> dict:

@@ -153,13 +153,17 @@ class _Weights:
             path = latest_checkpoint(self.model_dir)
             if path is None:
                 return self.model
-            key = (path, path.stat().st_mtime_ns) if path.exists() else None
-            if key is not None and key == self._key:
+            try:  # the training removes resume.pt when it finishes
+                stat = path.stat()
+            except FileNotFoundError:
+                continue
+            key = (path, stat.st_mtime_ns, stat.st_ino, stat.st_size)
+            if key == self._key:
                 return self.model
             try:
                 model, ckpt = load_checkpoint(path, device=self.device)
             except CheckpointError as e:
-                if key is not None and failed is not None and failed[0] == key:
+                if failed is not None and failed[0] == key:
                     raise  # the same unchanged file failed twice: not a replacement in progress
                 failed = (key, e)
                 time.sleep(0.05)
