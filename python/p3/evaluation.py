@@ -76,19 +76,24 @@ def evaluate(
 ) -> dict:
     """Per-step errors, per-episode outcomes and their summary over the seeds of a test directory:
     errors are means over the steps (every attempt), the success rate is over the episodes.
-    Translations in mm, rotations in degrees. `transport_errors` False leaves out the transport's
-    error from the oracle's pick (NaN in the rows): one place inference a step fewer, the same outcomes. `resume_file`: where finished episodes are kept while
-    the evaluation runs, so that a stopped one goes on from them (`evaluate_policy`); keyed by the
-    model's weights, the inference and the data, so another model's partial evaluation is not reused."""
+    Translations in mm, rotations in degrees.
+
+    `transport_errors` False leaves out the transport's error from the oracle's pick (NaN in the
+    rows): one place inference a step fewer, the same outcomes. `resume_file`: where finished episodes
+    are kept while the evaluation runs, so that a stopped one goes on from them (`evaluate_policy`);
+    keyed by the model's weights, settings and inference (and the task, the data's rendering and p3's
+    version), so that another model's partial evaluation is not reused."""
     key = _evaluation_key(model, inference) if resume_file is not None else ""
     result = evaluate_policy(ModelPolicy(model, inference), data, episodes, progress, resume_file=resume_file, resume_key=key, transport_errors=transport_errors)
     return {"task": result["task"], "inference": inference.to_dict(), "steps": result["steps"], "episodes": result["episodes"], "summary": result["summary"]}
 
 
 def _evaluation_key(model: Transporter, inference: InferenceConfig) -> str:
+    """A digest of everything of the model's policy an episode's outcome depends on: the inference, the
+    model's settings (some, such as the place anchor, are in no weight) and the weights."""
     import hashlib
 
-    digest = hashlib.sha256(json.dumps(inference.to_dict(), sort_keys=True).encode())
+    digest = hashlib.sha256(json.dumps([inference.to_dict(), model.cfg.to_dict()], sort_keys=True, default=str).encode())
     for module in (model.attention, model.transport):
         for name, tensor in module.state_dict().items():
             digest.update(name.encode())
@@ -96,15 +101,14 @@ def _evaluation_key(model: Transporter, inference: InferenceConfig) -> str:
     return digest.hexdigest()
 
 
-RESUME_FORMAT = 1  # the first line of a resume file: {"p3_evaluation": RESUME_FORMAT, "key": ...}
+RESUME_FORMAT = 1  # in the first line of a resume file; one more whenever its rows or outcomes change
 
 
-def _resumed_episodes(path: Path, key: str, task: str, seeds: list[int], transport_errors: bool = True) -> list[dict]:
-    """The finished episodes a resume file holds for `key` on `task`, in order, as far as they are the
-    first of `seeds`; the file rewritten to exactly those (a line cut off by a stop is dropped), or
-    started afresh where it is another evaluation's or unreadable."""
+def _resumed_episodes(path: Path, header: dict, seeds: list[int]) -> list[dict]:
+    """The finished episodes a resume file holds under `header`, in order, as far as they are the first
+    of `seeds`; the file rewritten to exactly those (a line cut off by a stop is dropped), or started
+    afresh where it is another evaluation's or unreadable."""
     kept: list[dict] = []
-    header = {"p3_evaluation": RESUME_FORMAT, "key": key, "task": task, "transport_errors": transport_errors}
     try:
         lines = path.read_text().splitlines() if path.exists() else []
     except (OSError, UnicodeDecodeError):
@@ -143,7 +147,15 @@ def evaluate_policy(
     chosen = list(demos)[: episodes if episodes is not None else len(demos)]
     resume = None if resume_file is None else Path(resume_file)
     if resume is not None:
-        for episode in _resumed_episodes(resume, resume_key, demos.task, [ep.seed for ep in chosen], transport_errors):
+        if not resume_key:
+            raise P3Error("evaluate_policy: a resume_file needs a resume_key that names the policy (its weights and settings)")
+        from . import __version__
+
+        header = {
+            "p3_evaluation": RESUME_FORMAT, "key": resume_key, "task": demos.task, "render": demos.metadata.get("render", "cameras"),
+            "transport_errors": transport_errors, "p3": __version__,
+        }
+        for episode in _resumed_episodes(resume, header, [ep.seed for ep in chosen]):
             rows += episode["rows"]
             outcomes.append(episode["outcome"])
     shown = bar(len(chosen), "evaluation", "episode", progress)
