@@ -69,3 +69,35 @@ def test_quickstart_runs_the_whole_pipeline(tmp_path, order):
     ckpt = torch.load(out / "model-exact" / "step-000003.pt", map_location="cpu", weights_only=True)
     assert ckpt["recipe"] == "p3-fast" and (ckpt["train"]["lr_schedule"], ckpt["train"]["place_negatives"], ckpt["train"]["symmetric_labels"]) == ("cosine", 11, True)
     assert ckpt["inference"]["quarter_views"] and ckpt["inference"]["turned_view"]  # `p3 eval` of it uses the recipe's views, not the table's plain row
+
+
+def test_a_stopped_p3_eval_goes_on_from_its_finished_episodes(tmp_path, monkeypatch):
+    from p3 import evaluation
+    from p3.cli import main
+
+    train_dir, test_dir = tmp_path / "train", tmp_path / "test"
+    for split, out, n in (("train", train_dir, "1"), ("test", test_dir, "2")):
+        assert main(["demos", "--task", "block-insertion-cube", "--n", n, "--split", split, "--out", str(out), "--render", "ortho", "--quiet"]) == 0
+    assert main(["train", "--data", str(train_dir), "--out", str(tmp_path / "m"), "--preset", "tiny", "--steps", "1", "--quiet"]) == 0
+    command = ["eval", "--model", str(tmp_path / "m" / "step-000001.pt"), "--data", str(test_dir), "--inference", "discrete", "--no-quarter-views", "--no-turned-view", "--quiet"]
+    assert main([*command, "--out", str(tmp_path / "whole")]) == 0
+    whole = json.loads((tmp_path / "whole.json").read_text())
+    picks, real_pick = [], evaluation.ModelPolicy.pick
+
+    def pick(self, obs, scene):
+        picks.append(1)
+        if stop_at is not None and len(picks) == stop_at:
+            raise KeyboardInterrupt
+        return real_pick(self, obs, scene)
+
+    monkeypatch.setattr(evaluation.ModelPolicy, "pick", pick)
+    stop_at = whole["episodes"][0]["steps"] + 1  # Ctrl-C in the second episode
+    assert main([*command, "--out", str(tmp_path / "e")]) == 130  # interrupted
+    assert (tmp_path / "e.in-progress.jsonl").is_file() and not (tmp_path / "e.json").exists()
+    picks.clear()
+    stop_at = None
+    assert main([*command, "--out", str(tmp_path / "e")]) == 0  # the same command again
+    assert len(picks) == whole["episodes"][1]["steps"]  # the second episode only
+    resumed = json.loads((tmp_path / "e.json").read_text())
+    assert json.dumps(resumed["episodes"]) == json.dumps(whole["episodes"]) and json.dumps(resumed["steps"]) == json.dumps(whole["steps"])
+    assert not (tmp_path / "e.in-progress.jsonl").exists()

@@ -209,7 +209,7 @@ def _eval(args: argparse.Namespace) -> int:
         print(f"inference: {_describe(inference)}", file=sys.stderr)
     demos = Demonstrations(args.data)
     if demos.simulated:
-        result = evaluate(model, demos, inference, episodes=args.episodes, progress=not args.quiet)
+        result = evaluate(model, demos, inference, episodes=args.episodes, progress=not args.quiet, resume_file=_in_progress(args.out))
     else:  # recordings: each module against the recorded poses; nothing can be executed
         print(f"{args.data}: recordings the simulator cannot replay; attention and transport errors against the recorded poses", file=sys.stderr)
         result = evaluate_recordings(model, demos, inference, episodes=args.episodes)
@@ -220,6 +220,18 @@ def _eval(args: argparse.Namespace) -> int:
         for path in write_results(result, args.out):
             print(f"wrote {path}")
     return 0
+
+
+def _in_progress(out: str | None) -> Path | None:
+    """Where `p3 eval --out OUT` keeps its finished episodes while it runs (OUT.in-progress.jsonl), so
+    that a stopped evaluation goes on from them; none without --out."""
+    if out is None:
+        return None
+    base = Path(out)
+    if base.suffix in (".json", ".csv"):
+        base = base.with_suffix("")
+    base.parent.mkdir(parents=True, exist_ok=True)
+    return base.with_name(base.name + ".in-progress.jsonl")
 
 
 def _teach(args: argparse.Namespace) -> int:
@@ -578,7 +590,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--weights", choices=("averaged", "last"), default="averaged",
         help="a model trained with --ema: its averaged weights, or the last iterate (RESULTS.md: the average can break)",
     )
-    ev.add_argument("--out", default=None, help="write OUT.json and OUT.csv (default: print the table only)")
+    ev.add_argument(
+        "--out", default=None,
+        help="write OUT.json and OUT.csv (default: print the table only); stopped, the same command goes on from the finished episodes (OUT.in-progress.jsonl)",
+    )
     ev.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=_eval)
@@ -647,7 +662,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"p3 {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"\np3 {args.command}: interrupted (demos, train, sweep and teach resume where they stopped when run again)", file=sys.stderr)
+        print(f"\np3 {args.command}: interrupted (demos, train, sweep, benchmark, teach and eval --out resume where they stopped when run again)", file=sys.stderr)
         return 130
 
 
