@@ -59,6 +59,32 @@ def copy_of(store, tmp_path):
     return out
 
 
+def test_a_unit_stopped_after_its_test_before_its_row_was_stored_keeps_its_episodes(store, tmp_path):
+    from dataclasses import asdict
+
+    from p3.benchmark import _resume_file, run_unit
+
+    out = copy_of(store, tmp_path)
+    grid = load_benchmark(grid_file(tmp_path, SMALL))
+    unit = grid.units()[0]
+    db = sqlite3.connect(out / "benchmark.sqlite")
+    with db:
+        db.execute("DELETE FROM units WHERE unit = ?", (unit.key,))
+        db.execute("DELETE FROM results WHERE unit = ?", (unit.key,))
+    db.close()
+    run_unit(json.loads(json.dumps(asdict(grid))), asdict(unit), str(out))  # a worker's part; the stop comes before the store's
+    kept = _resume_file(out, unit)
+    header, *episodes = [json.loads(line) for line in kept.read_text().splitlines()]
+    assert len(episodes) == 2
+    # Marked, so that the row shows where it came from: the next run takes the kept episodes, runs none.
+    for e in episodes:
+        e["outcome"]["success"] = not e["outcome"]["success"]
+    kept.write_text("".join(json.dumps(line) + "\n" for line in [header, *episodes]))
+    rows = {r["unit"]: r for r in read_rows(run_benchmark(grid, out, workers=1, progress=False))}
+    assert [e["success"] for e in json.loads(rows[unit.key]["episodes"])] == [e["outcome"]["success"] for e in episodes]
+    assert not kept.exists()  # removed once the row is stored
+
+
 def test_a_unit_whose_recipe_changed_since_is_refused_then_retrained_on_request(store, tmp_path):
     out = copy_of(store, tmp_path)
     db_path = out / "benchmark.sqlite"

@@ -101,3 +101,17 @@ def test_a_stopped_p3_eval_goes_on_from_its_finished_episodes(tmp_path, monkeypa
     resumed = json.loads((tmp_path / "e.json").read_text())
     assert json.dumps(resumed["episodes"]) == json.dumps(whole["episodes"]) and json.dumps(resumed["steps"]) == json.dumps(whole["steps"])
     assert not (tmp_path / "e.in-progress.jsonl").exists()
+    # Stopped after the last episode, while OUT was written: the episodes are kept, none runs again.
+    real_write = evaluation.write_results
+
+    def stopped_write(result, out):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(evaluation, "write_results", stopped_write)
+    assert main([*command, "--out", str(tmp_path / "f")]) == 130
+    assert (tmp_path / "f.in-progress.jsonl").is_file()
+    monkeypatch.setattr(evaluation, "write_results", real_write)
+    picks.clear()
+    assert main([*command, "--out", str(tmp_path / "f")]) == 0 and picks == []
+    assert json.loads((tmp_path / "f.json").read_text())["episodes"] == resumed["episodes"]
+    assert not (tmp_path / "f.in-progress.jsonl").exists()

@@ -271,8 +271,11 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1, wait:
     # episodes, kept beside the model under the unit's name (a TRAINED_ON unit shares the directory).
     # The table has no use for the transport's error from the oracle's pick: left out, the test costs
     # about half of what it did (one place of two a step; BENCHMARKS.md, "The closed-loop test without the transport's error").
-    resume_file = run_dir / f"evaluating-{unit.key}.jsonl"
-    result = evaluate(model, test_dir, recipe.inference, episodes=grid.test_episodes, progress=False, resume_file=resume_file, transport_errors=False)
+    # The file stays until run_benchmark has stored the row: a stop between the two keeps the episodes.
+    result = evaluate(
+        model, test_dir, recipe.inference, episodes=grid.test_episodes, progress=False, resume_file=_resume_file(root, unit),
+        transport_errors=False, keep_resume_file=True,
+    )
     s = result["summary"]
     config = json.loads((run_dir / "config.json").read_text())
     return {
@@ -282,6 +285,11 @@ def run_unit(grid_dict: dict, unit_dict: dict, out: str, threads: int = 1, wait:
         "inference": json.dumps(recipe.inference.to_dict()), "episodes": json.dumps(result["episodes"]),
         "settings": json.dumps(unit_settings(grid, unit)),
     }
+
+
+def _resume_file(root: Path, unit: BenchmarkUnit) -> Path:
+    """Where a unit's evaluation keeps its finished episodes, beside the model it tests."""
+    return root / "units" / unit.model_key / f"evaluating-{unit.key}.jsonl"
 
 
 @contextlib.contextmanager
@@ -399,6 +407,8 @@ def run_benchmark(
                 cols = list(row)
                 db.execute(f"INSERT OR REPLACE INTO results ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})", [row[c] for c in cols])
             db.execute("INSERT OR REPLACE INTO units VALUES (?, ?, ?, ?)", (unit.key, "done" if error is None else "failed", error, seconds))
+        if row is not None:  # stored: its episodes are no longer needed (on Ray a worker's own disk may keep them, unused)
+            _resume_file(out, unit).unlink(missing_ok=True)
         shown.update(1)
         if error is not None:
             shown.write(f"unit {unit.key} failed: {error.splitlines()[0]}", file=sys.stderr)

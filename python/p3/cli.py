@@ -209,7 +209,8 @@ def _eval(args: argparse.Namespace) -> int:
         print(f"inference: {_describe(inference)}", file=sys.stderr)
     demos = Demonstrations(args.data)
     if demos.simulated:
-        result = evaluate(model, demos, inference, episodes=args.episodes, progress=not args.quiet, resume_file=_in_progress(args.out))
+        resume = _in_progress(args.out)  # kept until OUT is written: a stop in between loses no episode
+        result = evaluate(model, demos, inference, episodes=args.episodes, progress=not args.quiet, resume_file=resume, keep_resume_file=True)
     else:  # recordings: each module against the recorded poses; nothing can be executed
         print(f"{args.data}: recordings the simulator cannot replay; attention and transport errors against the recorded poses", file=sys.stderr)
         result = evaluate_recordings(model, demos, inference, episodes=args.episodes)
@@ -219,6 +220,7 @@ def _eval(args: argparse.Namespace) -> int:
     if args.out:
         for path in write_results(result, args.out):
             print(f"wrote {path}")
+        _in_progress(args.out).unlink(missing_ok=True)
     return 0
 
 

@@ -72,7 +72,7 @@ class ModelPolicy:
 
 def evaluate(
     model: Transporter, data: str | os.PathLike | Demonstrations, inference: InferenceConfig, episodes: int | None = None, progress: bool = True,
-    resume_file: str | os.PathLike | None = None, transport_errors: bool = True,
+    resume_file: str | os.PathLike | None = None, transport_errors: bool = True, keep_resume_file: bool = False,
 ) -> dict:
     """Per-step errors, per-episode outcomes and their summary over the seeds of a test directory:
     errors are means over the steps (every attempt), the success rate is over the episodes.
@@ -82,9 +82,13 @@ def evaluate(
     rows): one place inference a step fewer, the same outcomes. `resume_file`: where finished episodes
     are kept while the evaluation runs, so that a stopped one goes on from them (`evaluate_policy`);
     keyed by the model's weights, settings and inference (and the task, the data's rendering and p3's
-    version), so that another model's partial evaluation is not reused."""
+    version), so that another model's partial evaluation is not reused. `keep_resume_file`: as in
+    `evaluate_policy`."""
     key = _evaluation_key(model, inference) if resume_file is not None else ""
-    result = evaluate_policy(ModelPolicy(model, inference), data, episodes, progress, resume_file=resume_file, resume_key=key, transport_errors=transport_errors)
+    result = evaluate_policy(
+        ModelPolicy(model, inference), data, episodes, progress, resume_file=resume_file, resume_key=key, transport_errors=transport_errors,
+        keep_resume_file=keep_resume_file,
+    )
     return {"task": result["task"], "inference": inference.to_dict(), "steps": result["steps"], "episodes": result["episodes"], "summary": result["summary"]}
 
 
@@ -134,12 +138,15 @@ def _resumed_episodes(path: Path, header: dict, seeds: list[int]) -> list[dict]:
 def evaluate_policy(
     policy: Policy, data: str | os.PathLike | Demonstrations, episodes: int | None = None, progress: bool = True,
     resume_file: str | os.PathLike | None = None, resume_key: str = "", transport_errors: bool = True,
+    keep_resume_file: bool = False,
 ) -> dict:
     """`evaluate` for any policy: the closed loop over the seeds of a test directory, with the task, the
     per-step rows, the per-episode outcomes and their summary. With `resume_file`, each finished episode
     is appended to it, and the episodes it holds for `resume_key` are not run again (an episode's
     outcome depends on its seed alone, so the rows are those of an evaluation run through); the file is
-    removed when the evaluation completes. `transport_errors`: as in `evaluate`."""
+    removed when the evaluation completes, or with `keep_resume_file` left for the caller to remove once
+    it has stored the result (a stop in between then costs nothing: the file holds every episode, and
+    the next run reads them all and runs none). `transport_errors`: as in `evaluate`."""
     demos = data if isinstance(data, Demonstrations) else Demonstrations(data)
     env = make_env(demos.task, render=demos.metadata.get("render", "cameras"))
     policy.check_workspace(env.workspace, f"the simulator of {demos.task}")
@@ -206,7 +213,7 @@ def evaluate_policy(
         shown.update(1)
         shown.set_postfix_str(f"{sum(o['success'] for o in outcomes)} succeeded", refresh=False)
     shown.close()
-    if resume is not None:
+    if resume is not None and not keep_resume_file:
         resume.unlink(missing_ok=True)
     return {"task": demos.task, "steps": rows, "episodes": outcomes, "summary": summarize(rows, outcomes)}
 
