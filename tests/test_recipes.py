@@ -48,6 +48,14 @@ def test_p3_and_p3_fast_are_evaluated_with_the_four_turns_pick_candidates_and_2_
     assert fewer == dataclasses.replace(fast, quarter_views=False)  # that one setting, the rest the recipe's
 
 
+def test_c4_fast_is_p3_fast_on_the_c4_network_from_one_view():
+    _, fast_model, fast_train, fast = resolved("--recipe", "p3-fast")
+    recipe, model, train, inference = resolved("--recipe", "c4-fast")
+    assert model == dataclasses.replace(fast_model, backbone="c4") and train == fast_train
+    assert inference == dataclasses.replace(fast, turned_view=False, quarter_views=False)
+    assert recipe.inference_config(model) == inference  # nothing left for one_view_for_c4 to take away
+
+
 def test_a_c4_model_is_meant_for_one_view_unless_the_views_are_asked_for(capsys):
     from p3.cli import _one_view_for_c4
 
@@ -168,7 +176,7 @@ def test_help_shows_every_default(command):
         shown = formatter._get_help_string(action)
         assert "default" in shown or "required" in shown, f"--help of p3 {command} shows no default for {action.option_strings}"
     if command == "train":
-        assert "0.001 (p3), 0.001 (p3-fast), 0.0001 (paper), 0.0001 (baseline)" in " ".join(sub.format_help().split())
+        assert "0.001 (p3), 0.001 (p3-fast), 0.001 (c4-fast), 0.0001 (paper), 0.0001 (baseline)" in " ".join(sub.format_help().split())
 
 
 @pytest.fixture(scope="module")

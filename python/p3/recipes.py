@@ -31,6 +31,12 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
   went from 8 of 40 to 1), the strict one 42% to 45%; the L's level. Checked on 60 test episodes:
   the T 78% -> 97% loose and 55% -> 60% strict, the double L, the L and the cube within 2 points
   (RESULTS.md, "The place's first round"). It doubles the place's inference (2.0x).
+- `c4-fast`: `p3-fast` on the C4 network (`backbone="c4"`: a quarter turn of the scene turns its
+  logits exactly), from one view, since its turned views repeat its own. Meant for one or a few
+  demonstrations of objects without a symmetry: the L from one demonstration 94 +- 8% under ravens'
+  loose test against `p3-fast`'s 57% (seed 0), strict 16 +- 6% against 8%; level with `p3-fast` on
+  the cube (from 1 and from 10 demonstrations) and behind it on the L from 10 (47 +- 23% against
+  67 +- 12%; RESULTS.md, "The C4 backbone, exact").
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.
@@ -118,6 +124,13 @@ MEASURED_INFERENCE = dataclasses.replace(
     InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True, pick_candidates=49), place=RotationSearch("iterative", 36, iterations=2, scale=6)
 )
 
+# The training of `p3-fast` and `c4-fast`. Symmetric labels: a cube from one demonstration 41 +- 20%
+# against 12-18% without (RESULTS.md, "Fewer steps"); objects without symmetry train as before.
+FAST_TRAINING = MappingProxyType(dict(
+    method="exact", steps=1000, batch_size=1, lr=1e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True,
+    position_sigma=0.5, ema=0.999,
+))
+
 RECIPES: Mapping[str, Recipe] = _recipes(
     Recipe(
         "p3",
@@ -132,13 +145,16 @@ RECIPES: Mapping[str, Recipe] = _recipes(
         "the p3 recipe in a fifth of the steps: 1000, cosine learning rate, 11 place negatives, symmetric labels, the four turns of the scene, the pick among 49 candidates, a place search of 2 x 36 angles",
         preset="cpu",
         model=dict(attention="ic", transport="qr", place_anchor="crop"),
-        # Symmetric labels: a cube from one demonstration 41 +- 20% against 12-18% without (RESULTS.md,
-        # "Fewer steps"); objects without symmetry train as before.
-        train=dict(
-            method="exact", steps=1000, batch_size=1, lr=1e-3, lr_schedule="cosine", warmup_steps=100, place_negatives=11, symmetric_labels=True,
-            position_sigma=0.5, ema=0.999,
-        ),
+        train=FAST_TRAINING,
         inference=MEASURED_INFERENCE,
+    ),
+    Recipe(
+        "c4-fast",
+        "p3-fast on the C4 network, from one view: for one or a few demonstrations of objects without a symmetry",
+        preset="cpu",
+        model=dict(attention="ic", transport="qr", place_anchor="crop", backbone="c4"),
+        train=FAST_TRAINING,
+        inference=one_view_for_c4(MEASURED_INFERENCE, ModelConfig(backbone="c4")),
     ),
     Recipe(
         "paper",
