@@ -4,6 +4,7 @@ one row a unit in a resumable store, and the table with the published anchors in
 from __future__ import annotations
 
 import json
+import re
 import sqlite3
 
 import pytest
@@ -419,6 +420,31 @@ def test_the_cli_prints_and_writes_the_table_of_what_is_done(store, tmp_path, ca
         assert unit.endswith(f"-s{seed}") and int(success) == e["success"] and float(loose) == pytest.approx(e["loose"], abs=1e-4)
     with sqlite3.connect(path) as db:
         assert db.execute("SELECT COUNT(*) FROM units WHERE status = 'done'").fetchone() == (2,)
+
+
+def test_stores_of_other_grids_on_the_same_episodes_share_one_table(store, tmp_path, capsys):
+    _, root = store
+    other = SMALL.replace('recipes = ["baseline"]', 'recipes = ["p3-fast"]').replace("seeds = [0, 1]", "seeds = [0]")
+    run_benchmark(load_benchmark(grid_file(tmp_path, other)), tmp_path / "fast", workers=1, progress=False)
+    table = tmp_path / "t.md"
+
+    def tabulate(*also):
+        return main(["benchmark", str(grid_file(root, SMALL)), "--out", str(root / "out"), *(a for d in also for a in ("--also", str(d))), "--table-only", "--markdown", str(table), "--quiet"])
+
+    assert tabulate(tmp_path / "fast") == 0
+    assert "| block-insertion-cube | baseline |" in table.read_text() and "| block-insertion-cube | p3-fast |" in table.read_text()
+    capsys.readouterr()
+    written = table.read_text()
+    (tmp_path / "later").mkdir()
+    run_benchmark(load_benchmark(grid_file(tmp_path / "later", other + "test_seed_start = 100\n")), tmp_path / "later-episodes", workers=1, progress=False)
+    for also, refusal in (
+        (root / "out", r"unit block-insertion-cube-n1-baseline-s0 is in two stores"),
+        (tmp_path / "later-episodes", r"block-insertion-cube: .*later-episodes tested unit block-insertion-cube-n1-p3-fast-s0 on other episodes"),
+        (tmp_path / "nothing", "no benchmark store"),
+    ):
+        assert tabulate(also) == 2
+        assert re.search(refusal, capsys.readouterr().err)
+        assert table.read_text() == written  # nothing written
 
 
 def test_the_example_grids_load():

@@ -35,7 +35,7 @@ from .config import PRESETS
 from .files import atomic_write, read_grid_file
 from .progress import bar
 
-__all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "episodes_csv", "load_benchmark", "plot_success", "read_rows", "run_benchmark", "unit_settings", "table_latex", "table_markdown"]
+__all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "episodes_csv", "load_benchmark", "plot_success", "read_rows", "read_stores", "run_benchmark", "unit_settings", "table_latex", "table_markdown"]
 
 # Published success rates (%) at 1 / 10 / 100 demonstrations, all under ravens' loose test (kits: the
 # mean fraction of objects matched): Transporter Networks (Zeng et al., CoRL 2020) and Equivariant
@@ -461,6 +461,27 @@ def read_rows(path: str | os.PathLike) -> list[dict]:
     with sqlite3.connect(path) as db:
         db.row_factory = sqlite3.Row
         return [dict(r) for r in db.execute("SELECT * FROM results ORDER BY task, recipe, demos, seed")]
+
+
+def read_stores(paths: list[str | os.PathLike]) -> list[dict]:
+    """The rows of several stores in one table (e.g. a grid of another recipe beside cpu.toml's), each
+    unit once, each task tested on the same episodes in every store: a unit in two stores, or a task
+    whose stores hold other test episodes, raises a BenchmarkError naming it."""
+    rows, where, seeds = [], {}, {}
+    for path in paths:
+        for row in read_rows(path):
+            if row["unit"] in where:
+                raise BenchmarkError(f"unit {row['unit']} is in two stores ({where[row['unit']]} and {path}); keep it in one")
+            where[row["unit"]] = path
+            tested = sorted(e["seed"] for e in json.loads(row["episodes"]))
+            first = seeds.setdefault(row["task"], (tested, path))
+            if first[0] != tested:
+                raise BenchmarkError(
+                    f"{row['task']}: {path} tested unit {row['unit']} on other episodes than {first[1]} did "
+                    f"(seeds {tested[0]}-{tested[-1]}, {len(tested)} episodes, against {first[0][0]}-{first[0][-1]}, {len(first[0])}); their cells would not compare"
+                )
+            rows.append(row)
+    return sorted(rows, key=lambda r: (r["task"], r["recipe"], r["demos"], r["seed"]))
 
 
 def episodes_csv(rows: list[dict]) -> str:

@@ -326,13 +326,13 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _benchmark(args: argparse.Namespace) -> int:
-    from p3.benchmark import episodes_csv, load_benchmark, plot_success, read_rows, run_benchmark, table_latex, table_markdown
+    from p3.benchmark import episodes_csv, load_benchmark, plot_success, read_stores, run_benchmark, table_latex, table_markdown
     from p3.files import atomic_write
 
     grid = load_benchmark(args.grid)
     if not args.table_only:
         run_benchmark(grid, args.out, workers=args.workers, threads=args.threads, use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.quiet, rerun_changed=args.rerun_changed)
-    rows = read_rows(args.out)
+    rows = read_stores([args.out, *args.also])
     if not rows:
         print(f"{args.out}: no unit is done yet; nothing to tabulate or plot")
         return 0
@@ -519,6 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the units as Ray tasks (on the cluster at ADDRESS, else a local Ray; default: the local pool)")
     bm.add_argument("--table-only", action="store_true", help="run nothing: the table of the units done so far")
     bm.add_argument("--rerun-changed", action="store_true", help="train again the done units whose recipe has changed since, or evaluate them again from their kept snapshot where only its inference changed (default: refuse, naming them)")
+    bm.add_argument("--also", action="append", default=[], metavar="DIR", help="tabulate and plot the units of this benchmark directory too (another grid's, on the same test episodes); repeatable")
     bm.add_argument("--markdown", help="also write the table to this file (default: print only)")
     bm.add_argument("--latex", help="also write the table as LaTeX (booktabs) to this file (default: none)")
     bm.add_argument("--plot", help="also plot success against demonstrations per task to this PNG (default: none)")
