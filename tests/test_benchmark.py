@@ -412,12 +412,13 @@ def test_the_cli_prints_and_writes_the_table_of_what_is_done(store, tmp_path, ca
     assert "| block-insertion-cube | baseline |" in out and "(n = 2)" in out and (tmp_path / "t.md").read_text().startswith("| task | model |")
     assert "block-insertion-cube & baseline &" in (tmp_path / "t.tex").read_text() and (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     episodes = (tmp_path / "e.csv").read_text().splitlines()
-    assert episodes[0] == "unit,task,demos,recipe,seed,episode_seed,steps,success,loose" and len(episodes) == 1 + 2 * 2  # two units, two episodes each
+    assert episodes[0] == "unit,task,demos,recipe,seed,episode_seed,steps,success,loose,placed" and len(episodes) == 1 + 2 * 2  # two units, two episodes each
     stored = {(r["unit"], e["seed"]): e for r in read_rows(path) for e in json.loads(r["episodes"])}
     for line in episodes[1:]:
-        unit, _, _, _, seed, episode_seed, _, success, loose = line.split(",")
+        unit, _, _, _, seed, episode_seed, _, success, loose, placed = line.split(",")
         e = stored[unit, int(episode_seed)]
         assert unit.endswith(f"-s{seed}") and int(success) == e["success"] and float(loose) == pytest.approx(e["loose"], abs=1e-4)
+        assert float(placed) == e["placed"] == float(e["success"])  # one object: placed is the success
     with sqlite3.connect(path) as db:
         assert db.execute("SELECT COUNT(*) FROM units WHERE status = 'done'").fetchone() == (2,)
 

@@ -6,6 +6,7 @@ second in all."""
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 
@@ -69,3 +70,38 @@ def test_the_oracle_policy_succeeds_in_every_episode_without_error(test_set):
 def test_the_oracle_in_another_frame_fails(test_set, frame):
     result = evaluate_policy(OraclePolicy(FRAMES[frame]), test_set, progress=False)
     assert result["summary"]["success_rate"] <= 0.1, result["summary"]  # measured: 0
+
+
+class OracleForFirst:
+    """The oracle until `n` objects of the scene are placed, then picks outside the workspace (a failed
+    attempt that moves nothing)."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.oracle = n, OraclePolicy()
+
+    def check_workspace(self, workspace, what) -> None:
+        pass
+
+    def pick(self, obs, scene) -> SE2:
+        placed = len(scene.objects) - len(scene.pending())
+        return self.oracle.pick(obs, scene) if placed < self.n else SE2(-10.0, -10.0, 0.0)
+
+    def place(self, obs, scene, pick: SE2) -> SE2:
+        return self.oracle.place(obs, scene, pick) if pick.x > -5 else pick
+
+
+def test_an_episode_records_the_fraction_of_objects_flat_in_their_slots(tmp_path):
+    from p3.benchmark import table_markdown
+
+    kits = Demonstrations(generate("assembling-kits", 3, "test", tmp_path / "kits", render="ortho", progress=False))
+    whole = evaluate_policy(OraclePolicy(), kits, progress=False)
+    assert [e["placed"] for e in whole["episodes"]] == [1.0 if e["success"] else e["placed"] for e in whole["episodes"]]
+    two = evaluate_policy(OracleForFirst(2), kits, progress=False)
+    assert [e["placed"] for e in two["episodes"]] == [0.4] * 3 and not any(e["success"] for e in two["episodes"])
+    assert two["summary"]["objects_placed_rate"] == pytest.approx(0.4) and two["summary"]["success_rate"] == 0
+    # The benchmark table gives the kits' strict cell the fraction beside it, where every episode has it.
+    row = {"unit": "u", "task": "assembling-kits", "demos": 10, "recipe": "p3-fast", "seed": 0, "success": 0.0, "loose_success": 0.5,
+           "execution_mm": 1.0, "execution_deg": 1.0, "steps": 1, "train_seconds": 60.0, "test_episodes": 3, "episodes": json.dumps(two["episodes"])}
+    assert "| 0% (n = 1), 40% of objects / 50% (n = 1) |" in table_markdown([row])
+    older = [{k: v for k, v in e.items() if k != "placed"} for e in two["episodes"]]
+    assert "| 0% (n = 1) / 50% (n = 1) |" in table_markdown([{**row, "episodes": json.dumps(older)}])

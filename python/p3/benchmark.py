@@ -486,11 +486,13 @@ def read_stores(paths: list[str | os.PathLike]) -> list[dict]:
 
 def episodes_csv(rows: list[dict]) -> str:
     """Every test episode behind the table, one CSV line each: the unit, its episode's seed, how many
-    pick-and-places it took, and both success tests."""
-    out = ["unit,task,demos,recipe,seed,episode_seed,steps,success,loose"]
+    pick-and-places it took, both success tests, and the fraction of objects flat in their slots (empty
+    for an episode tested before it was recorded)."""
+    out = ["unit,task,demos,recipe,seed,episode_seed,steps,success,loose,placed"]
     for r in rows:
         for e in json.loads(r["episodes"]):
-            out.append(f"{r['unit']},{r['task']},{r['demos']},{r['recipe']},{r['seed']},{e['seed']},{e['steps']},{int(e['success'])},{float(e['loose']):.4g}")
+            placed = "" if e.get("placed") is None else f"{float(e['placed']):.4g}"
+            out.append(f"{r['unit']},{r['task']},{r['demos']},{r['recipe']},{r['seed']},{e['seed']},{e['steps']},{int(e['success'])},{float(e['loose']):.4g},{placed}")
     return "\n".join(out) + "\n"
 
 
@@ -524,7 +526,7 @@ class _Line:
 
     task: str
     model: str
-    cells: list[tuple[list[float], list[float]] | None]
+    cells: list[tuple[list[float], ...] | None]  # (strict, loose[, objects placed]) over seeds
     published: bool = False
     execution: tuple[float, float] | None = None
     steps: int | None = None
@@ -540,7 +542,7 @@ def _lines(rows: list[dict]) -> tuple[list[int], list[_Line]]:
             cells = []
             for n in demos:
                 at = [r for r in mine if r["demos"] == n]
-                cells.append(([r["success"] for r in at], [r["loose_success"] for r in at]) if at else None)
+                cells.append(([r["success"] for r in at], [r["loose_success"] for r in at], [_objects_placed(r) for r in at]) if at else None)
             last = [r for r in mine if r["demos"] == max(r2["demos"] for r2 in mine)]
             execution = (float(np.nanmean([r["execution_mm"] for r in last])), float(np.nanmean([r["execution_deg"] for r in last])))
             lines.append(_Line(task, recipe, cells, execution=execution, steps=last[0]["steps"], minutes=_mean_minutes([r["train_seconds"] for r in last])))
@@ -552,11 +554,28 @@ def _lines(rows: list[dict]) -> tuple[list[int], list[_Line]]:
     return demos, lines
 
 
+def _objects_placed(row: dict) -> float | None:
+    """The mean over a unit's episodes of the fraction of objects flat in their slots; None for a
+    unit tested before the episodes recorded it."""
+    placed = [e.get("placed") for e in json.loads(row.get("episodes") or "[]")]
+    return None if not placed or None in placed else float(np.mean(placed))
+
+
+def _strict(cell: tuple, task: str) -> str:
+    """A cell's strict success; for the kits (five objects) with the fraction of objects flat in their
+    slots beside it, the strict counterpart of the loose test's fraction, where every seed recorded it."""
+    text = _cell(cell[0])
+    objects = cell[2] if len(cell) > 2 else []
+    if task.startswith("assembling-kits") and objects and None not in objects:
+        text += f", {100 * np.mean(objects):.0f}% of objects"
+    return text
+
+
 def _caption(rows: list[dict]) -> str:
     episodes = sorted({r["test_episodes"] for r in rows})
     return (
         f"Strict: p3's physical test (every object flat in its slot); loose: ravens' test (within 1 cm and 15 degrees of a target, "
-        f"modulo the object's symmetry; kits: the fraction of objects). {'/'.join(map(str, episodes))} test episodes per unit; mean ± sample "
+        f"modulo the object's symmetry; kits: the fraction of objects, beside the strict test's own fraction where recorded). {'/'.join(map(str, episodes))} test episodes per unit; mean ± sample "
         "standard deviation over training seeds. Published rows are the papers' numbers under the loose test (block insertion there: "
         "ravens' L block; kits: shapes held out of training, as in assembling-kits-unseen, whose units are the assembling-kits models "
         "tested on those shapes), not measured here. Execution error and training time at the largest number of demonstrations."
@@ -575,7 +594,7 @@ def table_markdown(rows: list[dict]) -> str:
             cells = [f"- / {100 * c[1][0]:g}% (published)" if c else "-" for c in line.cells]
             out.append(f"| {line.task} | {line.model} (published, loose) | " + " | ".join(cells) + " | - | - | - |")
         else:
-            cells = [f"{_cell(c[0])} / {_cell(c[1])}" if c else "-" for c in line.cells]
+            cells = [f"{_strict(c, line.task)} / {_cell(c[1])}" if c else "-" for c in line.cells]
             mm, deg = line.execution
             out.append(f"| {line.task} | {line.model} | " + " | ".join(cells) + f" | {mm:.2f} / {deg:.2f} | {line.steps} | {_minutes(line)} |")
     return "\n".join(out) + "\n\n" + _caption(rows) + "\n"
@@ -599,7 +618,7 @@ def table_latex(rows: list[dict]) -> str:
             cells = [f"-- & \\textit{{{100 * c[1][0]:g}\\%}}" if c else "-- & --" for c in line.cells]
             out.append(f"{tex(line.task)} & \\textit{{{tex(line.model)}}} (published) & " + " & ".join(cells) + " & -- & -- & -- \\\\")
         else:
-            cells = [f"{tex(_cell(c[0]))} & {tex(_cell(c[1]))}" if c else "-- & --" for c in line.cells]
+            cells = [f"{tex(_strict(c, line.task))} & {tex(_cell(c[1]))}" if c else "-- & --" for c in line.cells]
             mm, deg = line.execution
             out.append(f"{tex(line.task)} & {tex(line.model)} & " + " & ".join(cells) + f" & {mm:.2f} / {deg:.2f} & {line.steps} & {_minutes(line)} \\\\")
     out += ["\\bottomrule", "\\end{tabular}", "% " + _caption(rows)]

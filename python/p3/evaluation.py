@@ -204,7 +204,10 @@ def evaluate_policy(
                 break
         # An episode succeeds when every object ends in its slot within the task's steps (a retry after
         # a failed attempt counts, as in the simulator's episode); its steps are attempts, not trials.
-        outcomes.append({"seed": ep.seed, "steps": len(rows) - steps_before, "success": not env.scene.pending(), "loose": metrics.loose_success(env.scene)})
+        # `placed`: the fraction of the objects flat in their slots, p3's strict test object by object
+        # (kits: the strict counterpart of the loose test's fraction; one object: the success itself).
+        placed = 1.0 - len(env.scene.pending()) / len(env.scene.objects)
+        outcomes.append({"seed": ep.seed, "steps": len(rows) - steps_before, "success": not env.scene.pending(), "loose": metrics.loose_success(env.scene), "placed": placed})
         if resume is not None:
             with open(resume, "a") as f:  # NaN errors are written as NaN, which json reads back
                 f.write(json.dumps({"rows": rows[steps_before:], "outcome": outcomes[-1]}) + "\n")
@@ -330,6 +333,9 @@ def summarize(rows: list[dict], episodes: list[dict]) -> dict:
     # ravens' loose test (1 cm, 15 degrees; kits: the fraction of objects), where the episodes have it
     loose = [e["loose"] for e in episodes if "loose" in e]
     out["loose_success_rate"] = float(np.mean(loose)) if loose else float("nan")
+    # Over every episode or none: a resumed evaluation of an older p3 has it for some episodes only.
+    placed = [e.get("placed") for e in episodes]
+    out["objects_placed_rate"] = float(np.mean(placed)) if placed and None not in placed else float("nan")
     out["steps"] = len(rows)
     out["episodes"] = len(episodes)
     return out
