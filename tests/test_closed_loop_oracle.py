@@ -14,7 +14,7 @@ import pytest
 
 from p3 import SE2, Oracle
 from p3.data import Demonstrations, generate
-from p3.evaluation import evaluate_policy
+from p3.evaluation import evaluate_policy, format_table
 
 EPISODES = 10
 
@@ -99,6 +99,7 @@ def test_an_episode_records_the_fraction_of_objects_flat_in_their_slots(tmp_path
     two = evaluate_policy(OracleForFirst(2), kits, progress=False)
     assert [e["placed"] for e in two["episodes"]] == [0.4] * 3 and not any(e["success"] for e in two["episodes"])
     assert two["summary"]["objects_placed_rate"] == pytest.approx(0.4) and two["summary"]["success_rate"] == 0
+    assert format_table({"two": two}).endswith("| 0% | 40% | 40% |")  # strict, loose, objects flat
     # The benchmark table gives the kits' strict cell the fraction beside it, where every episode has it.
     row = {"unit": "u", "task": "assembling-kits", "demos": 10, "recipe": "p3-fast", "seed": 0, "success": 0.0, "loose_success": 0.5,
            "execution_mm": 1.0, "execution_deg": 1.0, "steps": 1, "train_seconds": 60.0, "test_episodes": 3, "episodes": json.dumps(two["episodes"])}

@@ -358,16 +358,17 @@ def summary_of(result: dict) -> dict:
 
 
 def format_table(results: dict[str, dict]) -> str:
-    """A markdown table of mean errors, one row per named result."""
+    """A markdown table of mean errors, one row per named result; success under both tests, and the
+    fraction of objects flat in their slots (the kits' five; for one object the success itself)."""
     lines = [
-        "| model | attention mm | attention deg | transport mm | transport deg | execution mm | execution deg | success | loose success (1 cm, 15 deg) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| model | attention mm | attention deg | transport mm | transport deg | execution mm | execution deg | success | loose success (1 cm, 15 deg) | objects flat in their slots |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         s = r["summary"]
         lines.append(
             f"| {name} | {s['attention_mm']:.2f} | {s['attention_deg']:.2f} | {s['transport_mm']:.2f} | {s['transport_deg']:.2f} | "
-            f"{s['execution_mm']:.2f} | {s['execution_deg']:.2f} | {_percent(s['success_rate'])} | {_percent(s.get('loose_success_rate'))} |"
+            f"{s['execution_mm']:.2f} | {s['execution_deg']:.2f} | {_percent(s['success_rate'])} | {_percent(s.get('loose_success_rate'))} | {_percent(s.get('objects_placed_rate'))} |"
         )
     return "\n".join(lines)
 
