@@ -410,6 +410,7 @@ def test_the_cli_prints_and_writes_the_table_of_what_is_done(store, tmp_path, ca
     assert main(["benchmark", str(grid_file(root, SMALL)), "--out", str(root / "out"), *args]) == 0
     out = capsys.readouterr().out
     assert "| block-insertion-cube | baseline |" in out and "(n = 2)" in out and (tmp_path / "t.md").read_text().startswith("| task | model |")
+    assert "of objects" not in out  # one object: the strict cell alone
     assert "block-insertion-cube & baseline &" in (tmp_path / "t.tex").read_text() and (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     episodes = (tmp_path / "e.csv").read_text().splitlines()
     assert episodes[0] == "unit,task,demos,recipe,seed,episode_seed,steps,success,loose,placed" and len(episodes) == 1 + 2 * 2  # two units, two episodes each
@@ -446,6 +447,24 @@ def test_stores_of_other_grids_on_the_same_episodes_share_one_table(store, tmp_p
         assert tabulate(also) == 2
         assert re.search(refusal, capsys.readouterr().err)
         assert table.read_text() == written  # nothing written
+
+
+def test_stores_of_other_tasks_are_merged_and_sorted(monkeypatch):
+    from p3 import benchmark
+
+    def row(task, recipe, demos, seeds):
+        return {"unit": f"{task}-n{demos}-{recipe}-s0", "task": task, "recipe": recipe, "demos": demos, "seed": 0,
+                "episodes": json.dumps([{"seed": s} for s in seeds])}
+
+    stores = {
+        "a": [row("block-insertion-l", "p3-fast", 10, [1, 3]), row("block-insertion-cube", "p3-fast", 10, [1, 3])],
+        "b": [row("block-insertion-t", "c4-fast", 1, [5, 7]), row("block-insertion-cube", "c4-fast", 1, [3, 1])],
+    }
+    monkeypatch.setattr(benchmark, "read_rows", lambda path: stores[path])
+    merged = benchmark.read_stores(["a", "b"])  # another task on other episodes is no conflict; the same episodes in any order are the same
+    assert [(r["task"], r["recipe"]) for r in merged] == [
+        ("block-insertion-cube", "c4-fast"), ("block-insertion-cube", "p3-fast"), ("block-insertion-l", "p3-fast"), ("block-insertion-t", "c4-fast")
+    ]
 
 
 def test_the_example_grids_load():

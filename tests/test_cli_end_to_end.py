@@ -82,6 +82,7 @@ def test_a_stopped_p3_eval_goes_on_from_its_finished_episodes(tmp_path, monkeypa
     command = ["eval", "--model", str(tmp_path / "m" / "step-000001.pt"), "--data", str(test_dir), "--inference", "discrete", "--no-quarter-views", "--no-turned-view", "--quiet"]
     assert main([*command, "--out", str(tmp_path / "whole")]) == 0
     whole = json.loads((tmp_path / "whole.json").read_text())
+    assert main(command) == 0 and not list(tmp_path.glob("*.in-progress.jsonl"))  # without --out: nothing kept
     picks, real_pick = [], evaluation.ModelPolicy.pick
 
     def pick(self, obs, scene):

@@ -90,12 +90,33 @@ class OracleForFirst:
         return self.oracle.place(obs, scene, pick) if pick.x > -5 else pick
 
 
+class TwoThenOneOff(OracleForFirst):
+    """Two objects placed flat, then a third once, 4 mm off: within ravens' 1 cm, not flat in its slot."""
+
+    def __init__(self) -> None:
+        super().__init__(2)
+
+    def pick(self, obs, scene) -> SE2:
+        placed = len(scene.objects) - len(scene.pending())
+        self.tries = 0 if placed == 0 else self.tries + (placed >= 2)
+        return self.oracle.pick(obs, scene) if self.tries <= 1 else SE2(-10.0, -10.0, 0.0)
+
+    def place(self, obs, scene, pick: SE2) -> SE2:
+        if pick.x < -5:
+            return pick
+        place = self.oracle.place(obs, scene, pick)
+        return SE2(place.x + 0.004, place.y, place.theta) if self.tries == 1 else place
+
+
 def test_an_episode_records_the_fraction_of_objects_flat_in_their_slots(tmp_path):
-    from p3.benchmark import table_markdown
+    from p3.benchmark import episodes_csv, table_markdown
+    from p3.evaluation import summarize
 
     kits = Demonstrations(generate("assembling-kits", 3, "test", tmp_path / "kits", render="ortho", progress=False))
     whole = evaluate_policy(OraclePolicy(), kits, progress=False)
-    assert [e["placed"] for e in whole["episodes"]] == [1.0 if e["success"] else e["placed"] for e in whole["episodes"]]
+    assert all(e["success"] and e["placed"] == 1.0 for e in whole["episodes"])
+    off = evaluate_policy(TwoThenOneOff(), kits, progress=False)
+    assert [(e["placed"], e["loose"]) for e in off["episodes"]] == [(0.4, 0.6)] * 3  # strict object by object, not the loose fraction
     two = evaluate_policy(OracleForFirst(2), kits, progress=False)
     assert [e["placed"] for e in two["episodes"]] == [0.4] * 3 and not any(e["success"] for e in two["episodes"])
     assert two["summary"]["objects_placed_rate"] == pytest.approx(0.4) and two["summary"]["success_rate"] == 0
@@ -106,3 +127,8 @@ def test_an_episode_records_the_fraction_of_objects_flat_in_their_slots(tmp_path
     assert "| 0% (n = 1), 40% of objects / 50% (n = 1) |" in table_markdown([row])
     older = [{k: v for k, v in e.items() if k != "placed"} for e in two["episodes"]]
     assert "| 0% (n = 1) / 50% (n = 1) |" in table_markdown([{**row, "episodes": json.dumps(older)}])
+    # A unit resumed across p3 versions has it for some episodes only: then nowhere.
+    mixed = [two["episodes"][0], *older[1:]]
+    assert "| 0% (n = 1) / 50% (n = 1) |" in table_markdown([{**row, "episodes": json.dumps(mixed)}])
+    assert math.isnan(summarize([], mixed)["objects_placed_rate"])
+    assert all(line.endswith(",") for line in episodes_csv([{**row, "episodes": json.dumps(older)}]).splitlines()[1:])  # empty, not 0
