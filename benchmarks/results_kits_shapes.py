@@ -15,6 +15,7 @@ Writes OUT/objects.csv (one row an object), OUT/steps.csv (one row a pick-and-pl
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import csv
 import math
 from collections import defaultdict
@@ -86,9 +87,12 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--tasks", default="assembling-kits-unseen,assembling-kits")
     ap.add_argument("--out", default="results/kits-shapes")
+    ap.add_argument("--repeat-radius", type=float, default=None, metavar="MM", help="InferenceConfig.repeat_radius_mm (default: the recipe's)")
     args = ap.parse_args()
     model, ckpt = load_checkpoint(args.model)
     inference = recipes.get(ckpt.get("recipe")).inference_config(model.cfg)
+    if args.repeat_radius is not None:
+        inference = dataclasses.replace(inference, repeat_radius_mm=args.repeat_radius)
     policy = ModelPolicy(model, inference)
     objects, steps = [], []
     for task in args.tasks.split(","):

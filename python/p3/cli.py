@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -136,6 +137,7 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
         base = dataclasses.replace(
             fresh, pick=dataclasses.replace(fresh.pick, refine=base.pick.refine), place=dataclasses.replace(fresh.place, refine=base.place.refine),
             subpixel=base.subpixel, turned_view=base.turned_view, quarter_views=base.quarter_views, pick_candidates=base.pick_candidates,
+            repeat_radius_mm=base.repeat_radius_mm,
         )
     if method == "discrete":
         given = [f"--{name.replace('_', '-')}" for name in ("iterations", "pick_scale", "place_scale") if getattr(args, name) is not None]
@@ -167,7 +169,10 @@ def _inference(args: argparse.Namespace, base: InferenceConfig) -> InferenceConf
     pick_candidates = base.pick_candidates if args.pick_candidates is None else args.pick_candidates
     if pick_candidates < 1:
         raise SystemExit(f"p3 {args.command}: error: --pick-candidates must be at least 1 (1: the position logits' argmax), got {pick_candidates}")
-    return InferenceConfig(pick, place, subpixel, turned_view, quarter_views, pick_candidates)
+    repeat_radius = base.repeat_radius_mm if args.repeat_radius is None else args.repeat_radius
+    if not (repeat_radius >= 0 and math.isfinite(repeat_radius)):
+        raise SystemExit(f"p3 {args.command}: error: --repeat-radius must be a distance >= 0 in mm (0: off), got {repeat_radius}")
+    return InferenceConfig(pick, place, subpixel, turned_view, quarter_views, pick_candidates, repeat_radius)
 
 
 def _one_view_for_c4(args: argparse.Namespace, model: ModelConfig, inference: InferenceConfig) -> InferenceConfig:
@@ -190,7 +195,9 @@ def _describe(inference: InferenceConfig) -> str:
 
     extras = [
         name for name, on in (("sub-pixel", inference.subpixel), ("sub-angle", inference.pick.refine or inference.place.refine), ("turned view", inference.turned_view), ("quarter views", inference.quarter_views)) if on
-    ] + ([f"pick among {inference.pick_candidates} candidates"] if inference.pick_candidates > 1 else [])
+    ] + ([f"pick among {inference.pick_candidates} candidates"] if inference.pick_candidates > 1 else []) + (
+        [f"no repeated pick within {inference.repeat_radius_mm:g} mm"] if inference.repeat_radius_mm else []
+    )
     return f"{inference.pick.method}: pick {search(inference.pick)}, place {search(inference.place)}" + "".join(f", {e}" for e in extras)
 
 
@@ -481,6 +488,10 @@ def _add_inference_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument(
         "--pick-candidates", type=int, default=None, metavar="K",
         help=f"choose the pick among the K highest pixels of the position logits by position and rotation scores together; 1: the argmax (not in the paper) (default: {default})",
+    )
+    p.add_argument(
+        "--repeat-radius", type=float, default=None, metavar="MM",
+        help=f"on an observation identical to the last one picked on (the attempt moved nothing), pick at least MM from the picks made on it; 0: off, the attempt is repeated (not in the paper) (default: {default})",
     )
 
 

@@ -334,7 +334,12 @@ class InferenceConfig:
     `pick_candidates` (not in the paper): the pick pixel is chosen among that many highest pixels of
     the position logits by the joint score log sum_theta exp(position + rotation score) over 36 grasp
     angles, so that the rotation estimator can move a pick that the position's blur put between two
-    grasps onto one of them; 1 (the paper's) takes the position's argmax."""
+    grasps onto one of them; 1 (the paper's) takes the position's argmax.
+    `repeat_radius_mm` (not in the paper; 0, off, in every recipe): asked again for a pick on an
+    observation identical to the one it last picked on (the attempt moved nothing: the jaws met the
+    object on their way down, or closed on nothing), the policy keeps this far from its earlier picks
+    on it, instead of repeating the attempt that failed; a deterministic policy otherwise repeats it
+    until the episode's attempts run out."""
 
     pick: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 18))
     place: RotationSearch = field(default_factory=lambda: RotationSearch("discrete", 36))
@@ -342,6 +347,7 @@ class InferenceConfig:
     turned_view: bool = False
     quarter_views: bool = False
     pick_candidates: int = 1
+    repeat_radius_mm: float = 0.0
 
     def __post_init__(self) -> None:
         for flag in ("subpixel", "turned_view", "quarter_views"):
@@ -349,6 +355,9 @@ class InferenceConfig:
                 _fail(flag, "True or False", getattr(self, flag))
         if isinstance(self.pick_candidates, bool) or not isinstance(self.pick_candidates, int) or self.pick_candidates < 1:
             _fail("pick_candidates", "an integer >= 1 (1: the position logits' argmax)", self.pick_candidates)
+        r = self.repeat_radius_mm
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or r < 0:
+            _fail("repeat_radius_mm", "a finite distance >= 0 in mm (0: off)", r)
         if self.quarter_views and not self.turned_view:
             _fail("quarter_views", "False without the turned view (the quarter views and the turned view are the four turns of the scene; three are no group)", True)
 
@@ -405,6 +414,7 @@ class InferenceConfig:
             d.get("turned_view", False),
             d.get("quarter_views", False),
             d.get("pick_candidates", 1),
+            d.get("repeat_radius_mm", 0.0),
         )
 
     def to_dict(self) -> dict:

@@ -22,7 +22,7 @@ from .config import InferenceConfig
 from .data import Demonstrations
 from .files import atomic_write
 from .progress import bar
-from .inference import infer_pick, infer_place
+from .inference import RepeatedPicks, infer_pick, infer_place
 from .model import Transporter, prepare_observations
 from .sim import make_env
 
@@ -52,6 +52,7 @@ class ModelPolicy:
         self.device = next(model.attention.parameters()).device
         self._obs: Observation | None = None
         self._x = None
+        self._repeats = RepeatedPicks()
 
     def _prepared(self, obs: Observation):
         if obs is not self._obs:
@@ -63,7 +64,11 @@ class ModelPolicy:
 
     def pick(self, obs: Observation, scene: Scene) -> SE2:
         inf = self.inference
-        return infer_pick(self.model, self._prepared(obs), inf)[0]
+        if not inf.repeat_radius_mm:
+            return infer_pick(self.model, self._prepared(obs), inf)[0]
+        pick = infer_pick(self.model, self._prepared(obs), inf, avoid=self._repeats.before(obs.height, obs.color))[0]
+        self._repeats.picked(pick)
+        return pick
 
     def place(self, obs: Observation, scene: Scene, pick: SE2) -> SE2:
         inf = self.inference
@@ -97,7 +102,10 @@ def _evaluation_key(model: Transporter, inference: InferenceConfig) -> str:
     model's settings (some, such as the place anchor, are in no weight) and the weights."""
     import hashlib
 
-    digest = hashlib.sha256(json.dumps([inference.to_dict(), model.cfg.to_dict()], sort_keys=True, default=str).encode())
+    settings = inference.to_dict()
+    if not settings["repeat_radius_mm"]:  # added since the first resume files: off, their key stays theirs
+        del settings["repeat_radius_mm"]
+    digest = hashlib.sha256(json.dumps([settings, model.cfg.to_dict()], sort_keys=True, default=str).encode())
     for module in (model.attention, model.transport):
         for name, tensor in module.state_dict().items():
             digest.update(name.encode())
@@ -106,6 +114,7 @@ def _evaluation_key(model: Transporter, inference: InferenceConfig) -> str:
 
 
 RESUME_FORMAT = 1  # in the first line of a resume file; one more whenever its rows or outcomes change
+# incompatibly (an added outcome that the summaries take only where every episode has it does not)
 
 
 def _resumed_episodes(path: Path, header: dict, seeds: list[int]) -> list[dict]:

@@ -8,7 +8,9 @@ that made the weights; every tensor it builds follows the model's device."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
+import numpy as np
 import torch
 
 from ._core import SE2
@@ -160,7 +162,9 @@ def _joint_scorer(model: Transporter, logits: torch.Tensor, views: list, quarter
     return joint
 
 
-def _best_candidate(model: Transporter, logits: torch.Tensor, views: list, candidates: int, subpixel: bool, quarter_views: bool) -> tuple[int, int, float, float]:
+def _best_candidate(
+    model: Transporter, logits: torch.Tensor, views: list, candidates: int, subpixel: bool, quarter_views: bool, allowed: torch.Tensor | None = None
+) -> tuple[int, int, float, float]:
     """The pick pixel (row, col) among the `candidates` highest pixels of the position logits (H, W)
     that maximises the joint score of position and rotation (`_joint_scorer`), and its sub-pixel
     offsets: the vertex of the parabola through the joint scores of the pixel and its two neighbours
@@ -170,7 +174,8 @@ def _best_candidate(model: Transporter, logits: torch.Tensor, views: list, candi
     above one that is not."""
     h, w = logits.shape
     joint = _joint_scorer(model, logits, views, quarter_views)
-    top = torch.topk(logits.reshape(-1), min(candidates, h * w)).indices
+    eligible = logits if allowed is None else logits.masked_fill(~allowed, -math.inf)  # the candidates only; scores and sub-pixel refinement see every pixel
+    top = torch.topk(eligible.reshape(-1), min(candidates, int(allowed.sum()) if allowed is not None else h * w)).indices
     pixels = torch.stack([top // w, top % w], dim=1)
     row, col = (int(v) for v in pixels[int(torch.argmax(joint(pixels)))])
     if not subpixel:
@@ -193,15 +198,20 @@ def predict_pick(
     turned_view: bool = False,
     quarter_views: bool = False,
     candidates: int = 1,
+    avoid: Sequence[SE2] = (),
+    avoid_mm: float = 0.0,
 ) -> tuple[SE2, torch.Tensor]:
     """The pick of one observation (1, 4, H, W): its gripper pose and the position logits (H, W).
     `subpixel=False` keeps the plain argmax (the pixel centre). `turned_view` and `quarter_views`: the
     logits are the mean of those of the scene and of the scene turned by pi (and by +-pi/2), turned
     back, positions and rotations alike (see `_pick_scores`); a mean, so that their softmax reads as
     one view's would. `candidates` > 1: the pick pixel is the best of that many highest position
-    pixels by position and rotation scores together (`_best_candidate`); 1 is the position's argmax."""
+    pixels by position and rotation scores together (`_best_candidate`); 1 is the position's argmax.
+    `avoid`, `avoid_mm`: the pick pixel is chosen among those whose centres lie more than `avoid_mm`
+    from every pose in `avoid` (all pixels where none is left)."""
     turns = view_turns(turned_view, quarter_views)
     h, w = obs.shape[-2:]
+    allowed = _away_from(model, avoid, avoid_mm, (h, w), obs.device)
     views = []
     logits = None
     for turn in turns:
@@ -211,9 +221,10 @@ def predict_pick(
         logits = view_logits if logits is None else logits + view_logits
     logits = logits / len(turns)
     if candidates > 1:
-        row, col, d_row, d_col = _best_candidate(model, logits[0], views, candidates, subpixel, quarter_views)
+        row, col, d_row, d_col = _best_candidate(model, logits[0], views, candidates, subpixel, quarter_views, allowed)
     else:
-        flat = int(torch.argmax(logits.reshape(-1)))
+        eligible = logits[0] if allowed is None else logits[0].masked_fill(~allowed, -math.inf)
+        flat = int(torch.argmax(eligible.reshape(-1)))
         row, col = flat // w, flat % w
         d_row, d_col = refine_peak(logits[0], row, col) if subpixel else (0.0, 0.0)
     px = torch.tensor([[row, col]], device=obs.device)
@@ -229,10 +240,46 @@ def predict_pick(
     return SE2(x, y, math.remainder(best, math.pi)), logits[0]
 
 
-def infer_pick(model: Transporter, obs: torch.Tensor, inference: InferenceConfig) -> tuple[SE2, torch.Tensor]:
-    """`predict_pick` with every setting of `inference`."""
+def _away_from(model: Transporter, avoid: Sequence[SE2], mm: float, shape: tuple[int, int], device) -> torch.Tensor | None:
+    """The pixels (H, W) whose centres lie more than `mm` from every pose of `avoid`; None where that
+    is every pixel, or where it would be none (then nothing is excluded)."""
+    if not avoid or mm <= 0:
+        return None
+    h, w = shape
+    rows = torch.arange(h, device=device, dtype=torch.float64)[:, None] + 0.5
+    cols = torch.arange(w, device=device, dtype=torch.float64)[None, :] + 0.5
+    x, y = _world(model, rows, cols)
+    allowed = torch.ones((h, w), dtype=torch.bool, device=device)
+    for pose in avoid:
+        allowed &= (x - pose.x) ** 2 + (y - pose.y) ** 2 > (mm / 1000) ** 2
+    return allowed if bool(allowed.any()) and not bool(allowed.all()) else None
+
+
+class RepeatedPicks:
+    """The picks a policy made on the observation it last picked on. Asked again on an identical one
+    (the attempt in between moved nothing), `before` returns them, for `infer_pick` to keep away from;
+    on any other observation, none. The arrays are copied: a caller may refill its buffers in place."""
+
+    def __init__(self) -> None:
+        self._seen: tuple[np.ndarray, np.ndarray] | None = None
+        self._picks: list[SE2] = []
+
+    def before(self, height: np.ndarray, color: np.ndarray) -> list[SE2]:
+        seen = self._seen
+        if seen is None or not (np.array_equal(seen[0], height) and np.array_equal(seen[1], color)):
+            self._seen, self._picks = (np.array(height, copy=True), np.array(color, copy=True)), []
+        return list(self._picks)
+
+    def picked(self, pick: SE2) -> None:
+        self._picks.append(pick)
+
+
+def infer_pick(model: Transporter, obs: torch.Tensor, inference: InferenceConfig, avoid: Sequence[SE2] = ()) -> tuple[SE2, torch.Tensor]:
+    """`predict_pick` with every setting of `inference`; `avoid`: earlier picks on this observation
+    to keep `inference.repeat_radius_mm` away from (none while it is 0)."""
     return predict_pick(
-        model, obs, inference.pick, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views, candidates=inference.pick_candidates
+        model, obs, inference.pick, subpixel=inference.subpixel, turned_view=inference.turned_view, quarter_views=inference.quarter_views,
+        candidates=inference.pick_candidates, avoid=avoid, avoid_mm=inference.repeat_radius_mm,
     )
 
 

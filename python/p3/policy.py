@@ -21,7 +21,7 @@ import torch
 from ._core import SE2, NonFiniteError, ShapeError, Workspace
 from ._validate import float_array, uint8_array
 from .config import InferenceConfig
-from .inference import infer_pick, infer_place
+from .inference import RepeatedPicks, infer_pick, infer_place
 from .model import Transporter, load_checkpoint, prepare_observations, training_device
 from .training.precision import autocast, resolve_precision
 
@@ -56,6 +56,7 @@ class Policy:
         if self.precision == "bf16":
             self.model.to_channels_last()
         self.inference = inference
+        self._repeats = RepeatedPicks()
 
     @staticmethod
     def load(checkpoint: str | os.PathLike, device: str | None = None, inference: InferenceConfig | None = None, precision: str = "auto") -> Policy:
@@ -104,9 +105,14 @@ class Policy:
         if self.precision == "bf16":
             x = x.contiguous(memory_format=torch.channels_last)
         inf = self.inference
+        # With inference.repeat_radius_mm, an observation identical to the last one (nothing moved since)
+        # gets a pick away from those made on it; a camera's noise makes that rare outside a simulator.
+        avoid = self._repeats.before(height, color) if inf.repeat_radius_mm else []
         with autocast(self.precision, self.device):
-            pick, pick_logits = infer_pick(self.model, x, inf)
+            pick, pick_logits = infer_pick(self.model, x, inf, avoid=avoid)
             place, place_logits = infer_place(self.model, x, pick, inf)
+        if inf.repeat_radius_mm:
+            self._repeats.picked(pick)
         return Action(
             pick,
             place,
