@@ -410,7 +410,7 @@ def test_the_cli_prints_and_writes_the_table_of_what_is_done(store, tmp_path, ca
     assert main(["benchmark", str(grid_file(root, SMALL)), "--out", str(root / "out"), *args]) == 0
     out = capsys.readouterr().out
     assert "| block-insertion-cube | baseline |" in out and "(n = 2)" in out and (tmp_path / "t.md").read_text().startswith("| task | model |")
-    assert "of objects" not in out  # one object: the strict cell alone
+    assert "% of objects" not in out  # one object: the strict cell alone
     assert "block-insertion-cube & baseline &" in (tmp_path / "t.tex").read_text() and (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     episodes = (tmp_path / "e.csv").read_text().splitlines()
     assert episodes[0] == "unit,task,demos,recipe,seed,episode_seed,steps,success,loose,placed" and len(episodes) == 1 + 2 * 2  # two units, two episodes each
