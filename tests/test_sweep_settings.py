@@ -74,6 +74,7 @@ def test_combined_models_are_searched_as_p3_eval_searches_the_recipes():
         "turned_view": False,
         "quarter_views": False,
         "pick_candidates": 1,
+        "repeat_radius_mm": 0.0,
     }
     assert COMBINED_INFERENCE["iterative"].to_dict() == {
         "pick": {"method": "iterative", "n": 6, "iterations": 3, "scale": 4, "refine": False},
@@ -82,6 +83,7 @@ def test_combined_models_are_searched_as_p3_eval_searches_the_recipes():
         "turned_view": False,
         "quarter_views": False,
         "pick_candidates": 1,
+        "repeat_radius_mm": 0.0,
     }
 
 
