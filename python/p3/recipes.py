@@ -36,9 +36,11 @@ the quickstart, the sweeps and the results scripts start from. Defined here once
   demonstrations of objects without a symmetry: from one demonstration it places the L the right way
   round in every seed (ravens' loose test 94 +- 8% over three seeds, `p3-fast` 78 +- 21%), not more
   precisely (strict 16 +- 6% against 32 +- 25%); on the benchmark's episodes the T 37% / 96% and the
-  L 27% / 86% (strict / loose, one seed) against `p3-fast`'s 12% / 39% and 13% / 61%. Level with
-  `p3-fast` on the cube (from 1 and from 10 demonstrations), behind it on the L from 10 (47 +- 23%
-  against 67 +- 12%; RESULTS.md, "The C4 backbone, exact").
+  L 27% / 86% (strict / loose, one seed) against `p3-fast`'s 12% / 39% and 13% / 61%, the double L
+  77% against 66%. Level with `p3-fast` on the cube (from 1 and from 10 demonstrations) and the long
+  cuboid; behind it on the symmetric cuboid and cross from one (63% and 78% against 90% and 99%),
+  where a turn is no error and the plain network's four views are four different looks, and on the
+  L from 10 (47 +- 23% against 67 +- 12%; RESULTS.md, "The C4 backbone, exact").
 - `paper`: the paper's method as published: ic-qr, exact training, iterative inference (3 x 6 for
   picking, 3 x 12 for placing, step scaling 4), Transporter Networks' Adam at lr 1e-4 and batch 1,
   one-hot labels, no average, plain argmax, the place read as the gripper's.
