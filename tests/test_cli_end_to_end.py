@@ -116,3 +116,32 @@ def test_a_stopped_p3_eval_goes_on_from_its_finished_episodes(tmp_path, monkeypa
     assert main([*command, "--out", str(tmp_path / "f")]) == 0 and picks == []
     assert json.loads((tmp_path / "f.json").read_text())["episodes"] == resumed["episodes"]
     assert not (tmp_path / "f.in-progress.jsonl").exists()
+
+
+def test_p3_eval_says_when_the_recipe_inference_has_changed_since_training(tmp_path, capsys):
+    # A checkpoint keeps the inference of its training; its recipe's may have changed since (the
+    # benchmark tests with today's). `p3 eval` says so, and --recipe uses today's.
+    from p3 import recipes
+    from p3.cli import main
+
+    train_dir, test_dir = tmp_path / "train", tmp_path / "test"
+    for split, out in (("train", train_dir), ("test", test_dir)):
+        assert main(["demos", "--task", "block-insertion-cube", "--n", "1", "--split", split, "--out", str(out), "--render", "ortho", "--quiet"]) == 0
+    assert main(["train", "--data", str(train_dir), "--out", str(tmp_path / "m"), "--recipe", "p3-fast", "--preset", "tiny", "--steps", "1", "--quiet"]) == 0
+    path = tmp_path / "m" / "step-000001.pt"
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    today = recipes.get("p3-fast").inference.to_dict()
+    assert ckpt["inference"] == today
+    older = json.loads(json.dumps(today))
+    older["place"]["n"], older["pick_candidates"] = 12, 1  # what p3-fast's inference once was
+    ckpt["inference"] = older
+    torch.save(ckpt, path)
+    capsys.readouterr()
+    eval_command = ["eval", "--model", str(path), "--data", str(test_dir), "--episodes", "1"]
+    assert main([*eval_command, "--out", str(tmp_path / "recorded")]) == 0
+    err = capsys.readouterr().err
+    assert "records the inference it was trained with" in err and "add --recipe p3-fast" in err
+    assert json.loads((tmp_path / "recorded.json").read_text())["inference"] == older
+    assert main([*eval_command, "--recipe", "p3-fast", "--out", str(tmp_path / "today")]) == 0
+    assert "records the inference" not in capsys.readouterr().err
+    assert json.loads((tmp_path / "today.json").read_text())["inference"] == today

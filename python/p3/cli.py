@@ -208,9 +208,23 @@ def _eval(args: argparse.Namespace) -> int:
 
     model, ckpt = load_checkpoint(args.model, device=str(training_device(args.device)), averaged=args.weights == "averaged")
     # The inference the model was trained for (its recipe's, as `p3 train` recorded it), then the options.
+    # --recipe R starts from R's inference as it is today instead (a checkpoint keeps the one of its
+    # training, and recipes change: the benchmark tests its units with their recipe's current one).
     stored = ckpt.get("inference")
-    recipe = recipes.get(ckpt.get("recipe") or args.recipe)
-    base = InferenceConfig.from_dict(stored) if stored else recipe.inference
+    trained_recipe = ckpt.get("recipe")
+    if args.recipe is not None:
+        base = recipes.get(args.recipe).inference
+    elif stored:
+        base = InferenceConfig.from_dict(stored)
+        now = recipes.RECIPES.get(trained_recipe)
+        if now is not None and now.inference.to_dict() != base.to_dict() and not args.quiet:
+            print(
+                f"note: {args.model} records the inference it was trained with ({_describe(base)});"
+                f" recipe {trained_recipe}'s is now {_describe(now.inference)}: add --recipe {trained_recipe} to use it",
+                file=sys.stderr,
+            )
+    else:  # written before recipes existed
+        base = recipes.get(trained_recipe or recipes.DEFAULT).inference
     inference = _inference(args, base)
     if not args.quiet:
         print(f"inference: {_describe(inference)}", file=sys.stderr)
@@ -596,8 +610,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--data", required=True, help="test demonstration directory (its seeds and task)")
     _add_inference_options(ev, "what the checkpoint was trained for, its recipe's")
     ev.add_argument(
-        "--recipe", choices=tuple(recipes.RECIPES), default=recipes.DEFAULT,
-        help="for a checkpoint that records no inference (written before recipes existed): whose inference to use",
+        "--recipe", choices=tuple(recipes.RECIPES), default=None,
+        help="start from this recipe's inference as it is today, not the one recorded in the checkpoint at its training"
+        f" (default: the recorded one; for a checkpoint that records none, its recipe's, else {recipes.DEFAULT}'s)",
     )
     ev.add_argument("--episodes", type=int, default=None, help="evaluate only the first N test episodes (default: all)")
     ev.add_argument(
