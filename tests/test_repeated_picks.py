@@ -93,6 +93,30 @@ def test_the_deployable_policy_compares_a_copy_of_what_it_saw(model):
     assert distance_mm(again, plain) > 15.0
 
 
+def test_a_robot_tells_the_policy_which_picks_moved_nothing(model):
+    # Off the simulator no two observations are identical; the caller's gripper knows instead.
+    inference = InferenceConfig.iterative(4, 4, pick_candidates=8)  # repeat_radius_mm 0
+    policy = p3.Policy(model, inference, precision="fp32")
+    obs = observation(1)
+    first = policy.act(obs.height, obs.color).pick
+    assert policy.act(obs.height, obs.color, avoid=[]).pick.as_array().tolist() == first.as_array().tolist()
+    away = policy.act(obs.height, obs.color, avoid=[first], avoid_mm=30.0).pick
+    half_pixel = 1000 * model.workspace.pixel_size / 2 * math.sqrt(2)
+    assert distance_mm(away, first) > 30.0 - half_pixel
+    by_default = policy.act(obs.height, obs.color, avoid=[first]).pick  # 10 mm where the inference sets none
+    assert distance_mm(by_default, first) > 10.0 - half_pixel
+    assert by_default.as_array().tolist() == policy.act(obs.height, obs.color, avoid=[first], avoid_mm=10.0).pick.as_array().tolist()
+    assert policy.act(obs.height, obs.color, avoid=[first], avoid_mm=1.0).pick.as_array().tolist() != by_default.as_array().tolist()
+    batch = policy.act(np.stack([obs.height] * 2), np.stack([obs.color] * 2), avoid=[first], avoid_mm=30.0)
+    assert [a.pick.as_array().tolist() for a in batch] == [away.as_array().tolist()] * 2
+    for bad_avoid in (first, [first.as_array()], "pick"):
+        with pytest.raises(p3.InvalidParameterError, match="avoid"):
+            policy.act(obs.height, obs.color, avoid=bad_avoid)
+    for bad_mm in (-1.0, math.nan, True, "10"):
+        with pytest.raises(p3.InvalidParameterError, match="avoid_mm"):
+            policy.act(obs.height, obs.color, avoid=[first], avoid_mm=bad_mm)
+
+
 @pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf, True, "10"])
 def test_a_bad_radius_is_refused_by_name(bad):
     with pytest.raises(p3.InvalidParameterError, match="repeat_radius_mm"):

@@ -12,13 +12,16 @@ place), colours uint8, heights finite.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from ._core import SE2, NonFiniteError, ShapeError, Workspace
+from ._core import SE2, InvalidParameterError, NonFiniteError, ShapeError, Workspace
 from ._validate import float_array, uint8_array
 from .config import InferenceConfig
 from .inference import RepeatedPicks, infer_pick, infer_place
@@ -26,6 +29,8 @@ from .model import Transporter, load_checkpoint, prepare_observations, training_
 from .training.precision import autocast, resolve_precision
 
 __all__ = ["Action", "Policy"]
+
+DEFAULT_AVOID_MM = 10.0  # `Policy.act(avoid=...)`'s radius where the inference sets none: the kits' measured one
 
 
 @dataclass(frozen=True)
@@ -76,9 +81,22 @@ class Policy:
         """The grid observations come on (`shape` rows x cols of `pixel_size`): the training data's."""
         return self.model.cfg.data_workspace
 
-    def act(self, height: np.ndarray, color: np.ndarray, maps: bool = False) -> Action | list[Action]:
+    def act(
+        self, height: np.ndarray, color: np.ndarray, maps: bool = False, avoid: Sequence[SE2] = (), avoid_mm: float | None = None
+    ) -> Action | list[Action]:
         """The action for one observation, `height` (H, W) float metres above the table and `color`
-        (H, W, 3) uint8 on the workspace grid; for a batch, (N, H, W) and (N, H, W, 3), a list."""
+        (H, W, 3) uint8 on the workspace grid; for a batch, (N, H, W) and (N, H, W, 3), a list.
+
+        `avoid`: picks (world-frame `SE2`) that moved nothing, as the robot knows from its gripper (it
+        closed on nothing, or stopped on the way down); the pick keeps at least `avoid_mm` from each
+        (default: the inference's `repeat_radius_mm` where set, else 10 mm). A camera's noise keeps
+        the policy from seeing for itself that nothing moved; with a batch, each observation avoids them."""
+        if not isinstance(avoid, Sequence) or not all(isinstance(p, SE2) for p in avoid):
+            raise InvalidParameterError(f"avoid: expected a sequence of p3.SE2 poses, got {avoid!r}")
+        if avoid_mm is None:
+            avoid_mm = self.inference.repeat_radius_mm or DEFAULT_AVOID_MM
+        if isinstance(avoid_mm, bool) or not isinstance(avoid_mm, (int, float)) or not math.isfinite(avoid_mm) or avoid_mm < 0:
+            raise InvalidParameterError(f"avoid_mm: expected a finite distance >= 0 in mm, got {avoid_mm!r}")
         rows, cols = self.workspace.shape
         h = float_array(height, "height", dtype=np.float32)
         batched = h.ndim == 3
@@ -88,30 +106,32 @@ class Policy:
         if not np.isfinite(h).all():
             raise NonFiniteError(f"height: {int((~np.isfinite(h)).sum())} values are not finite (empty cells must be 0, not NaN)")
         h, c = (h, c) if batched else (h[None], c[None])
-        actions = [self._act_one(h[i : i + 1], c[i : i + 1], maps) for i in range(len(h))]
+        actions = [self._act_one(h[i : i + 1], c[i : i + 1], maps, list(avoid), float(avoid_mm)) for i in range(len(h))]
         return actions if batched else actions[0]
 
-    def act_from_cameras(self, cameras, colors, depths, maps: bool = False) -> Action:
+    def act_from_cameras(self, cameras, colors, depths, maps: bool = False, avoid: Sequence[SE2] = (), avoid_mm: float | None = None) -> Action:
         """The action for RGB-D images of calibrated cameras, fused into the workspace first
-        (`p3.projection.fuse`)."""
+        (`p3.projection.fuse`); `avoid`, `avoid_mm` as in `act`."""
         from .projection import fuse
 
         height, color = fuse(cameras, colors, depths, self.workspace)
-        return self.act(height, color, maps)
+        return self.act(height, color, maps, avoid, avoid_mm)
 
     @torch.no_grad()
-    def _act_one(self, height: np.ndarray, color: np.ndarray, maps: bool) -> Action:
+    def _act_one(self, height: np.ndarray, color: np.ndarray, maps: bool, avoid: list[SE2], avoid_mm: float) -> Action:
         x = prepare_observations(height, color, self.model.cfg.downsample).to(self.device)
         if self.precision == "bf16":
             x = x.contiguous(memory_format=torch.channels_last)
         inf = self.inference
         # With inference.repeat_radius_mm, an observation identical to the last one (nothing moved since)
         # gets a pick away from those made on it; a camera's noise makes that rare outside a simulator.
-        avoid = self._repeats.before(height, color) if inf.repeat_radius_mm else []
+        repeated = self._repeats.before(height, color) if inf.repeat_radius_mm else []
+        if avoid:  # the caller's picks that moved nothing, at the caller's radius, beside the repeats
+            repeated, inf = repeated + avoid, dataclasses.replace(inf, repeat_radius_mm=avoid_mm)
         with autocast(self.precision, self.device):
-            pick, pick_logits = infer_pick(self.model, x, inf, avoid=avoid)
+            pick, pick_logits = infer_pick(self.model, x, inf, avoid=repeated)
             place, place_logits = infer_place(self.model, x, pick, inf)
-        if inf.repeat_radius_mm:
+        if self.inference.repeat_radius_mm:
             self._repeats.picked(pick)
         return Action(
             pick,
