@@ -3,7 +3,8 @@ demonstrations, `p3-fast`) played closed loop on the first test episodes of the 
 kits (the benchmark's own test episodes, odd seeds from 100001), each object's end recorded: its shape,
 whether it lies flat in a pocket (p3's strict test), whether it is within 1 cm and 15 degrees of a
 pocket of its shape (ravens' loose test), its error to the nearest such pocket, and how each
-pick-and-place ended (the failure the simulator names, the object the pick landed nearest).
+pick-and-place ended (the failure the simulator names, the object the pick landed nearest, the pick's
+distance and angle to the nearest valid grasp of any object).
 
     python benchmarks/results_kits_shapes.py --model runs/benchmark-cpu/units/assembling-kits-n10-p3-fast-s0/step-001000.pt \\
         --data runs/benchmark-cpu/data --episodes 10 --out results/kits-shapes
@@ -25,7 +26,7 @@ from p3 import recipes
 from p3.data import Demonstrations
 from p3.evaluation import ModelPolicy
 from p3.files import atomic_write
-from p3.metrics import LOOSE_DEG, LOOSE_MM, execution_error
+from p3.metrics import LOOSE_DEG, LOOSE_MM, attention_error, execution_error
 from p3.model import load_checkpoint
 from p3.sim import make_env
 
@@ -42,10 +43,11 @@ def play(policy: ModelPolicy, task: str, data: Path, episodes: int) -> tuple[lis
                 break
             pick = policy.pick(obs, scene)
             nearest, _ = scene.nearest_pick(pick)
+            (att_mm,), (att_deg,), _ = attention_error(scene, [pick.as_array()])  # to the nearest valid grasp of any object
             place = policy.place(obs, scene, pick)
             result = env.step(pick, place)
             steps.append({"task": task, "seed": ep.seed, "step": t, "nearest_object": nearest, "shape": scene.objects[nearest][0],
-                          "failure": result.failure or "", "placed": result.success})
+                          "failure": result.failure or "", "placed": result.success, "attention_mm": float(att_mm), "attention_deg": float(att_deg)})
             obs = result.observation
             if result.done:
                 break
