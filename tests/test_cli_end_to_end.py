@@ -132,16 +132,36 @@ def test_p3_eval_says_when_the_recipe_inference_has_changed_since_training(tmp_p
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     today = recipes.get("p3-fast").inference.to_dict()
     assert ckpt["inference"] == today
+    eval_command = ["eval", "--model", str(path), "--data", str(test_dir), "--episodes", "1"]
+
+    def inference_of(out):
+        return json.loads((tmp_path / f"{out}.json").read_text())["inference"]
+
+    capsys.readouterr()
+    assert main([*eval_command, "--out", str(tmp_path / "unchanged")]) == 0  # recorded = today's: no note
+    assert "records the inference" not in capsys.readouterr().err and inference_of("unchanged") == today
     older = json.loads(json.dumps(today))
     older["place"]["n"], older["pick_candidates"] = 12, 1  # what p3-fast's inference once was
+    assert older != today
     ckpt["inference"] = older
     torch.save(ckpt, path)
-    capsys.readouterr()
-    eval_command = ["eval", "--model", str(path), "--data", str(test_dir), "--episodes", "1"]
     assert main([*eval_command, "--out", str(tmp_path / "recorded")]) == 0
     err = capsys.readouterr().err
     assert "records the inference it was trained with" in err and "add --recipe p3-fast" in err
-    assert json.loads((tmp_path / "recorded.json").read_text())["inference"] == older
-    assert main([*eval_command, "--recipe", "p3-fast", "--out", str(tmp_path / "today")]) == 0
+    assert inference_of("recorded") == older
+    assert main([*eval_command, "--quiet", "--out", str(tmp_path / "quiet")]) == 0
     assert "records the inference" not in capsys.readouterr().err
-    assert json.loads((tmp_path / "today.json").read_text())["inference"] == today
+    assert main([*eval_command, "--recipe", "p3-fast", "--out", str(tmp_path / "today")]) == 0
+    assert "records the inference" not in capsys.readouterr().err and inference_of("today") == today
+    assert main([*eval_command, "--recipe", "paper", "--out", str(tmp_path / "paper")]) == 0  # any recipe's, not the checkpoint's
+    assert inference_of("paper") == recipes.get("paper").inference.to_dict() != today
+    # A checkpoint that records no inference: its recipe's; one that records no recipe either: the default's.
+    del ckpt["inference"]
+    ckpt["recipe"] = "paper"
+    torch.save(ckpt, path)
+    assert main([*eval_command, "--out", str(tmp_path / "no-inference")]) == 0
+    assert "records the inference" not in capsys.readouterr().err and inference_of("no-inference") == recipes.get("paper").inference.to_dict()
+    del ckpt["recipe"]
+    torch.save(ckpt, path)
+    assert main([*eval_command, "--out", str(tmp_path / "no-recipe")]) == 0
+    assert inference_of("no-recipe") == recipes.get(recipes.DEFAULT).inference.to_dict()

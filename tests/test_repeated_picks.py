@@ -103,16 +103,31 @@ def test_a_robot_tells_the_policy_which_picks_moved_nothing(model):
     away = policy.act(obs.height, obs.color, avoid=[first], avoid_mm=30.0).pick
     half_pixel = 1000 * model.workspace.pixel_size / 2 * math.sqrt(2)
     assert distance_mm(away, first) > 30.0 - half_pixel
-    by_default = policy.act(obs.height, obs.color, avoid=[first]).pick  # 10 mm where the inference sets none
-    assert distance_mm(by_default, first) > 10.0 - half_pixel
-    assert by_default.as_array().tolist() == policy.act(obs.height, obs.color, avoid=[first], avoid_mm=10.0).pick.as_array().tolist()
-    assert policy.act(obs.height, obs.color, avoid=[first], avoid_mm=1.0).pick.as_array().tolist() != by_default.as_array().tolist()
+    def at(p, mm=None, avoid=(first,)):
+        return p.act(obs.height, obs.color, avoid=list(avoid), avoid_mm=mm).pick.as_array().tolist()
+
+    by_default = at(policy)  # 10 mm where the inference sets none
+    assert by_default == at(policy, 10.0) != first.as_array().tolist()
+    assert at(policy, 1.0) != by_default
+    # Where the inference sets a radius, that is the default; and the caller's poses do not enter the
+    # policy's own memory of its picks on this observation (only what it picked does).
+    remembering = p3.Policy(model, dataclasses.replace(inference, repeat_radius_mm=20.0), precision="fp32")
+    assert at(remembering) == at(policy, 20.0) != by_default
+    picked = remembering.act(obs.height, obs.color, avoid=[first]).pick
+    again = remembering.act(obs.height, obs.color).pick  # the same observation: it moved nothing
+    assert again.as_array().tolist() == at(policy, 20.0, avoid=[picked])
+    # The cameras' entry point passes them on.
+    colors, depths = (list(images) for images in zip(*p3.make_env("block-insertion-cube", render="cameras").reset(1).camera_images))
+    cameras = p3.cameras.ravens_default()
+    plain_cam = policy.act_from_cameras(cameras, colors, depths).pick
+    moved = policy.act_from_cameras(cameras, colors, depths, avoid=[plain_cam], avoid_mm=30.0).pick
+    assert distance_mm(moved, plain_cam) > 30.0 - half_pixel
     batch = policy.act(np.stack([obs.height] * 2), np.stack([obs.color] * 2), avoid=[first], avoid_mm=30.0)
     assert [a.pick.as_array().tolist() for a in batch] == [away.as_array().tolist()] * 2
     for bad_avoid in (first, [first.as_array()], "pick"):
-        with pytest.raises(p3.InvalidParameterError, match="avoid"):
+        with pytest.raises(p3.InvalidParameterError, match=r"^avoid:"):
             policy.act(obs.height, obs.color, avoid=bad_avoid)
-    for bad_mm in (-1.0, math.nan, True, "10"):
+    for bad_mm in (-1.0, math.nan, math.inf, True, "10"):
         with pytest.raises(p3.InvalidParameterError, match="avoid_mm"):
             policy.act(obs.height, obs.color, avoid=[first], avoid_mm=bad_mm)
 

@@ -88,8 +88,10 @@ class Policy:
         (H, W, 3) uint8 on the workspace grid; for a batch, (N, H, W) and (N, H, W, 3), a list.
 
         `avoid`: picks (world-frame `SE2`) that moved nothing, as the robot knows from its gripper (it
-        closed on nothing, or stopped on the way down); the pick keeps at least `avoid_mm` from each
-        (default: the inference's `repeat_radius_mm` where set, else 10 mm). A camera's noise keeps
+        closed on nothing, or stopped on the way down); the pick's pixel centre lies more than
+        `avoid_mm` from each (the sub-pixel step then moves it within its pixel), default the
+        inference's `repeat_radius_mm` where set, else 10 mm; with `avoid` that radius also keeps the
+        pick from the policy's own earlier picks on an unchanged observation. A camera's noise keeps
         the policy from seeing for itself that nothing moved; with a batch, each observation avoids them."""
         if not isinstance(avoid, Sequence) or not all(isinstance(p, SE2) for p in avoid):
             raise InvalidParameterError(f"avoid: expected a sequence of p3.SE2 poses, got {avoid!r}")
