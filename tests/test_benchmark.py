@@ -9,7 +9,7 @@ import sqlite3
 
 import pytest
 
-from p3.benchmark import ANCHORS, BenchmarkError, load_benchmark, plot_success, read_rows, run_benchmark, table_latex, table_markdown
+from p3.benchmark import ANCHORS, BenchmarkError, load_benchmark, plot_success, read_rows, run_benchmark, table_compact, table_latex, table_markdown
 from p3.cli import main
 
 
@@ -337,6 +337,20 @@ def kits_rows():
     ]
 
 
+def test_the_compact_table_has_a_row_a_task_and_each_recipe_over_the_demo_counts():
+    rows = kits_rows() + [
+        {"task": "block-insertion-cube", "demos": 1, "recipe": "baseline", "seed": 0, "success": 0.25, "loose_success": 1.0, "execution_mm": 1.0,
+         "execution_deg": 2.0, "steps": 1000, "train_seconds": 60.0, "test_episodes": 100}
+    ]
+    table = table_compact(rows)
+    lines = table.splitlines()
+    assert lines[0] == "| task | `p3`: strict | `p3`: loose | `baseline`: strict | `baseline`: loose | published, loose: Transporter Networks ; Equivariant Transporter |"
+    # Means ± sample sd over the two seeds at 1 and 10 demonstrations; a recipe not run on a task: "-".
+    assert "| assembling-kits-unseen | 30 ± 14% / 50 ± 0% | 80 ± 14% / 95 ± 7% | - | - | 28.4% / 78.6% ; 63.8% / 90.6% |" in lines
+    assert "| block-insertion-cube | - | - | 25% / - | 100% / - | 100% / 100% ; 100% / 100% |" in lines
+    assert "Each cell: 1 / 10 demonstrations; 1/2 training seed(s) a cell, 100 test episodes a unit" in table
+
+
 def test_the_latex_table_has_a_strict_and_a_loose_column_per_demo_count_and_the_anchors():
     tex = table_latex(kits_rows())
     assert tex.startswith("\\begin{tabular}{llrrrrrrr}") and "\\bottomrule\n\\end{tabular}" in tex
@@ -406,12 +420,14 @@ def test_bad_grids_name_the_key(tmp_path, text, match):
 
 def test_the_cli_prints_and_writes_the_table_of_what_is_done(store, tmp_path, capsys):
     path, root = store
-    args = ["--table-only", "--markdown", str(tmp_path / "t.md"), "--latex", str(tmp_path / "t.tex"), "--plot", str(tmp_path / "t.png"), "--episodes", str(tmp_path / "e.csv")]
+    args = ["--table-only", "--markdown", str(tmp_path / "t.md"), "--latex", str(tmp_path / "t.tex"), "--plot", str(tmp_path / "t.png"), "--episodes", str(tmp_path / "e.csv"),
+            "--compact", str(tmp_path / "c.md")]
     assert main(["benchmark", str(grid_file(root, SMALL)), "--out", str(root / "out"), *args]) == 0
     out = capsys.readouterr().out
     assert "| block-insertion-cube | baseline |" in out and "(n = 2)" in out and (tmp_path / "t.md").read_text().startswith("| task | model |")
     assert "% of objects" not in out  # one object: the strict cell alone
     assert "block-insertion-cube & baseline &" in (tmp_path / "t.tex").read_text() and (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "c.md").read_text().splitlines()[2].startswith("| block-insertion-cube | ") and "2 training seed(s) a cell" in (tmp_path / "c.md").read_text()
     episodes = (tmp_path / "e.csv").read_text().splitlines()
     assert episodes[0] == "unit,task,demos,recipe,seed,episode_seed,steps,success,loose,placed" and len(episodes) == 1 + 2 * 2  # two units, two episodes each
     stored = {(r["unit"], e["seed"]): e for r in read_rows(path) for e in json.loads(r["episodes"])}

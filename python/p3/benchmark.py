@@ -35,7 +35,7 @@ from .config import PRESETS
 from .files import atomic_write, read_grid_file
 from .progress import bar
 
-__all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "episodes_csv", "load_benchmark", "plot_success", "read_rows", "read_stores", "run_benchmark", "unit_settings", "table_latex", "table_markdown"]
+__all__ = ["ANCHORS", "BenchmarkError", "BenchmarkGrid", "BenchmarkUnit", "episodes_csv", "load_benchmark", "plot_success", "read_rows", "read_stores", "run_benchmark", "unit_settings", "table_compact", "table_latex", "table_markdown"]
 
 # Published success rates (%) at 1 / 10 / 100 demonstrations, all under ravens' loose test (kits: the
 # mean fraction of objects matched): Transporter Networks (Zeng et al., CoRL 2020) and Equivariant
@@ -598,6 +598,46 @@ def table_markdown(rows: list[dict]) -> str:
             mm, deg = line.execution
             out.append(f"| {line.task} | {line.model} | " + " | ".join(cells) + f" | {mm:.2f} / {deg:.2f} | {line.steps} | {_minutes(line)} |")
     return "\n".join(out) + "\n\n" + _caption(rows) + "\n"
+
+
+def _series(cells: list, test: int, published: bool = False) -> str:
+    """One recipe's means at each number of demonstrations, "66% / 93% / 78%" (± the sample standard
+    deviation where several seeds; "-" where not measured); published numbers as published (28.4%)."""
+    parts = []
+    for c in cells:
+        v = 100 * np.array(c[test]) if c and len(c[test]) else None
+        if v is None:
+            parts.append("-")
+        elif published:
+            parts.append(f"{v.mean():.3g}%")
+        else:
+            parts.append(f"{v.mean():.0f}%" if len(v) == 1 else f"{v.mean():.0f} ± {v.std(ddof=1):.0f}%")
+    return " / ".join(parts)
+
+
+def table_compact(rows: list[dict]) -> str:
+    """The table at a glance: one row a task, each recipe's strict and loose success at every number of
+    demonstrations in one cell ("1 / 10 / 100 demos"), the published anchors' loose numbers in the
+    last column; the seeds per cell in the caption."""
+    demos, lines = _lines(rows)
+    measured = [r for r in recipes.RECIPES if any(x["recipe"] == r for x in rows)]
+    shown = " / ".join(map(str, demos))
+    head = "| task | " + " | ".join(f"`{r}`: strict | `{r}`: loose" for r in measured) + " | published, loose: " + " ; ".join(ANCHORS) + " |"
+    out = [head, "|" + "---|" * (2 + 2 * len(measured))]
+    for task in sorted({r["task"] for r in rows}):
+        mine = {line.model: line for line in lines if line.task == task}
+        cells = []
+        for recipe in measured:
+            line = mine.get(recipe)
+            cells += [_series(line.cells, 0), _series(line.cells, 1)] if line else ["-", "-"]
+        published = [_series(mine[name].cells, 1, published=True) for name in ANCHORS if name in mine]
+        out.append(f"| {task} | " + " | ".join(cells) + f" | {' ; '.join(published) if published else 'not published'} |")
+    seeds = sorted({len([x for x in rows if (x["task"], x["demos"], x["recipe"]) == (r["task"], r["demos"], r["recipe"])]) for r in rows})
+    episodes = "/".join(map(str, sorted({r["test_episodes"] for r in rows})))
+    return (
+        "\n".join(out) + f"\n\nEach cell: {shown} demonstrations; {'/'.join(map(str, seeds))} training seed(s) a cell, {episodes} test episodes a unit; "
+        "strict: p3's physical test (kits: all five objects flat), loose: ravens' test (kits: the fraction of objects matched).\n"
+    )
 
 
 def table_latex(rows: list[dict]) -> str:

@@ -347,7 +347,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _benchmark(args: argparse.Namespace) -> int:
-    from p3.benchmark import episodes_csv, load_benchmark, plot_success, read_stores, run_benchmark, table_latex, table_markdown
+    from p3.benchmark import episodes_csv, load_benchmark, plot_success, read_stores, run_benchmark, table_compact, table_latex, table_markdown
     from p3.files import atomic_write
 
     grid = load_benchmark(args.grid)
@@ -359,7 +359,7 @@ def _benchmark(args: argparse.Namespace) -> int:
         return 0
     table = table_markdown(rows)
     print(table, end="")
-    for path, make in ((args.markdown, lambda: table), (args.latex, lambda: table_latex(rows)), (args.episodes, lambda: episodes_csv(rows))):
+    for path, make in ((args.markdown, lambda: table), (args.compact, lambda: table_compact(rows)), (args.latex, lambda: table_latex(rows)), (args.episodes, lambda: episodes_csv(rows))):
         if path:
             text = make()
             atomic_write(Path(path), lambda p, text=text: p.write_text(text))
@@ -547,6 +547,7 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--also", action="append", default=[], metavar="DIR", help="tabulate and plot the units of this benchmark directory too (another grid's, on the same test episodes); repeatable")
     bm.add_argument("--markdown", help="also write the table to this file (default: print only)")
     bm.add_argument("--latex", help="also write the table as LaTeX (booktabs) to this file (default: none)")
+    bm.add_argument("--compact", help="also write the table at a glance to this Markdown file: a row a task, each recipe's 1 / 10 / 100 demonstrations in one cell (default: none)")
     bm.add_argument("--plot", help="also plot success against demonstrations per task to this PNG (default: none)")
     bm.add_argument("--episodes", help="also write every test episode (unit, seed, both tests) to this CSV (default: none)")
     bm.add_argument("--quiet", action="store_true", help="no progress bar")
