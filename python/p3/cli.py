@@ -60,8 +60,8 @@ def _shapes(args: argparse.Namespace) -> int:
 def _demos(args: argparse.Namespace) -> int:
     from p3.data import generate
 
-    root = generate(args.task, args.n, args.split, args.out, render=args.render, progress=not args.quiet, seed_start=args.seed_start, workers=args.workers)
-    print(f"{args.n} {args.split} demonstrations of {args.task} in {root}")
+    root = generate(args.task, args.n, args.split, args.out, render=args.render, progress=not args.quiet, seed_start=args.seed_start, workers=args.workers, perturb=args.perturb)
+    print(f"{args.n} {args.split} demonstrations of {args.task} in {root}" + (f", places knocked off the oracle's with probability {args.perturb:g} and recovered" if args.perturb else ""))
     return 0
 
 
@@ -576,6 +576,11 @@ def build_parser() -> argparse.ArgumentParser:
     demos.add_argument("--render", choices=("cameras", "ortho"), default="cameras", help="observation rendering")
     demos.add_argument("--seed-start", type=int, default=0, help="first seed (the split's parity is kept: train even, test odd)")
     demos.add_argument("--workers", type=int, default=None, help="processes recording episodes in parallel (default: one per core)")
+    demos.add_argument(
+        "--perturb", type=float, default=0.0, metavar="P",
+        help="with probability P a place is knocked 3-10 mm and 5-20 degrees off the oracle's, executed but not recorded, and the oracle"
+        " recovers from where the object landed: demonstrations of recoveries, which the oracle alone never shows (not in the paper; 0: off)",
+    )
     demos.add_argument("--quiet", action="store_true", help="no progress bar")
     demos.set_defaults(func=_demos)
 

@@ -62,7 +62,7 @@ class Episode:
         return len(self.pick)
 
 
-def demonstration_metadata(task: str, render: str, workspace, **extra: str) -> dict:
+def demonstration_metadata(task: str, render: str, workspace, **extra: object) -> dict:
     """The `metadata.json` of a demonstration directory (`extra`: further keys, e.g. its source)."""
     ws = workspace
     g = Gripper()
@@ -83,32 +83,72 @@ def symmetry_order(shape: str) -> int:
     return shape_info(shape).symmetry_order or 0
 
 
-def record_episode(env, seed: int) -> dict:
-    """Runs the oracle on the episode of `seed` and returns the arrays of its file."""
+# A perturbed place (`record_episode(perturb=...)`) misses the oracle's by this much: far enough that
+# the object lands beside its slot or tilted on its rim (measured on the kits: every one tilted), near
+# enough that it lands where the policy's own misses do.
+PERTURB_MM = (3.0, 10.0)
+PERTURB_DEG = (5.0, 20.0)
+
+
+def _perturbed(place, rng: np.random.Generator):
+    from ._core import SE2
+
+    direction = rng.uniform(0.0, 2 * np.pi)
+    distance = rng.uniform(*PERTURB_MM) / 1000
+    turn = np.deg2rad(rng.uniform(*PERTURB_DEG)) * rng.choice([-1.0, 1.0])
+    return SE2(place.x + distance * np.cos(direction), place.y + distance * np.sin(direction), place.theta + turn)
+
+
+def check_perturb(perturb: object) -> float:
+    if isinstance(perturb, bool) or not isinstance(perturb, (int, float)) or not 0 <= perturb < 1:
+        raise P3Error(f"invalid perturb: expected a probability in [0, 1), got {perturb!r}")
+    return float(perturb)
+
+
+def record_episode(env, seed: int, perturb: float = 0.0) -> dict:
+    """Runs the oracle on the episode of `seed` and returns the arrays of its file.
+
+    `perturb` (not in the paper; noise injection in the manner of DART, Laskey et al. 2017): each
+    step's place is, with this probability, moved 3-10 mm and turned 5-20 degrees off the oracle's, so
+    that the object lands beside or tilted on its slot; that step is executed but not recorded (a
+    wrong place is no label), and the recorded episode goes on from the scene it left, where the
+    oracle picks the object up again. The oracle's own demonstrations never leave an object astray, so
+    a policy trained on them has never seen one to recover. Such episodes record the moved object's
+    pose before each step (`object_pose`): it is no longer the scene's first pose after a slip."""
+    perturb = check_perturb(perturb)
+    rng = np.random.default_rng([seed, 0x9E3779B9])  # the perturbations' own stream: the oracle's draws stay the same
     obs = env.reset(seed)
     heights, colors = [obs.height], [obs.color]
-    picks, places, objects = [], [], []
+    picks, places, objects, object_poses = [], [], [], []
     scene = env.scene
     description = {
         "objects": [[name, list(p.as_array())] for name, p in scene.objects],
         "targets": [[name, list(p.as_array())] for name, p in scene.targets],
     }
     symmetry = []
-    for _ in range(env.max_steps):
+    for t in range(env.max_steps):
         # The scene changes with every step: a fresh oracle over the current one, seeded per step.
-        oracle = Oracle(env.scene, seed=seed * 1000 + len(picks))
+        oracle = Oracle(env.scene, seed=seed * 1000 + t)
         i, pick = oracle.sample_pick()
         place = oracle.sample_place(i, pick)
-        result = env.step(pick, place)
-        picks.append(pick.as_array())
-        places.append(place.as_array())
-        objects.append(i)
-        symmetry.append(symmetry_order(scene.objects[i][0]))
-        heights.append(result.observation.height)
-        colors.append(result.observation.color)
-        if result.done:
+        moved_from = env.scene.objects[i][1].as_array()
+        slip = perturb > 0 and rng.random() < perturb
+        result = env.step(pick, _perturbed(place, rng) if slip else place)
+        if slip:  # executed, not recorded: the next recorded step starts from what the slip left
+            heights[-1], colors[-1] = result.observation.height, result.observation.color
+        else:
+            picks.append(pick.as_array())
+            places.append(place.as_array())
+            objects.append(i)
+            object_poses.append(moved_from)
+            symmetry.append(symmetry_order(scene.objects[i][0]))
+            heights.append(result.observation.height)
+            colors.append(result.observation.color)
+        if result.done or not env.scene.grasp_segments():
             break
-    return {
+    if not picks:  # every step slipped: the episode has nothing to learn from; record it unperturbed
+        return record_episode(env, seed)
+    arrays = {
         "height": np.stack(heights),
         "color": np.stack(colors),
         "pick": np.array(picks),
@@ -118,6 +158,9 @@ def record_episode(env, seed: int) -> dict:
         "seed": np.array(seed, dtype=np.int64),
         "scene": np.array(json.dumps(description)),
     }
+    if perturb > 0:
+        arrays["object_pose"] = np.array(object_poses)
+    return arrays
 
 
 # Every entry of an episode file gets this timestamp, so that a file depends on its seed only (the same
@@ -149,9 +192,9 @@ def _init_worker(task: str, render: str) -> None:
     _worker_env = make_env(task, render=render)
 
 
-def _record_and_write(job: tuple[int, str]) -> int:
-    seed, path = job
-    write_episode(path, record_episode(_worker_env, seed))
+def _record_and_write(job: tuple[int, str, float]) -> int:
+    seed, path, perturb = job
+    write_episode(path, record_episode(_worker_env, seed, perturb))
     return seed
 
 
@@ -164,13 +207,16 @@ def generate(
     progress: bool = True,
     seed_start: int = 0,
     workers: int | None = None,
+    perturb: float = 0.0,
 ) -> Path:
     """Writes `n` oracle demonstrations of `task` into `out`, skipping episodes that are already there:
     the first `n` seeds of `split` (even seeds for "train", odd ones for "test") from `seed_start` on.
     `workers` processes record and write them in parallel (default: one per core; 1: in this process);
-    the files are the same either way. Returns the directory."""
+    the files are the same either way. `perturb`: the probability of a place knocked off the oracle's
+    and its recovery (`record_episode`; recorded in the metadata). Returns the directory."""
     int_at_least(n, "n", 1)
     int_at_least(seed_start, "seed_start", 0)
+    perturb = check_perturb(perturb)
     if workers is None:
         workers = usable_cores()
     int_at_least(workers, "workers", 1)
@@ -180,23 +226,25 @@ def generate(
     root.mkdir(parents=True, exist_ok=True)
     meta_path = root / "metadata.json"
     # Through JSON and back, so that it compares equal to what a reader sees (tuples become lists).
-    meta = json.loads(json.dumps(demonstration_metadata(task, render, env.workspace)))
+    meta = json.loads(json.dumps(demonstration_metadata(task, render, env.workspace, **({"perturb": perturb} if perturb else {}))))
     if meta_path.exists():
         old = _read_metadata(root)
         for key in ("task", "render", "workspace", "gripper"):
             if old.get(key) != meta[key]:
                 raise DataError(f"{meta_path}: holds {key} {old.get(key)!r}, not {meta[key]!r}: use another directory")
+        if old.get("perturb", 0.0) != perturb:
+            raise DataError(f"{meta_path}: holds episodes with perturb {old.get('perturb', 0.0)!r}, not {perturb!r}: use another directory")
     else:
         atomic_write(meta_path, lambda p: p.write_text(json.dumps(meta, indent=2)))
     seeds = [split_seed(split, first + i) for i in range(n)]
-    todo = [(seed, str(root / f"episode_{seed:06d}.npz")) for seed in seeds]
+    todo = [(seed, str(root / f"episode_{seed:06d}.npz"), perturb) for seed in seeds]
     todo = [job for job in todo if not os.path.exists(job[1])]
     # Starting a process costs about as much as a few dozen episodes: small jobs stay in this process.
     workers = min(workers, max(1, len(todo) // 32))
     with bar(n, f"{task} {split}", "episode", progress, initial=n - len(todo)) as shown:
         if workers == 1:
-            for seed, path in todo:
-                write_episode(path, record_episode(env, seed))
+            for seed, path, _ in todo:
+                write_episode(path, record_episode(env, seed, perturb))
                 shown.update(1)
         else:
             with spawn_pool(workers, _init_worker, (task, render)) as pool:

@@ -138,8 +138,9 @@ class LabelledSteps:
             picks.append(ep.pick)
             places.append(ep.place)
             if ep.scene is not None:
-                # The object's pose when the episode began: until it is picked, only pushes move it.
-                centres.append(np.array([ep.scene["objects"][int(o)][1][:2] for o in ep.object_index]))
+                # The object's pose before the step where recorded (episodes with slips: `record_episode`'s
+                # perturb), else when the episode began: until it is picked, only pushes move it.
+                centres.append(ep.object_pose[:, :2] if ep.object_pose is not None else np.array([ep.scene["objects"][int(o)][1][:2] for o in ep.object_index]))
                 circumradii.append(np.array([shape_info(ep.scene["objects"][int(o)][0]).circumradius for o in ep.object_index]))
             else:
                 # A recording knows the object's pose where it says so, else a symmetric object is
@@ -166,9 +167,9 @@ class LabelledSteps:
             sets = []
             for i in chosen:
                 ep = demos[i]
-                for o in ep.object_index:
+                for t, o in enumerate(ep.object_index):
                     name, pose = ep.scene["objects"][int(o)]
-                    sets.append(grasp_set(name, np.asarray(pose), cfg.pixel_size))
+                    sets.append(grasp_set(name, ep.object_pose[t] if ep.object_pose is not None else np.asarray(pose), cfg.pixel_size))
             k = max(1, max(len(g) for g in sets))
             self.pick_set_xy = torch.zeros(len(sets), k, 2, dtype=torch.float64)
             self.pick_set_valid = torch.zeros(len(sets), k, dtype=torch.bool)
