@@ -108,3 +108,88 @@ def test_the_cli_writes_and_refuses_it(tmp_path):
     assert main(["demos", "--task", "assembling-kits", "--n", "1", "--out", str(tmp_path / "d"), "--render", "ortho", "--perturb", "0.3", "--quiet", "--workers", "1"]) == 0
     assert Demonstrations(tmp_path / "d").metadata["perturb"] == 0.3
     assert main(["demos", "--task", "assembling-kits", "--n", "1", "--out", str(tmp_path / "e"), "--perturb", "1.5", "--quiet"]) == 2
+
+
+class FrameLog(StepLog):
+    """The real simulator, with the observation and the objects' poses each executed step was taken from."""
+
+    def reset(self, seed):
+        self.steps, self.obs = [], self.env.reset(seed)
+        return self.obs
+
+    def step(self, pick, place):
+        before, poses = self.obs, [p.as_array() for _, p in self.env.scene.objects]
+        result = self.env.step(pick, place)
+        self.obs = result.observation
+        self.steps.append((result.success, before, poses))
+        return result
+
+
+def test_each_recorded_step_is_stored_with_the_frame_it_was_taken_from():
+    first_slipped = 0
+    for seed in (0, 2, 4):
+        log = FrameLog(p3.make_env("assembling-kits", render="ortho"))
+        arrays = record_episode(log, seed, perturb=0.4)
+        taken = [(before, poses) for success, before, poses in log.steps if success]
+        first_slipped += not log.steps[0][0]
+        assert len(taken) == len(arrays["pick"])
+        for t, (before, poses) in enumerate(taken):
+            np.testing.assert_array_equal(arrays["height"][t], before.height)
+            np.testing.assert_array_equal(arrays["color"][t], before.color)
+            np.testing.assert_allclose(arrays["object_pose"][t], poses[arrays["object_index"][t]])
+        np.testing.assert_array_equal(arrays["height"][-1], log.obs.height)
+        np.testing.assert_array_equal(arrays["color"][-1], log.obs.color)
+    assert first_slipped > 0  # a slip on the very first step is among them
+
+
+def test_unperturbed_episodes_draw_the_oracle_of_each_step():
+    from p3 import Oracle
+
+    arrays = record_episode(p3.make_env("assembling-kits", render="ortho"), 2)
+    env = p3.make_env("assembling-kits", render="ortho")
+    env.reset(2)
+    for t, (pick, place, index) in enumerate(zip(arrays["pick"], arrays["place"], arrays["object_index"])):
+        oracle = Oracle(env.scene, seed=2 * 1000 + t)
+        i, p = oracle.sample_pick()
+        q = oracle.sample_place(i, p)
+        assert i == index and p.as_array().tolist() == pick.tolist() and q.as_array().tolist() == place.tolist()
+        env.step(p, q)
+
+
+def test_an_insertion_slip_that_leaves_nothing_to_grasp_records_the_plain_episode():
+    env = p3.make_env("block-insertion-l", render="ortho")
+    plain = 0
+    for seed in range(0, 20, 2):
+        arrays = record_episode(env, seed, perturb=0.9)
+        if "object_pose" not in arrays:
+            plain += 1
+            unperturbed = record_episode(env, seed)
+            assert set(arrays) == set(unperturbed) and all(np.array_equal(arrays[k], unperturbed[k]) for k in unperturbed)
+    assert plain > 0
+
+
+def test_test_episodes_are_not_perturbed(tmp_path):
+    with pytest.raises(p3.P3Error, match="perturb the training demonstrations only"):
+        generate("assembling-kits", 1, "test", tmp_path, render="ortho", progress=False, workers=1, perturb=0.3)
+
+
+def test_a_resumed_training_refuses_demonstrations_perturbed_otherwise(kits, tmp_path):
+    from p3.training.state import data_fingerprint
+
+    fingerprint = data_fingerprint(Demonstrations(kits))
+    assert fingerprint["perturb"] == 0.4
+    plain = generate("assembling-kits", 1, "train", tmp_path / "plain", render="ortho", progress=False, workers=1)
+    assert "perturb" not in data_fingerprint(Demonstrations(plain))  # every other directory's as before
+    # The same episode files where the metadata says they were not perturbed: training does not go on.
+    import json
+    import shutil
+
+    from p3.cli import main
+
+    assert main(["train", "--data", str(kits), "--out", str(tmp_path / "m"), "--preset", "tiny", "--steps", "1", "--quiet"]) == 0
+    relabelled = shutil.copytree(kits, tmp_path / "relabelled")
+    meta = json.loads((relabelled / "metadata.json").read_text())
+    del meta["perturb"]
+    (relabelled / "metadata.json").write_text(json.dumps(meta))
+    assert main(["train", "--data", str(relabelled), "--out", str(tmp_path / "m"), "--preset", "tiny", "--steps", "2", "--quiet"]) == 2
+    assert main(["train", "--data", str(kits), "--out", str(tmp_path / "m"), "--preset", "tiny", "--steps", "2", "--quiet"]) == 0

@@ -217,6 +217,8 @@ def generate(
     int_at_least(n, "n", 1)
     int_at_least(seed_start, "seed_start", 0)
     perturb = check_perturb(perturb)
+    if perturb and split != "train":
+        raise P3Error(f"invalid perturb: {perturb!r} for the {split} split; a test episode is played from its seed's scene, whatever was recorded (perturb the training demonstrations only)")
     if workers is None:
         workers = usable_cores()
     int_at_least(workers, "workers", 1)

@@ -26,7 +26,10 @@ def data_fingerprint(demos: Demonstrations, episodes: int | None = None) -> dict
     and workspace and at least those files; the directory may move)."""
     chosen = demos.paths[: episodes if episodes is not None else len(demos)]
     meta = demos.metadata
-    return {"path": str(demos.root.resolve()), "task": demos.task, "render": meta.get("render"), "workspace": meta.get("workspace"), "episodes": [p.name for p in chosen]}
+    fingerprint = {"path": str(demos.root.resolve()), "task": demos.task, "render": meta.get("render"), "workspace": meta.get("workspace"), "episodes": [p.name for p in chosen]}
+    if meta.get("perturb"):  # only where set: the fingerprints of every other directory stay as they were
+        fingerprint["perturb"] = meta["perturb"]
+    return fingerprint
 
 
 def latest_checkpoint(out: str | os.PathLike) -> Path | None:
@@ -107,7 +110,9 @@ class TrainingState:
             raise CheckpointError(f"{path}: trained with other settings; use another output directory")
         before = ckpt.get("data")
         # The demonstrations may grow (p3 teach adds one after another), not change.
-        same = before is None or data is None or all(before.get(k) == data.get(k) for k in ("task", "render", "workspace") if k in before)
+        same = before is None or data is None or (
+            all(before.get(k) == data.get(k) for k in ("task", "render", "workspace") if k in before) and before.get("perturb", 0.0) == data.get("perturb", 0.0)
+        )
         if data is not None and before is not None and (not same or not set(before["episodes"]) <= set(data["episodes"])):
             raise CheckpointError(
                 f"{path}: trained on other demonstrations ({before['task']}, {before.get('render')} rendering, {len(before['episodes'])} episodes from "
