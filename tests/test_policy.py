@@ -59,7 +59,9 @@ def test_camera_images_are_fused_into_the_workspace_first(checkpoint, observatio
     colors, depths = zip(*observation.camera_images)
     action = policy.act_from_cameras(p3.cameras.ravens_default(), list(colors), list(depths))
     height, color = p3.projection.fuse(p3.cameras.ravens_default(), list(colors), list(depths), policy.workspace)
-    np.testing.assert_allclose(action.pick.as_array(), policy.act(height, color).pick.as_array(), atol=1e-9)
+    # A fresh policy: this one remembers its pick on that scene and would now pick away from it (the recipe's repeat radius).
+    again = p3.Policy.load(checkpoint, precision="fp32").act(height, color)
+    np.testing.assert_allclose(action.pick.as_array(), again.pick.as_array(), atol=1e-9)
 
 
 def test_observations_that_do_not_fit_are_refused_by_name(checkpoint, observation):

@@ -34,7 +34,7 @@ def test_no_flags_train_the_p3_recipe():
     assert (model.attention, model.transport, model.place_anchor, model.width, model.downsample) == ("ic", "qr", "crop", 0.25, 1)
     assert (cfg.method, cfg.batch_size, cfg.lr, cfg.position_sigma, cfg.ema, cfg.steps) == ("exact", 1, 1e-3, 0.5, 0.999, 5000)
     four_views = InferenceConfig.iterative(4, 4, iterations=3, pick_n=6, subpixel=True, turned_view=True, quarter_views=True, pick_candidates=49)
-    assert inference == dataclasses.replace(four_views, place=RotationSearch("iterative", 36, iterations=2, scale=6))
+    assert inference == dataclasses.replace(four_views, place=RotationSearch("iterative", 36, iterations=2, scale=6), repeat_radius_mm=10.0)
 
 
 def test_p3_and_p3_fast_are_evaluated_with_the_four_turns_pick_candidates_and_2_x_36_place_angles():
@@ -42,6 +42,8 @@ def test_p3_and_p3_fast_are_evaluated_with_the_four_turns_pick_candidates_and_2_
     assert fast.pick == InferenceConfig.iterative(4, 4, iterations=3, pick_n=6).pick
     assert fast.place == RotationSearch("iterative", 36, iterations=2, scale=6)  # a first round 10 degrees apart
     assert (fast.subpixel, fast.turned_view, fast.quarter_views, fast.pick_candidates) == (True, True, True, 49)
+    assert fast.repeat_radius_mm == 10.0  # no pick repeated on an unchanged scene (the held-out kits)
+    assert recipes.get("paper").inference.repeat_radius_mm == recipes.get("baseline").inference.repeat_radius_mm == 0.0  # the paper's as published
     *_, default = resolved()
     assert default == fast  # since the 5000-step model gained from it too (RESULTS.md, "The default recipe at today's inference")
     *_, fewer = resolved("--recipe", "p3-fast", "--no-quarter-views")

@@ -1,6 +1,6 @@
 """A pick that moved nothing is not repeated (`InferenceConfig.repeat_radius_mm`): on an observation
 identical to the one it last picked on, a policy picks away from its earlier picks there; on any other
-observation, and with the setting at 0 (every recipe's), as before. Pins the exclusion's geometry, the
+observation, and with the setting at 0 (the paper's recipes'), as before. Pins the exclusion's geometry, the
 memory's reset, the deployable policy's copy of its input, the setting's checks, and that resume files
 written before the setting existed keep their key."""
 
@@ -145,13 +145,13 @@ def test_the_cli_sets_it_and_older_settings_read_as_off():
     with pytest.raises(SystemExit, match="--repeat-radius"):
         _inference(args, recipes.get("p3-fast").inference)
     stored = recipes.get("p3-fast").inference.to_dict()
-    del stored["repeat_radius_mm"]  # a checkpoint of an older p3
-    assert InferenceConfig.from_dict(stored) == recipes.get("p3-fast").inference
-    assert all(r.inference.repeat_radius_mm == 0 for r in recipes.RECIPES.values())
+    del stored["repeat_radius_mm"]  # a checkpoint of an older p3: trained before the setting, it is off
+    assert InferenceConfig.from_dict(stored) == dataclasses.replace(recipes.get("p3-fast").inference, repeat_radius_mm=0.0)
+    assert {name: r.inference.repeat_radius_mm for name, r in recipes.RECIPES.items()} == {"p3": 10.0, "p3-fast": 10.0, "c4-fast": 10.0, "paper": 0.0, "baseline": 0.0}
 
 
 def test_resume_files_written_before_the_setting_keep_their_key(model):
-    inference = recipes.get("p3-fast").inference
+    inference = dataclasses.replace(recipes.get("p3-fast").inference, repeat_radius_mm=0.0)  # as the recipe was then
     older = inference.to_dict()
     del older["repeat_radius_mm"]
     digest = hashlib.sha256(json.dumps([older, model.cfg.to_dict()], sort_keys=True, default=str).encode())

@@ -335,7 +335,7 @@ class InferenceConfig:
     the position logits by the joint score log sum_theta exp(position + rotation score) over 36 grasp
     angles, so that the rotation estimator can move a pick that the position's blur put between two
     grasps onto one of them; 1 (the paper's) takes the position's argmax.
-    `repeat_radius_mm` (not in the paper; 0, off, in every recipe): asked again for a pick on an
+    `repeat_radius_mm` (not in the paper; 10 in p3's recipes, 0, off, in the paper's): asked again for a pick on an
     observation identical to the one it last picked on (the attempt moved nothing: the jaws met the
     object on their way down, or closed on nothing), the policy keeps this far from its earlier picks
     on it, instead of repeating the attempt that failed; a deterministic policy otherwise repeats it
