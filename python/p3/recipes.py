@@ -124,8 +124,8 @@ def _recipes(*recipes: Recipe) -> Mapping[str, Recipe]:
 # The inference of the `p3` and `p3-fast` recipes. The place's search: 2 rounds of 36 angles (10 degrees
 # apart over the turn, then 1.67 over +-30), not 3 of 12: a first round 30 degrees apart turned a fifth
 # of the T's places by about 120 degrees (RESULTS.md, "The place's first round"). No pick repeated
-# within 10 mm on an unchanged scene: the held-out kits 47% -> 71% loose on validation, 40% -> 79% on
-# 88 of the benchmark's test episodes; the insertions never meet an unchanged scene (RESULTS.md, "The kits
+# within 10 mm on an unchanged scene: the held-out kits 47% -> 71% loose on validation, 39% -> 78% on
+# the benchmark's 100 test episodes; the insertions never meet an unchanged scene (RESULTS.md, "The kits
 # object by object").
 MEASURED_INFERENCE = dataclasses.replace(
     InferenceConfig.iterative(4, 4, turned_view=True, quarter_views=True, pick_candidates=49),
