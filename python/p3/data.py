@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from ._core import Gripper, Oracle, P3Error, Workspace, shape_info
+from ._core import SE2, Gripper, Oracle, P3Error, Workspace, shape_info
 from ._validate import int_at_least
 from .files import atomic_write
 from .processes import spawn_pool, usable_cores
@@ -90,9 +90,7 @@ PERTURB_MM = (3.0, 10.0)
 PERTURB_DEG = (5.0, 20.0)
 
 
-def _perturbed(place, rng: np.random.Generator):
-    from ._core import SE2
-
+def _perturbed(place: SE2, rng: np.random.Generator) -> SE2:
     direction = rng.uniform(0.0, 2 * np.pi)
     distance = rng.uniform(*PERTURB_MM) / 1000
     turn = np.deg2rad(rng.uniform(*PERTURB_DEG)) * rng.choice([-1.0, 1.0])
@@ -100,6 +98,7 @@ def _perturbed(place, rng: np.random.Generator):
 
 
 def check_perturb(perturb: object) -> float:
+    """`perturb` as a float, or a P3Error naming it: a probability in [0, 1) (1 would never record a step)."""
     if isinstance(perturb, bool) or not isinstance(perturb, (int, float)) or not 0 <= perturb < 1:
         raise P3Error(f"invalid perturb: expected a probability in [0, 1), got {perturb!r}")
     return float(perturb)
