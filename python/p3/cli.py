@@ -608,6 +608,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_inference_options(tr, "the recipe's; recorded in the checkpoint as what `p3 eval` uses")
     tr.add_argument("--snapshots", type=_snapshots, default=(), help="steps to keep checkpoints at besides the last, e.g. 1000,3000")
     tr.add_argument("--episodes", type=int, default=None, help="use only the first N demonstrations (default: all)")
+    _add_threads(tr)
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=_train)
 
@@ -630,6 +631,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="write OUT.json and OUT.csv (default: print the table only); stopped, the same command goes on from the finished episodes (OUT.in-progress.jsonl)",
     )
     ev.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
+    _add_threads(ev)
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=_eval)
 
@@ -677,6 +679,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_threads(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--threads", type=int, default=None,
+        help="torch threads on the CPU (default: torch's, every core; 1 leaves the other cores to a run beside this one)",
+    )
+
+
+def _use_threads(args: argparse.Namespace) -> None:
+    """Applies --threads before any torch work; a count below one is refused, not clamped."""
+    threads = getattr(args, "threads", None)
+    if threads is None or args.command not in ("train", "eval"):  # sweep and benchmark pass theirs to their workers
+        return
+    if threads < 1:
+        raise SystemExit(f"p3 {args.command}: error: --threads must be at least 1, got {threads}")
+    import torch
+
+    torch.set_num_threads(threads)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -690,6 +711,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     from p3 import P3Error
 
+    _use_threads(args)
     try:
         return int(args.func(args))
     except P3Error as e:
