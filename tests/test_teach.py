@@ -232,6 +232,54 @@ def test_a_grasp_that_holds_nothing_is_logged_not_stored_and_proposed_again(tmp_
     np.testing.assert_allclose(episode.pick[0], second["pick"]["corrected"])
 
 
+class PlacesFirstBeside(SimulatedOperator):
+    """Corrects the first place to 60 mm beside the slot (the cube lands on the table), then as the
+    simulated operator does; notes where the object lies at each pick."""
+
+    def __init__(self, scene):
+        super().__init__(scene)
+        self.places = 0
+        self.lying = []
+
+    def correct(self, proposal):
+        fix = super().correct(proposal)
+        if proposal.kind == "pick":
+            self.lying.append(self._scene().objects[0][1].as_array())
+        else:
+            self.places += 1
+            if self.places == 1:
+                return Correction(p3.SE2(fix.pose.x, fix.pose.y - 0.06, fix.pose.theta), accepted=False)
+        return fix
+
+
+def test_a_step_on_an_object_an_earlier_attempt_moved_records_where_it_lay(tmp_path):
+    # The set-up's poses are the scene's first ones; after a place beside the slot the cube lies
+    # elsewhere, and the next step's labels must be centred there (the sample's object_pose).
+    robot = SimRobot(TASK, render="ortho")
+    operator = PlacesFirstBeside(lambda: robot.scene)
+    run(tmp_path, demos=1, steps=1, robot=robot, operator=operator)
+    (demo,) = read_log(tmp_path)
+    (episode,) = list(Demonstrations(tmp_path / "samples"))
+    assert episode.steps >= 2 and demo["steps"][1]["stored"]
+    first = np.array(json.loads(str(np.load(tmp_path / "samples" / f"episode_{demo['seed']:06d}.npz")["scene"]))["objects"][0][1])
+    moved = operator.lying[1]
+    assert np.hypot(*(moved[:2] - first[:2])) > 0.03  # the first place did move the cube
+    np.testing.assert_allclose(episode.object_pose[0], first)
+    np.testing.assert_allclose(episode.object_pose[1], moved)
+    assert demo["steps"][1]["held_from"] == pytest.approx(list(moved))
+
+
+class SaysNonsense(SimRobot):
+    def held_object_pose(self):
+        return (0.1, 0.2, 0.0)
+
+
+def test_a_robot_whose_held_object_pose_is_no_pose_is_refused(tmp_path):
+    robot = SaysNonsense(TASK, render="ortho")
+    with pytest.raises(TeachError, match=r"held_object_pose\(\): expected a p3.SE2 or None, got tuple"):
+        run(tmp_path, demos=1, steps=1, robot=robot)
+
+
 def test_a_directory_started_with_other_settings_is_refused(tmp_path):
     run(tmp_path, demos=1, steps=1)
     with pytest.raises(TeachError, match="steps_per_demo"):

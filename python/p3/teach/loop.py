@@ -139,7 +139,7 @@ def teach(
                     sys.stderr.write("\n")
             seed = split_seed("train", k)
             set_up = robot.set_up(seed)
-            heights, colors, picks, places, objects, symmetry, steps = [], [], [], [], [], [], []
+            heights, colors, picks, places, objects, object_poses, symmetry, steps = [], [], [], [], [], [], [], []
             t0 = time.perf_counter()
             for attempt in range(max_steps):
                 trainer.poll()
@@ -153,6 +153,7 @@ def teach(
                     picks.append(entry["pick"]["corrected"])
                     places.append(entry["place"]["corrected"])
                     objects.append(entry["held"])
+                    object_poses.append(entry["held_from"])
                     symmetry.append(set_up.symmetry(entry["held"]))
                 if progress:
                     _report(k, config.demos, entry)
@@ -173,6 +174,8 @@ def teach(
                 if set_up.known:  # a real robot's set-up may not know its objects: the sample is then a recording
                     arrays["object_index"] = np.array(objects, dtype=np.int64)
                     arrays["scene"] = np.array(json.dumps(set_up.description()))
+                    if all(pose is not None for pose in object_poses):  # where each step's object lay, not the set-up's first poses
+                        arrays["object_pose"] = np.array(object_poses, dtype=np.float64)
                 write_episode(samples / f"episode_{seed:06d}.npz", arrays)
                 stored += 1
             log.append({"demo": k, "seed": seed, "stored": len(picks), "seconds": time.perf_counter() - t0, "steps": steps})
@@ -210,7 +213,14 @@ def _teach_step(robot: Robot, operator: Operator, weights: _Weights, view, infer
     pick_fix = operator.correct(Proposal("pick", proposed_pick, view, demo, step))
     pick = robot.servo(pick_fix.pose)
     held = robot.grasp()
-    entry = {"weights_step": weights.step, "pick": _correction_entry(proposed_pick, pick, pick_fix.accepted, 2), "place": None, "held": held, "stored": held is not None}
+    held_from = getattr(robot, "held_object_pose", None)  # optional in the protocol
+    held_from = held_from() if held is not None and held_from is not None else None
+    if held_from is not None and not isinstance(held_from, SE2):
+        raise TeachError(f"robot.held_object_pose(): expected a p3.SE2 or None, got {type(held_from).__name__}")
+    entry = {
+        "weights_step": weights.step, "pick": _correction_entry(proposed_pick, pick, pick_fix.accepted, 2), "place": None, "held": held,
+        "held_from": None if held_from is None else _pose_list(held_from), "stored": held is not None,
+    }
     if held is not None:
         proposed_place, _ = infer_place(model, x, pick, inference)
         robot.move_to_pre_pose(proposed_place)

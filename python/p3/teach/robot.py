@@ -85,7 +85,12 @@ class Outcome:
 @runtime_checkable
 class Robot(Protocol):
     """What interactive teaching needs from a robot. Poses are gripper poses in the workspace frame
-    (`p3.SE2`: x, y in metres, theta the yaw of the closing direction)."""
+    (`p3.SE2`: x, y in metres, theta the yaw of the closing direction).
+
+    Optional: `held_object_pose() -> SE2 | None`, where the object the last `grasp` holds lay before
+    it (the object's pose in the set-up's frame). A set-up's poses are its first ones; an attempt
+    that moves an object without finishing it leaves them stale, and the labels of a later step on
+    that object are centred on where it lies only if the robot says so (`SimRobot` does)."""
 
     @property
     def workspace(self) -> Workspace:
@@ -141,6 +146,7 @@ class SimRobot:
         self._pick: SE2 | None = None
         self._place: SE2 | None = None
         self._held: int | None = None
+        self._held_from: SE2 | None = None
         self._ready = False
         self.last_step = None  # the simulator's `StepResult` of the last release
 
@@ -159,7 +165,7 @@ class SimRobot:
 
     def set_up(self, seed: int) -> SetUp:
         self.env.reset(seed)
-        self._pose = self._pick = self._place = self._held = None
+        self._pose = self._pick = self._place = self._held = self._held_from = None
         self._ready = True
         scene = self.env.scene
         return SetUp(tuple(scene.objects), tuple(scene.targets))
@@ -192,13 +198,17 @@ class SimRobot:
             raise P3Error("SimRobot: move_to_pre_pose first")
         self._pick = self._pose
         scene = self.env.scene
-        self._held = None
+        self._held = self._held_from = None
         for i in scene.pending():
             name, pose = scene.objects[i]
             if simulate_grasp(name, pose, self._pick).held:
-                self._held = i
+                self._held, self._held_from = i, pose
                 break
         return self._held
+
+    def held_object_pose(self) -> SE2 | None:
+        """Where the object the last grasp holds lay before it (None: the jaws hold nothing)."""
+        return self._held_from
 
     def place(self) -> None:
         if self._pick is None:
