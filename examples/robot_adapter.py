@@ -3,7 +3,8 @@ of `p3 import`, README: Recordings) instead of moving an arm, and the teaching l
 
 Every method below is a call a real driver implements: `workspace` (the calibrated table area),
 `set_up` (wait for the operator), `observe` (grab the cameras' images and fuse them), `move_to_pre_pose`,
-`servo` (the operator jogs the arm; return where it ended), `grasp`, `place`, `release`. Here the images
+`servo` (the operator jogs the arm; return where it ended), `grasp`, `place`, `release` (and, optional,
+`held_object_pose`). Here the images
 are the recorded ones and the operator is `ReplayOperator`, who corrects each proposal to the recorded
 pose; with a real arm the operator is a person (`p3.teach.web.BrowserOperator`).
 
@@ -71,6 +72,12 @@ class RecordedRobot:
     def release(self) -> Outcome:
         self.step += 1  # a real robot: open the jaws and retreat
         return Outcome(done=self.step >= len(self.episode["pick"]))
+
+    def held_object_pose(self) -> p3.SE2 | None:
+        # Optional: where the held object lay before the grasp (a real robot: a pose estimate, or
+        # None); labels then centre on it. Here the recording's "object" where it has one.
+        objects = self.episode.get("object_pose")
+        return None if objects is None else p3.SE2(*objects[self.step])
 
     def recorded(self, kind: str) -> p3.SE2:
         return p3.SE2(*self.episode[kind][self.step])

@@ -435,6 +435,12 @@ def test_p3_teach_runs_a_robot_adapter_from_a_file(tmp_path, capsys):
 
     adapter = Path(__file__).parents[1] / "examples" / "robot_adapter.py"
     recordings = record_simulator(TASK, (0, 2), tmp_path / "recordings")
+    # The first episode says where each step's object lay (the optional "object"; here a pose near
+    # its pick), the second does not: the adapter's held_object_pose passes it on to the samples.
+    actions_file = recordings / "episode_000" / "actions.json"
+    actions = json.loads(actions_file.read_text())
+    lay = [[a["pick"][0] + 0.004, a["pick"][1] - 0.003, 0.25] for a in actions]
+    actions_file.write_text(json.dumps([{**a, "object": o} for a, o in zip(actions, lay)]))
     out = tmp_path / "teach"
     argv = ["teach", "--task", "recorded", "--out", str(out), "--robot", f"{adapter}:RecordedRobot", "--robot-arg", str(recordings),
             "--operator", f"{adapter}:ReplayOperator", "--demos", "2", "--steps-per-demo", "1", "--preset", "tiny", "--quiet"]
@@ -456,6 +462,8 @@ def test_p3_teach_runs_a_robot_adapter_from_a_file(tmp_path, capsys):
     recorded = read_episode(sorted(recordings.glob("episode_*"))[0], workspace, names, cameras)
     np.testing.assert_allclose(samples[0].pick, recorded["pick"], atol=1e-9)
     np.testing.assert_allclose(samples[0].place, recorded["place"], atol=1e-9)
+    np.testing.assert_allclose(samples[0].object_pose, lay, atol=1e-9)
+    assert samples[1].object_pose is None
     # A broken adapter file, a wrong argument count, something that is no robot, a test the simulator cannot run: one line each.
     broken = tmp_path / "broken.py"
     broken.write_text("raise RuntimeError('no arm connected')\n")

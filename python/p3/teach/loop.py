@@ -174,8 +174,8 @@ def teach(
                 if set_up.known:  # a real robot's set-up may not know its objects: the sample is then a recording
                     arrays["object_index"] = np.array(objects, dtype=np.int64)
                     arrays["scene"] = np.array(json.dumps(set_up.description()))
-                    if all(pose is not None for pose in object_poses):  # where each step's object lay, not the set-up's first poses
-                        arrays["object_pose"] = np.array(object_poses, dtype=np.float64)
+                if all(pose is not None for pose in object_poses):  # where each step's object lay, not the set-up's first poses
+                    arrays["object_pose"] = np.array(object_poses, dtype=np.float64)
                 write_episode(samples / f"episode_{seed:06d}.npz", arrays)
                 stored += 1
             log.append({"demo": k, "seed": seed, "stored": len(picks), "seconds": time.perf_counter() - t0, "steps": steps})
