@@ -4,9 +4,8 @@ of `p3 import`, README: Recordings) instead of moving an arm, and the teaching l
 Every method below is a call a real driver implements: `workspace` (the calibrated table area),
 `set_up` (wait for the operator), `observe` (grab the cameras' images and fuse them), `move_to_pre_pose`,
 `servo` (the operator jogs the arm; return where it ended), `grasp`, `place`, `release` (and, optional,
-`held_object_pose`). Here the images
-are the recorded ones and the operator is `ReplayOperator`, who corrects each proposal to the recorded
-pose; with a real arm the operator is a person (`p3.teach.web.BrowserOperator`).
+`held_object_pose`). Here the images are the recorded ones and the operator is `ReplayOperator`, who
+corrects each proposal to the recorded pose; with a real arm the operator is a person (`p3.teach.web.BrowserOperator`).
 
     python examples/robot_adapter.py                   # recordings of the simulator, taught and tested
     python examples/robot_adapter.py RECORDINGS OUT    # your recordings; OUT is the teaching directory
