@@ -90,11 +90,20 @@ def main() -> None:
     ap.add_argument("--tasks", default="assembling-kits-unseen,assembling-kits")
     ap.add_argument("--out", default="results/kits-shapes")
     ap.add_argument("--repeat-radius", type=float, default=None, metavar="MM", help="InferenceConfig.repeat_radius_mm (default: the recipe's)")
+    ap.add_argument(
+        "--pick-search", default=None, metavar="N,ROUNDS,SCALE",
+        help="the pick's iterative rotation search: N angles a round over pi, ROUNDS rounds, each next one SCALE times narrower (default: the recipe's 6,3,4)",
+    )
     args = ap.parse_args()
     model, ckpt = load_checkpoint(args.model)
     inference = recipes.get(ckpt.get("recipe")).inference_config(model.cfg)
     if args.repeat_radius is not None:
         inference = dataclasses.replace(inference, repeat_radius_mm=args.repeat_radius)
+    if args.pick_search is not None:
+        n, rounds, scale = args.pick_search.split(",")
+        pick = dataclasses.replace(inference.pick, n=int(n), iterations=int(rounds), scale=float(scale))
+        inference = dataclasses.replace(inference, pick=pick)
+    print(f"inference: {inference}", flush=True)
     policy = ModelPolicy(model, inference)
     objects, steps = [], []
     for task in args.tasks.split(","):
