@@ -167,25 +167,36 @@ def test_p3_eval_says_when_the_recipe_inference_has_changed_since_training(tmp_p
     assert inference_of("no-recipe") == recipes.get(recipes.DEFAULT).inference.to_dict()
 
 
-def test_threads_sets_torch_threads_for_train_and_eval_and_refuses_zero(tmp_path, capsys):
+def test_threads_sets_torch_threads_for_train_and_eval_and_refuses_zero(tmp_path, capsys, monkeypatch):
+    import p3.evaluation
+    import p3.training
     from p3.cli import main
 
     train_dir, test_dir = tmp_path / "train", tmp_path / "test"
     for split, out in (("train", train_dir), ("test", test_dir)):
         assert main(["demos", "--task", "block-insertion-cube", "--n", "1", "--split", split, "--out", str(out), "--render", "ortho", "--quiet"]) == 0
+    during = []  # the threads while the work runs, not only after it
+
+    def watched(function):
+        def run(*args, **kwargs):
+            during.append((function.__name__, torch.get_num_threads()))
+            return function(*args, **kwargs)
+        return run
+
+    monkeypatch.setattr(p3.training, "train", watched(p3.training.train))
+    monkeypatch.setattr(p3.evaluation, "evaluate", watched(p3.evaluation.evaluate))
     before = torch.get_num_threads()
     try:
         torch.set_num_threads(2)
         assert main(["train", "--data", str(train_dir), "--out", str(tmp_path / "m"), "--preset", "tiny", "--steps", "1", "--threads", "1", "--quiet"]) == 0
-        assert torch.get_num_threads() == 1
         torch.set_num_threads(2)
         model = str(tmp_path / "m" / "step-000001.pt")
         assert main(["eval", "--model", model, "--data", str(test_dir), "--episodes", "1", "--threads", "1", "--quiet"]) == 0
-        assert torch.get_num_threads() == 1
+        assert during == [("train", 1), ("evaluate", 1)]
         capsys.readouterr()
         for command in (["train", "--data", str(train_dir), "--out", str(tmp_path / "m0")], ["eval", "--model", model, "--data", str(test_dir)]):
-            with pytest.raises(SystemExit, match="--threads must be at least 1, got 0"):
-                main([*command, "--threads", "0", "--quiet"])
+            assert main([*command, "--threads", "0", "--quiet"]) == 2  # one line, as every bad input of p3
+            assert "invalid --threads: expected an integer >= 1, got 0" in capsys.readouterr().err
         assert not (tmp_path / "m0").exists()  # refused before anything was written
     finally:
         torch.set_num_threads(before)

@@ -267,6 +267,52 @@ def test_a_step_on_an_object_an_earlier_attempt_moved_records_where_it_lay(tmp_p
     np.testing.assert_allclose(episode.object_pose[0], first)
     np.testing.assert_allclose(episode.object_pose[1], moved)
     assert demo["steps"][1]["held_from"] == pytest.approx(list(moved))
+    assert robot.held_object_pose() is None  # released: the jaws hold nothing
+
+
+class PoseFromTheCameras(SimRobot):
+    """Answers held_object_pose as a robot estimating it from its cameras would: where the held
+    object is now (after a place, the place), so the loop must ask between grasp and place; it
+    logs the order of its calls. `unknown_at`: the calls answered None."""
+
+    def __init__(self, *args, unknown_at=(), **kw):
+        super().__init__(*args, **kw)
+        self.calls, self.unknown_at, self.asked = [], set(unknown_at), 0
+
+    def grasp(self):
+        self.calls.append("grasp")
+        return super().grasp()
+
+    def place(self):
+        self.calls.append("place")
+        super().place()
+
+    def held_object_pose(self):
+        self.calls.append("held_object_pose")
+        self.asked += 1
+        if self.asked in self.unknown_at or self._held is None:
+            return None
+        return self._place if self._place is not None else self.scene.objects[self._held][1]
+
+
+def test_the_held_object_pose_is_asked_after_the_grasp_and_before_the_place(tmp_path):
+    robot = PoseFromTheCameras(TASK, render="ortho")
+    run(tmp_path, demos=1, steps=1, robot=robot, operator=PlacesFirstBeside(lambda: robot.scene))
+    asked = [i for i, c in enumerate(robot.calls) if c == "held_object_pose"]
+    assert asked and all(robot.calls[i - 1] == "grasp" and robot.calls[i + 1] == "place" for i in asked)
+    (episode,) = list(Demonstrations(tmp_path / "samples"))
+    assert not np.allclose(episode.object_pose[0], episode.place[0])  # where the cube lay, not where it was put
+
+
+def test_an_episode_whose_robot_knew_only_some_object_poses_stores_none_and_says_so(tmp_path, capsys):
+    robot = PoseFromTheCameras(TASK, render="ortho", unknown_at={2})
+    operator = PlacesFirstBeside(lambda: robot.scene)
+    teach(TASK, robot, operator, tmp_path, MODEL, TRAIN, TeachConfig(demos=1, steps_per_demo=1), FAST, progress=True)
+    (demo,) = read_log(tmp_path)
+    (episode,) = list(Demonstrations(tmp_path / "samples"))
+    assert episode.steps >= 2 and episode.object_pose is None
+    assert isinstance(demo["steps"][0]["held_from"], list) and demo["steps"][1]["held_from"] is None  # the log keeps what was given
+    assert f"the robot gave the held object's pose for {episode.steps - 1} of {episode.steps} steps; none stored" in capsys.readouterr().err
 
 
 class SaysNonsense(SimRobot):
@@ -274,9 +320,29 @@ class SaysNonsense(SimRobot):
         return (0.1, 0.2, 0.0)
 
 
-def test_a_robot_whose_held_object_pose_is_no_pose_is_refused(tmp_path):
-    robot = SaysNonsense(TASK, render="ortho")
-    with pytest.raises(TeachError, match=r"held_object_pose\(\): expected a p3.SE2 or None, got tuple"):
+class SaysMillimetres(SimRobot):
+    def held_object_pose(self):
+        pose = self.scene.objects[self._held][1]
+        return p3.SE2(pose.x * 1000, pose.y * 1000, pose.theta)
+
+
+class HasAProperty(SimRobot):
+    @property
+    def held_object_pose(self):
+        return self.scene.objects[0][1]
+
+
+@pytest.mark.parametrize(
+    "robot_type, message",
+    [
+        (SaysNonsense, r"held_object_pose\(\): expected a p3.SE2 or None, got tuple"),
+        (SaysMillimetres, r"held_object_pose\(\): \(.*\) m lies outside the workspace"),
+        (HasAProperty, r"held_object_pose must be a method, got a SE2"),
+    ],
+)
+def test_a_robot_whose_held_object_pose_is_no_pose_on_its_workspace_is_refused(tmp_path, robot_type, message):
+    robot = robot_type(TASK, render="ortho")
+    with pytest.raises(TeachError, match=message):
         run(tmp_path, demos=1, steps=1, robot=robot)
 
 

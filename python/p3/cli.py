@@ -682,7 +682,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_threads(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--threads", type=int, default=None,
-        help="torch threads on the CPU (default: torch's, every core; 1 leaves the other cores to a run beside this one)",
+        help="torch threads on the CPU (default: torch's, one per physical core, or OMP_NUM_THREADS; 1 leaves the other cores to a run beside this one)",
     )
 
 
@@ -691,8 +691,9 @@ def _use_threads(args: argparse.Namespace) -> None:
     threads = getattr(args, "threads", None)
     if threads is None or args.command not in ("train", "eval"):  # sweep and benchmark pass theirs to their workers
         return
-    if threads < 1:
-        raise SystemExit(f"p3 {args.command}: error: --threads must be at least 1, got {threads}")
+    from p3._validate import int_at_least
+
+    int_at_least(threads, "--threads", 1)
     import torch
 
     torch.set_num_threads(threads)
@@ -711,8 +712,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     from p3 import P3Error
 
-    _use_threads(args)
     try:
+        _use_threads(args)
         return int(args.func(args))
     except P3Error as e:
         # Bad input gets one clear line, not a traceback.

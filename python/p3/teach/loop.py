@@ -174,8 +174,11 @@ def teach(
                 if set_up.known:  # a real robot's set-up may not know its objects: the sample is then a recording
                     arrays["object_index"] = np.array(objects, dtype=np.int64)
                     arrays["scene"] = np.array(json.dumps(set_up.description()))
-                if all(pose is not None for pose in object_poses):  # where each step's object lay, not the set-up's first poses
+                known = sum(pose is not None for pose in object_poses)
+                if known == len(object_poses):  # where each step's object lay, not the set-up's first poses
                     arrays["object_pose"] = np.array(object_poses, dtype=np.float64)
+                elif known and progress:  # an episode's poses are all or none (the log keeps them)
+                    sys.stderr.write(f"demonstration {k + 1}: the robot gave the held object's pose for {known} of {len(object_poses)} steps; none stored\n")
                 write_episode(samples / f"episode_{seed:06d}.npz", arrays)
                 stored += 1
             log.append({"demo": k, "seed": seed, "stored": len(picks), "seconds": time.perf_counter() - t0, "steps": steps})
@@ -213,10 +216,7 @@ def _teach_step(robot: Robot, operator: Operator, weights: _Weights, view, infer
     pick_fix = operator.correct(Proposal("pick", proposed_pick, view, demo, step))
     pick = robot.servo(pick_fix.pose)
     held = robot.grasp()
-    held_from = getattr(robot, "held_object_pose", None)  # optional in the protocol
-    held_from = held_from() if held is not None and held_from is not None else None
-    if held_from is not None and not isinstance(held_from, SE2):
-        raise TeachError(f"robot.held_object_pose(): expected a p3.SE2 or None, got {type(held_from).__name__}")
+    held_from = _held_object_pose(robot) if held is not None else None  # before the place moves it
     entry = {
         "weights_step": weights.step, "pick": _correction_entry(proposed_pick, pick, pick_fix.accepted, 2), "place": None, "held": held,
         "held_from": None if held_from is None else _pose_list(held_from), "stored": held is not None,
@@ -231,6 +231,27 @@ def _teach_step(robot: Robot, operator: Operator, weights: _Weights, view, infer
     outcome = robot.release()
     entry.update(success=outcome.success, failure=outcome.failure, done=outcome.done)
     return entry
+
+
+def _held_object_pose(robot: Robot) -> SE2 | None:
+    """The robot's optional `held_object_pose()`, checked: a pose on its workspace, or None."""
+    method = getattr(robot, "held_object_pose", None)
+    if method is None:
+        return None
+    if not callable(method):
+        raise TeachError(f"robot.held_object_pose must be a method, got a {type(method).__name__} (a property?)")
+    pose = method()
+    if pose is None:
+        return None
+    if not isinstance(pose, SE2):
+        raise TeachError(f"robot.held_object_pose(): expected a p3.SE2 or None, got {type(pose).__name__}")
+    (x0, x1), (y0, y1) = robot.workspace.bounds[:2]
+    if not (x0 <= pose.x < x1 and y0 <= pose.y < y1):
+        raise TeachError(
+            f"robot.held_object_pose(): ({pose.x:.4f}, {pose.y:.4f}) m lies outside the workspace x in [{x0}, {x1}), y in [{y0}, {y1})"
+            " (metres, the workspace frame)"
+        )
+    return pose
 
 
 def _correction_entry(proposed: SE2, corrected: SE2, accepted: bool, order: int) -> dict:

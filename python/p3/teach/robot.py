@@ -87,8 +87,9 @@ class Robot(Protocol):
     """What interactive teaching needs from a robot. Poses are gripper poses in the workspace frame
     (`p3.SE2`: x, y in metres, theta the yaw of the closing direction).
 
-    Optional: `held_object_pose() -> SE2 | None`, where the object the last `grasp` holds lay before
-    it (the object's pose in the set-up's frame). A set-up's poses are its first ones; an attempt
+    Optional: a method `held_object_pose() -> SE2 | None`, asked after `grasp` and before `place`:
+    where the object the jaws hold lay before the grasp (the object's pose, workspace frame; None
+    when unknown). A set-up's poses are its first ones; an attempt
     that moves an object without finishing it leaves them stale, and the labels of a later step on
     that object are centred on where it lies only if the robot says so (`SimRobot` does)."""
 
@@ -220,11 +221,11 @@ class SimRobot:
             raise P3Error("SimRobot: grasp first")
         if self._held is None or self._place is None:
             # The jaws closed on nothing: opening them changes nothing in the scene.
-            self._pose = self._pick = self._place = None
+            self._pose = self._pick = self._place = self._held_from = None
             return Outcome(done=False, success=False, failure="nothing held")
         result = self.env.step(self._pick, self._place)
         self.last_step = result
-        self._pose = self._pick = self._place = self._held = None
+        self._pose = self._pick = self._place = self._held = self._held_from = None
         # What is left that cannot be grasped (a block resting on a wall) ends the set-up too.
         done = bool(result.done) or not self.env.scene.grasp_segments()
         return Outcome(done=done, success=bool(result.success), failure=result.failure)
