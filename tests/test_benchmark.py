@@ -515,3 +515,43 @@ def test_a_setting_a_row_does_not_have_counts_as_its_default():
     assert _changes(stored, now) == []
     now["inference"]["pick"]["refine"] = True
     assert _changes(stored, now) == ["inference.pick.refine: absent (default False) -> True"]
+
+
+def test_a_unit_that_finds_its_shared_model_locked_for_a_moment_waits_and_one_locked_for_long_is_put_back(tmp_path):
+    # Two units sharing a model (TRAINED_ON) started together: one holds the lock while it finds the
+    # final snapshot (a moment), the other must wait for it, not go behind every other unit; a lock
+    # held by a training (minutes) puts it back at once after its patience.
+    import threading
+    import time
+
+    from p3.benchmark import _locked, _ModelBusy
+
+    lock = tmp_path / ".training.lock"
+    held, release = threading.Event(), threading.Event()
+
+    def hold():
+        with _locked(lock):
+            held.set()
+            release.wait(10)
+
+    holder = threading.Thread(target=hold)
+    holder.start()
+    held.wait(5)
+    threading.Timer(0.3, release.set).start()  # a moment: released within the patience
+    start = time.monotonic()
+    with _locked(lock, wait=False, patience_s=5.0):
+        waited = time.monotonic() - start
+    holder.join()
+    assert 0.2 < waited < 5.0
+
+    held.clear(); release.clear()
+    holder = threading.Thread(target=hold)
+    holder.start()
+    held.wait(5)
+    try:
+        with pytest.raises(_ModelBusy):
+            with _locked(lock, wait=False, patience_s=0.3):
+                pass
+    finally:
+        release.set()
+        holder.join()

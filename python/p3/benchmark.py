@@ -292,17 +292,27 @@ def _resume_file(root: Path, unit: BenchmarkUnit) -> Path:
     return root / "units" / unit.model_key / f"evaluating-{unit.key}.jsonl"
 
 
+BUSY_PATIENCE_S = 10.0  # how long a unit waits for a lock before it is put back; training holds it far longer
+
+
 @contextlib.contextmanager
-def _locked(path: Path, wait: bool = True):
+def _locked(path: Path, wait: bool = True, patience_s: float = BUSY_PATIENCE_S):
     """An exclusive lock on `path` (created if missing) for the block, across processes; one held by
-    another process is waited for, or with `wait` False raises _ModelBusy."""
+    another process is waited for, or with `wait` False for `patience_s` at most, then raises
+    _ModelBusy. (A unit that finds its model trained holds the lock only while it checks so; without
+    the patience a unit started beside it at that moment would be put back behind every other unit.)"""
     import fcntl
 
     with open(path, "a") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
-        except BlockingIOError:
-            raise _ModelBusy(path) from None
+        deadline = time.monotonic() + patience_s
+        while True:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    raise _ModelBusy(path) from None
+                time.sleep(0.1)
         try:
             yield
         finally:
