@@ -5,11 +5,11 @@ import math
 
 import numpy as np
 import torch
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 import p3
-from p3.grid import from_continuous, rotate, to_continuous
+from p3.grid import from_continuous, off_workspace, rotate, to_continuous
 
 WS = p3.Workspace()
 xs = st.floats(0.25, 0.7499, allow_nan=False)
@@ -21,6 +21,20 @@ def test_floor_of_continuous_is_the_cores_pixel_and_the_round_trip_is_exact(x, y
     row, col = to_continuous(x, y, WS.bounds, WS.pixel_size)
     assert [math.floor(row), math.floor(col)] == WS.world_to_pixel([[x, y]])[0].tolist()
     np.testing.assert_allclose(from_continuous(row, col, WS.bounds, WS.pixel_size), (x, y), atol=1e-12)
+
+
+@given(st.floats(0.2, 0.8, allow_nan=False), st.floats(-0.55, 0.55, allow_nan=False))
+@example(0.25, -0.5)  # the first corner is on it, the far edges are not (half-open)
+@example(0.75, 0.0)
+@example(0.5, 0.5)
+def test_a_point_is_on_the_workspace_exactly_when_it_falls_in_one_of_the_cores_pixels(x, y):
+    # The check every pose read from a robot, a recording or the browser goes through.
+    row, col = WS.world_to_pixel([[x, y]])[0]
+    on_a_pixel = 0 <= row < WS.shape[0] and 0 <= col < WS.shape[1]
+    problem = off_workspace(x, y, WS.bounds)
+    assert (problem is None) == on_a_pixel
+    if problem:
+        assert problem.startswith(f"({x:.4f}, {y:.4f}) m lies outside the workspace x in [0.25, 0.75), y in [-0.5, 0.5)")
 
 
 def test_pixel_centres_are_the_cores_pixel_to_world():

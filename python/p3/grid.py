@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["from_continuous", "rotate", "to_continuous"]
+__all__ = ["from_continuous", "off_workspace", "rotate", "to_continuous"]
 
 
 def to_continuous(x, y, bounds, pixel_size: float):
@@ -24,6 +24,15 @@ def from_continuous(row, col, bounds, pixel_size: float):
     """Continuous (row, col) to world (x, y) in metres; integer values are pixel corners."""
     (x0, _), (y0, _), _ = bounds
     return x0 + col * pixel_size, y0 + row * pixel_size
+
+
+def off_workspace(x: float, y: float, bounds) -> str | None:
+    """None where world (x, y) lies on the workspace's plane (x0 <= x < x1, y0 <= y < y1: the half-open
+    extent of its pixels), else the problem in words, for the caller's own error."""
+    (x0, x1), (y0, y1) = bounds[0], bounds[1]
+    if x0 <= x < x1 and y0 <= y < y1:
+        return None
+    return f"({x:.4f}, {y:.4f}) m lies outside the workspace x in [{x0}, {x1}), y in [{y0}, {y1})"
 
 
 def rotate(dx, dy, angle):

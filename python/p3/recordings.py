@@ -33,6 +33,7 @@ import numpy as np
 from ._core import Camera, P3Error, Workspace
 from .data import demonstration_metadata, write_episode
 from .files import atomic_write
+from .grid import off_workspace
 from .progress import bar
 from .projection import fuse
 
@@ -131,7 +132,7 @@ def _actions(path: Path, workspace: Workspace) -> tuple[np.ndarray, np.ndarray, 
     raw = _json(path)
     if not isinstance(raw, list) or not raw:
         raise RecordingError(f"{path}: expected a non-empty list of {{'pick': [x, y, theta], 'place': [x, y, theta]}}")
-    (x0, x1), (y0, y1), _ = workspace.bounds
+    bounds = workspace.bounds
     poses = {"pick": [], "place": [], "object": []}
     symmetry = []
     for t, action in enumerate(raw):
@@ -147,8 +148,9 @@ def _actions(path: Path, workspace: Workspace) -> tuple[np.ndarray, np.ndarray, 
                 p = np.array([])
             if p.shape != (3,) or not np.isfinite(p).all():
                 raise RecordingError(f"{path}: step {t}: '{key}' must be [x, y, theta] of finite numbers, got {pose!r}")
-            if not (x0 <= p[0] < x1 and y0 <= p[1] < y1):
-                raise RecordingError(f"{path}: step {t}: the {key} ({p[0]:.4f}, {p[1]:.4f}) m lies outside the workspace x in [{x0}, {x1}), y in [{y0}, {y1})")
+            problem = off_workspace(p[0], p[1], bounds)
+            if problem:
+                raise RecordingError(f"{path}: step {t}: the {key} {problem}")
             poses[key].append(p)
         order = action.get("symmetry", 1)
         if isinstance(order, bool) or not isinstance(order, int) or order < 0:

@@ -33,6 +33,7 @@ from .._core import SE2, ShapeError
 from .._validate import int_at_least
 from ..config import InferenceConfig, ModelConfig, TrainConfig
 from ..data import demonstration_metadata, write_episode
+from ..grid import off_workspace
 from ..inference import infer_pick, infer_place
 from ..model import prepare_observations
 from ..sim import split_seed
@@ -245,12 +246,9 @@ def _held_object_pose(robot: Robot) -> SE2 | None:
         return None
     if not isinstance(pose, SE2):
         raise TeachError(f"robot.held_object_pose(): expected a p3.SE2 or None, got {type(pose).__name__}")
-    (x0, x1), (y0, y1) = robot.workspace.bounds[:2]
-    if not (x0 <= pose.x < x1 and y0 <= pose.y < y1):
-        raise TeachError(
-            f"robot.held_object_pose(): ({pose.x:.4f}, {pose.y:.4f}) m lies outside the workspace x in [{x0}, {x1}), y in [{y0}, {y1})"
-            " (metres, the workspace frame)"
-        )
+    problem = off_workspace(pose.x, pose.y, robot.workspace.bounds)
+    if problem:
+        raise TeachError(f"robot.held_object_pose(): {problem} (metres, the workspace frame)")
     return pose
 
 

@@ -40,6 +40,7 @@ from importlib import resources
 import numpy as np
 
 from .._core import SE2, Gripper, P3Error, Workspace
+from ..grid import off_workspace
 from .operators import Correction, Proposal
 
 __all__ = ["BrowserOperator", "create_app"]
@@ -186,9 +187,9 @@ class BrowserOperator:
 
     def answer(self, body: CorrectionRequest) -> Correction:
         """Checks and records the page's answer to the waiting proposal."""
-        (x0, x1), (y0, y1), _ = self.workspace.bounds
-        if not (x0 <= body.x < x1 and y0 <= body.y < y1):
-            raise HTTPException(400, f"pose ({body.x}, {body.y}) lies outside the workspace x in [{x0}, {x1}), y in [{y0}, {y1}) (metres)")
+        problem = off_workspace(body.x, body.y, self.workspace.bounds)
+        if problem:
+            raise HTTPException(400, f"pose {problem}")
         if abs(body.theta) > MAX_ANGLE:
             raise HTTPException(400, f"theta {body.theta} is out of range (|theta| <= {MAX_ANGLE} rad)")
         with self._cond:
