@@ -27,14 +27,23 @@ def test_floor_of_continuous_is_the_cores_pixel_and_the_round_trip_is_exact(x, y
 @example(0.25, -0.5)  # the first corner is on it, the far edges are not (half-open)
 @example(0.75, 0.0)
 @example(0.5, 0.5)
-def test_a_point_is_on_the_workspace_exactly_when_it_falls_in_one_of_the_cores_pixels(x, y):
+@example(0.5, math.nextafter(0.5, 0))  # inside the bounds, but the core's floor puts it on row 320
+def test_a_point_is_on_the_workspace_exactly_when_it_is_inside_its_bounds_and_on_one_of_the_cores_pixels(x, y):
     # The check every pose read from a robot, a recording or the browser goes through.
     row, col = WS.world_to_pixel([[x, y]])[0]
     on_a_pixel = 0 <= row < WS.shape[0] and 0 <= col < WS.shape[1]
-    problem = off_workspace(x, y, WS.bounds)
-    assert (problem is None) == on_a_pixel
+    inside = 0.25 <= x < 0.75 and -0.5 <= y < 0.5
+    problem = off_workspace(x, y, WS)
+    assert (problem is None) == (on_a_pixel and inside)
     if problem:
         assert problem.startswith(f"({x:.4f}, {y:.4f}) m lies outside the workspace x in [0.25, 0.75), y in [-0.5, 0.5)")
+
+
+def test_a_workspace_whose_pixels_overhang_its_bounds_still_refuses_points_past_them():
+    ws = p3.Workspace([[0.0, 0.01], [0.0, 0.01], [0.0, 0.1]], 0.003)  # 4 x 4 pixels reaching 0.012
+    assert ws.shape == (4, 4)
+    assert off_workspace(0.0095, 0.0095, ws) is None
+    assert off_workspace(0.0105, 0.005, ws) is not None and off_workspace(0.005, 0.0105, ws) is not None
 
 
 def test_pixel_centres_are_the_cores_pixel_to_world():

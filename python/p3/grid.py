@@ -26,11 +26,14 @@ def from_continuous(row, col, bounds, pixel_size: float):
     return x0 + col * pixel_size, y0 + row * pixel_size
 
 
-def off_workspace(x: float, y: float, bounds) -> str | None:
-    """None where world (x, y) lies on the workspace's plane (x0 <= x < x1, y0 <= y < y1: the half-open
-    extent of its pixels), else the problem in words, for the caller's own error."""
-    (x0, x1), (y0, y1) = bounds[0], bounds[1]
-    if x0 <= x < x1 and y0 <= y < y1:
+def off_workspace(x: float, y: float, workspace) -> str | None:
+    """None where world (x, y) lies on `workspace` (a `p3.Workspace`): inside its bounds, x0 <= x < x1
+    and y0 <= y < y1, and on one of its pixels (a point within float rounding of a far edge can fall
+    one pixel past the grid); else the problem in words, for the caller's own error."""
+    (x0, x1), (y0, y1) = workspace.bounds[0], workspace.bounds[1]
+    row, col = to_continuous(x, y, workspace.bounds, workspace.pixel_size)
+    rows, cols = workspace.shape
+    if x0 <= x < x1 and y0 <= y < y1 and 0 <= row < rows and 0 <= col < cols:
         return None
     return f"({x:.4f}, {y:.4f}) m lies outside the workspace x in [{x0}, {x1}), y in [{y0}, {y1})"
 

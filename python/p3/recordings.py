@@ -132,7 +132,6 @@ def _actions(path: Path, workspace: Workspace) -> tuple[np.ndarray, np.ndarray, 
     raw = _json(path)
     if not isinstance(raw, list) or not raw:
         raise RecordingError(f"{path}: expected a non-empty list of {{'pick': [x, y, theta], 'place': [x, y, theta]}}")
-    bounds = workspace.bounds
     poses = {"pick": [], "place": [], "object": []}
     symmetry = []
     for t, action in enumerate(raw):
@@ -148,7 +147,7 @@ def _actions(path: Path, workspace: Workspace) -> tuple[np.ndarray, np.ndarray, 
                 p = np.array([])
             if p.shape != (3,) or not np.isfinite(p).all():
                 raise RecordingError(f"{path}: step {t}: '{key}' must be [x, y, theta] of finite numbers, got {pose!r}")
-            problem = off_workspace(p[0], p[1], bounds)
+            problem = off_workspace(p[0], p[1], workspace)
             if problem:
                 raise RecordingError(f"{path}: step {t}: the {key} {problem}")
             poses[key].append(p)

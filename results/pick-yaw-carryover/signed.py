@@ -1,4 +1,4 @@
-"""Signed yaw errors of a trained policy, attempt by attempt: its pick against the nearest valid grasp
+"""Signed yaw errors of a trained policy on each episode's first attempt: its pick against the nearest valid grasp
 (modulo the jaws' half turn), the object's yaw in the jaws after closing against the demonstration's
 relation, and the placed object against its slot (modulo the object's symmetry). Validation episodes
 only. Tells whether the pick's and the place's errors carry a bias, and how they add.
@@ -36,18 +36,23 @@ def main(model_path: str, data: str, out: str, episodes: int) -> None:
         scene = env.scene
         pick = policy.pick(obs, scene)
         i, ideal = scene.nearest_pick(pick)
-        _, target = scene.targets[i] if len(scene.targets) > i else scene.targets[0]
-        order = p3.shapes.get(scene.objects[i][0]).symmetry_order or 0
+        if len(scene.objects) != 1 or len(scene.targets) != 1:
+            raise SystemExit(f"{demos.task}: one object and one slot expected (the insertion tasks)")
+        _, target = scene.targets[0]
+        order = p3.shapes.get(scene.objects[0][0]).symmetry_order
+        if not order:
+            raise SystemExit(f"{demos.task}: an object of continuous symmetry has no yaw error")
         place = policy.place(obs, scene, pick)
         # The place the oracle would make for this pick: what the transport should have found.
         true_place = scene.nearest_place(i, pick, place)
         result = env.step(pick, place)
-        final = result.object_pose
-        period = 2 * math.pi / order if order else 2 * math.pi
+        final = result.object_pose if result.grasped else None  # not grasped: the object never moved
+        period = 2 * math.pi / order
         rows.append({
             "seed": ep.seed,
             "pick_deg": math.degrees(wrap(pick.theta - ideal.theta, math.pi)),
-            "place_vs_oracle_deg": math.degrees(wrap(place.theta - true_place.theta, period)),
+            # the oracle's nearest place already ranges over the object's symmetric turns: a full turn here
+            "place_vs_oracle_deg": math.degrees(wrap(place.theta - true_place.theta, 2 * math.pi)),
             "final_deg": math.degrees(wrap(final.theta - target.theta, period)) if final is not None else float("nan"),
             "success": bool(result.success),
         })
@@ -57,6 +62,7 @@ def main(model_path: str, data: str, out: str, episodes: int) -> None:
         w.writeheader()
         w.writerows(rows)
     a = np.array([[r["pick_deg"], r["place_vs_oracle_deg"], r["final_deg"]] for r in rows])
+    a = a[np.isfinite(a).all(1)]
     print("mean (bias) pick / place-vs-oracle / final:", np.round(np.nanmean(a, 0), 2), " sd:", np.round(np.nanstd(a, 0, ddof=1), 2))
     print("corr(final, pick) %.2f  corr(final, place-vs-oracle) %.2f" % (np.corrcoef(a[:, 2], a[:, 0])[0, 1], np.corrcoef(a[:, 2], a[:, 1])[0, 1]))
 

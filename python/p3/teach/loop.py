@@ -246,7 +246,7 @@ def _held_object_pose(robot: Robot) -> SE2 | None:
         return None
     if not isinstance(pose, SE2):
         raise TeachError(f"robot.held_object_pose(): expected a p3.SE2 or None, got {type(pose).__name__}")
-    problem = off_workspace(pose.x, pose.y, robot.workspace.bounds)
+    problem = off_workspace(pose.x, pose.y, robot.workspace)
     if problem:
         raise TeachError(f"robot.held_object_pose(): {problem} (metres, the workspace frame)")
     return pose

@@ -187,7 +187,7 @@ class BrowserOperator:
 
     def answer(self, body: CorrectionRequest) -> Correction:
         """Checks and records the page's answer to the waiting proposal."""
-        problem = off_workspace(body.x, body.y, self.workspace.bounds)
+        problem = off_workspace(body.x, body.y, self.workspace)
         if problem:
             raise HTTPException(400, f"pose {problem}")
         if abs(body.theta) > MAX_ANGLE:
