@@ -9,7 +9,13 @@ run=${1:-runs/benchmark-cpu}
 grid=examples/benchmarks/cpu.toml
 out=results/benchmark-cpu
 mkdir -p "$out/units"
-p3 benchmark "$grid" --out "$run" --table-only --markdown "$out/table.md" --latex "$out/table.tex" \
+also=()  # more training seeds of the same cells (examples/benchmarks/cpu-seeds.toml), pooled into them
+seeds=runs/benchmark-cpu-seeds
+if [ -f "$seeds/benchmark.sqlite" ]; then
+    also=(--also "$seeds")
+    mkdir -p results/benchmark-cpu-seeds && cp "$seeds/benchmark.sqlite" results/benchmark-cpu-seeds/
+fi
+p3 benchmark "$grid" --out "$run" "${also[@]}" --table-only --markdown "$out/table.md" --latex "$out/table.tex" \
     --plot "$out/success.png" --episodes "$out/episodes.csv" --compact "$out/glance.md" > /dev/null
 cp "$run/benchmark.sqlite" "$out/"
 python - "$run" "$out" <<'PY'
