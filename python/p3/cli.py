@@ -450,7 +450,7 @@ def _add_model_options(p: argparse.ArgumentParser, steps: bool = True) -> None:
     p.add_argument("--augment", action=argparse.BooleanOptionalAction, default=None, help=f"SE(2) data augmentation ({d('augment')})")
     p.add_argument(
         "--turn-objects", action=argparse.BooleanOptionalAction, default=None,
-        help=f"also turn the picked object in place by random angles (new object-to-slot arrangements) ({d('turn_objects')})",
+        help=f"also turn the picked object in place by random angles: new object-to-slot arrangements (on validation episodes more strict successes on the L and the T, fewer on the double L; RESULTS.md) ({d('turn_objects')})",
     )
     p.add_argument(
         "--symmetric-labels", action=argparse.BooleanOptionalAction, default=None,
